@@ -23,7 +23,7 @@ pub const TEAPOT_TESSELLATION: usize = 12;
 pub const NEWELL_TEAPOT_HEIGHT: f32 = 3.15;
 
 /// Height of the demo's teapots in metres.
-pub const DEMO_TEAPOT_HEIGHT: f32 = 0.16;
+pub const DEMO_TEAPOT_HEIGHT: f32 = 0.22;
 
 /// A built-in model by name.
 pub fn builtin(name: &str) -> Option<Scene> {
@@ -468,7 +468,7 @@ pub fn office() -> Scene {
         (desk_c + Vec3::new(0.3, 0.775, 0.05), 200.0),
         (Vec3::new(shelf_x, boards[2] + 0.015, shelf_z + 0.3), 90.0),
         (table + Vec3::new(0.15, 0.61, -0.1), 320.0),
-        (Vec3::new(-0.9, 0.0, 0.9), 30.0),
+        (Vec3::new(-0.55, 0.01, 0.05), 30.0),
         (Vec3::new(h - 0.25, 0.7, -2.3), 180.0),
     ];
     for (i, (p, yaw)) in places.into_iter().enumerate() {
@@ -495,7 +495,7 @@ fn demo_camera() -> Vec<CameraKey> {
         yfov: 60f32.to_radians(),
     };
     vec![
-        key(0.0, [-1.3, 1.45, 2.6], [0.0, 0.85, -1.6]),
+        key(0.0, [-1.3, 1.45, 2.6], [-0.6, 0.85, -1.6]),
         key(1.0, [-0.2, 1.5, 2.5], [0.2, 0.85, -1.7]),
         key(2.0, [1.0, 1.45, 2.6], [0.1, 0.85, -1.6]),
     ]

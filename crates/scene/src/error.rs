@@ -54,6 +54,14 @@ pub enum SceneError {
         /// What is wrong, with the key and line where known.
         message: String,
     },
+    /// A `builtin:` model name that does not exist.
+    #[error("unknown built-in model \"{name}\" (expected one of: {known})")]
+    UnknownBuiltin {
+        /// The name asked for.
+        name: String,
+        /// The names that exist.
+        known: String,
+    },
     /// An image (texture or environment map) could not be decoded.
     #[error("{path}: cannot decode image: {message}")]
     Image {

@@ -69,7 +69,7 @@ pub fn load_scene(path: &Path) -> Result<Scene> {
 #[derive(Debug)]
 pub enum Loaded {
     /// A `.gltf`, `.glb` or `.obj` file.
-    Scene(Scene),
+    Scene(Box<Scene>),
     /// A `.toml` shot file.
     Shot(Box<Shot>),
 }
@@ -83,14 +83,14 @@ pub fn load(path: &Path) -> Result<Loaded> {
     if is_toml {
         guard(path, || Shot::load(path)).map(|s| Loaded::Shot(Box::new(s)))
     } else {
-        load_scene(path).map(Loaded::Scene)
+        load_scene(path).map(|s| Loaded::Scene(Box::new(s)))
     }
 }
 
 /// Loads either kind of file as a shot (a bare scene gets [`Shot::from_scene`]).
 pub fn load_shot(path: &Path) -> Result<Shot> {
     Ok(match load(path)? {
-        Loaded::Scene(s) => Shot::from_scene(s),
+        Loaded::Scene(s) => Shot::from_scene(*s),
         Loaded::Shot(s) => *s,
     })
 }

@@ -217,10 +217,11 @@ impl Material {
         }
     }
 
-    /// A black surface emitting `radiance` (W·sr⁻¹·m⁻²).
+    /// A black, one-sided surface emitting `radiance` (W·sr⁻¹·m⁻²) from its front face.
     pub fn emitter(name: &str, radiance: Vec3) -> Self {
         Self {
             emissive: radiance,
+            double_sided: false,
             ..Self::diffuse(name, Vec3::ZERO)
         }
     }

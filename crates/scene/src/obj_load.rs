@@ -67,7 +67,6 @@ where
         single_index: true,
         ignore_points: true,
         ignore_lines: true,
-        ..Default::default()
     };
     let (models, mats) = tobj::load_obj_buf(reader, &opts, mtl).map_err(|e| SceneError::Obj {
         path: path.to_path_buf(),

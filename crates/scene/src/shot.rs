@@ -166,7 +166,10 @@ impl Shot {
         let dir = path.parent().unwrap_or(Path::new("."));
         let err = |m: String| SceneError::shot(path, m);
 
-        let mut scene = load_model(&raw.scene, dir)?;
+        let model = |key: &str, file: &str| {
+            load_model(file, dir).map_err(|e| err(format!("{key} = \"{file}\": {e}")))
+        };
+        let mut scene = model("scene", &raw.scene)?;
         let mut placed: HashMap<String, (Scene, Placed)> = HashMap::new();
         for (i, inst) in raw.instances.iter().enumerate() {
             let local = inst
@@ -176,9 +179,9 @@ impl Shot {
             if let Some((model, p)) = placed.get(&inst.file) {
                 scene.add_scene(model, &name, local, Some(*p));
             } else {
-                let model = load_model(&inst.file, dir)?;
-                let p = scene.add_scene(&model, &name, local, None);
-                placed.insert(inst.file.clone(), (model, p));
+                let m = model(&format!("instances[{i}].file"), &inst.file)?;
+                let p = scene.add_scene(&m, &name, local, None);
+                placed.insert(inst.file.clone(), (m, p));
             }
         }
         for (i, l) in raw.lights.iter().enumerate() {
@@ -332,14 +335,9 @@ fn catmull_rom(
 /// Loads a model file or a built-in model (`builtin:office`, `builtin:teapot`).
 pub fn load_model(file: &str, dir: &Path) -> Result<Scene> {
     if let Some(name) = file.strip_prefix(BUILTIN_PREFIX) {
-        return crate::demo::builtin(name).ok_or_else(|| {
-            SceneError::shot(
-                dir.join(file),
-                format!(
-                    "unknown built-in model \"{name}\" (expected one of: {})",
-                    crate::demo::BUILTINS.join(", ")
-                ),
-            )
+        return crate::demo::builtin(name).ok_or_else(|| SceneError::UnknownBuiltin {
+            name: name.to_owned(),
+            known: crate::demo::BUILTINS.join(", "),
         });
     }
     crate::load_scene(&dir.join(file))
