@@ -338,11 +338,11 @@ impl Ctx<'_> {
             let n = a.n as f64;
             let mut max_var = 0.0f64;
             let mut lum = 0.0;
-            for c in 0..3 {
-                let mean = a.sum[c] / n;
-                let var = ((a.sum_sq[c] - a.sum[c] * mean) / (n - 1.0)).max(0.0);
+            for ((s, s2), wt) in a.sum.iter().zip(&a.sum_sq).zip(LUMINANCE_WEIGHTS) {
+                let mean = s / n;
+                let var = ((s2 - s * mean) / (n - 1.0)).max(0.0);
                 max_var = max_var.max(var);
-                lum += LUMINANCE_WEIGHTS[c] * mean;
+                lum += wt * mean;
             }
             if lum < LUMINANCE_FLOOR {
                 return 1.0;
