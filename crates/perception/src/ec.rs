@@ -300,35 +300,34 @@ struct Ctx<'a> {
     p: &'a EcParams,
     ppd: f64,
     s_max: f64,
+    leaf_beyond_cutoff: bool,
 }
 
 impl Ctx<'_> {
-    fn leaf(&self, x: usize, y: usize) -> Agg {
+    /// Adds pixel (x, y) to `a`.
+    #[inline(always)]
+    fn add_pixel(&self, a: &mut Agg, x: usize, y: usize) {
         let i = y * self.b.width + x;
-        let mut a = Agg {
-            pixels: 1,
-            motion: [self.b.motion[i][0] as f64, self.b.motion[i][1] as f64],
-            sal: self.sal[i],
-            ..Agg::default()
+        let m = self.b.motion[i];
+        a.motion[0] += m[0] as f64;
+        a.motion[1] += m[1] as f64;
+        a.pixels += 1;
+        a.sal = a.sal.max(self.sal[i]);
+        let err = match self.b.accuracy[i] {
+            Accuracy::Exact => return,
+            Accuracy::Estimated(e) => e as f64,
+            Accuracy::Unknown => UNKNOWN_RELATIVE_ERROR,
         };
-        match self.b.accuracy[i] {
-            Accuracy::Exact => {}
-            acc => {
-                let s = self.b.sum[i];
-                let s2 = self.b.sum_sq[i];
-                for c in 0..3 {
-                    a.sum[c] = s[c] as f64;
-                    a.sum_sq[c] = s2[c] as f64;
-                }
-                a.n = self.b.count[i] as u64;
-                a.err_sum = match acc {
-                    Accuracy::Estimated(e) => e as f64,
-                    _ => UNKNOWN_RELATIVE_ERROR,
-                };
-                a.err_n = 1;
-            }
-        }
-        a
+        let (s, s2) = (self.b.sum[i], self.b.sum_sq[i]);
+        a.sum[0] += s[0] as f64;
+        a.sum[1] += s[1] as f64;
+        a.sum[2] += s[2] as f64;
+        a.sum_sq[0] += s2[0] as f64;
+        a.sum_sq[1] += s2[1] as f64;
+        a.sum_sq[2] += s2[2] as f64;
+        a.n += self.b.count[i] as u64;
+        a.err_sum += err;
+        a.err_n += 1;
     }
 
     /// Relative error of a node: pooled standard error of the mean when it has enough
@@ -355,7 +354,7 @@ impl Ctx<'_> {
         }
     }
 
-    fn node_ec(&self, a: &Agg, w: usize, h: usize) -> f32 {
+    fn node_ec(&self, a: &Agg, w: usize, h: usize, cache: &mut CsfCache) -> f32 {
         if a.sal <= 0.0 || a.err_n == 0 {
             return 0.0;
         }
@@ -381,30 +380,59 @@ impl Ctx<'_> {
             .tracking
             .retinal_velocity(v_i, a.sal as f64, self.s_max)
             .max(MIN_RETINAL_VELOCITY);
-        let csf = self.p.csf.sensitivity(rho, v_r);
+        let csf = cache.get(&self.p.csf, rho, v_r);
         crate::error_conspicuity(a.sal as f64, e, csf, self.p.nd) as f32
     }
 
-    /// Bottom-up pass: pools statistics, records each node's EC in pre-order.
-    fn up(&self, x: usize, y: usize, w: usize, h: usize, ecs: &mut Vec<f32>) -> Agg {
-        let slot = ecs.len();
-        ecs.push(0.0);
-        let a = if w == 1 && h == 1 {
-            self.leaf(x, y)
-        } else {
-            let (w0, h0) = (w.div_ceil(2), h.div_ceil(2));
-            let mut a = Agg::default();
-            for (cx, cw) in [(x, w0), (x + w0, w - w0)] {
-                for (cy, ch) in [(y, h0), (y + h0, h - h0)] {
-                    if cw > 0 && ch > 0 {
-                        a.add(&self.up(cx, cy, cw, ch, ecs));
+    /// Bottom-up pass: pools statistics into `parent`, records each node's EC in
+    /// pre-order (children in the order top-left, bottom-left, top-right, bottom-right).
+    fn up(&self, x: usize, y: usize, w: usize, h: usize, parent: &mut Agg, sc: &mut Scratch) {
+        let slot = sc.ecs.len();
+        sc.ecs.push(0.0);
+        let mut a = Agg::default();
+        if w <= 2 && h <= 2 {
+            // Children are single pixels: pool them without recursing.
+            let single = w == 1 && h == 1;
+            for cx in x..x + w {
+                for cy in y..y + h {
+                    if self.leaf_beyond_cutoff {
+                        self.add_pixel(&mut a, cx, cy);
+                        if !single {
+                            sc.ecs.push(0.0);
+                        }
+                    } else {
+                        let mut l = Agg::default();
+                        self.add_pixel(&mut l, cx, cy);
+                        if !single {
+                            let e = self.node_ec(&l, 1, 1, &mut sc.cache);
+                            sc.ecs.push(e);
+                        }
+                        a.add(&l);
                     }
                 }
             }
-            a
+        } else {
+            let (w0, h0) = (w.div_ceil(2), h.div_ceil(2));
+            for (cx, cw) in [(x, w0), (x + w0, w - w0)] {
+                for (cy, ch) in [(y, h0), (y + h0, h - h0)] {
+                    if cw > 0 && ch > 0 {
+                        self.up(cx, cy, cw, ch, &mut a, sc);
+                    }
+                }
+            }
+        }
+        sc.ecs[slot] = self.node_ec(&a, w, h, &mut sc.cache);
+        parent.add(&a);
+    }
+
+    fn write_pixel(&self, x: usize, y: usize, here: f32, out: &mut [f32], band_y: usize) {
+        let w = self.b.width;
+        let own = self.b.importance[y * w + x];
+        out[(y - band_y) * w + x] = if own <= 0.0 || (here as f64) < self.p.ec_floor {
+            0.0
+        } else {
+            here
         };
-        ecs[slot] = self.node_ec(&a, w, h);
-        a
     }
 
     /// Top-down pass in the same pre-order: each pixel gets the largest EC above it.
@@ -424,13 +452,16 @@ impl Ctx<'_> {
         let here = above.max(ecs[*k]);
         *k += 1;
         if w == 1 && h == 1 {
-            let i = (y - band_y) * self.b.width + x;
-            let own = self.b.importance[(y * self.b.width) + x];
-            out[i] = if own <= 0.0 || (here as f64) < self.p.ec_floor {
-                0.0
-            } else {
-                here
-            };
+            self.write_pixel(x, y, here, out, band_y);
+            return;
+        }
+        if w <= 2 && h <= 2 {
+            for cx in x..x + w {
+                for cy in y..y + h {
+                    self.write_pixel(cx, cy, here.max(ecs[*k]), out, band_y);
+                    *k += 1;
+                }
+            }
             return;
         }
         let (w0, h0) = (w.div_ceil(2), h.div_ceil(2));
@@ -442,6 +473,39 @@ impl Ctx<'_> {
             }
         }
     }
+}
+
+/// Number of entries of the per-thread CSF memo (direct-mapped).
+const CSF_CACHE_SIZE: usize = 64;
+
+/// Remembers recent CSF values: neighbouring nodes often share ρ (their size) and v_R
+/// (every still region has v_R = v_min exactly), and the CSF costs a log and an exp.
+struct CsfCache {
+    entries: [(u64, u64, f64); CSF_CACHE_SIZE],
+}
+
+impl CsfCache {
+    fn new() -> Self {
+        Self {
+            entries: [(u64::MAX, u64::MAX, 0.0); CSF_CACHE_SIZE],
+        }
+    }
+
+    fn get(&mut self, csf: &Csf, rho: f64, v_r: f64) -> f64 {
+        let (kr, kv) = (rho.to_bits(), v_r.to_bits());
+        let slot = ((kr ^ kv.rotate_left(17)).wrapping_mul(0x9E37_79B9_7F4A_7C15) >> 58) as usize;
+        let e = &mut self.entries[slot % CSF_CACHE_SIZE];
+        if e.0 != kr || e.1 != kv {
+            *e = (kr, kv, csf.sensitivity(rho, v_r));
+        }
+        e.2
+    }
+}
+
+/// Per-thread working memory of the EC map.
+struct Scratch {
+    ecs: Vec<f32>,
+    cache: CsfCache,
 }
 
 /// Computes the EC map of a frame. Runs in parallel over bands of cells; the result does
@@ -472,23 +536,29 @@ pub fn ec_map(
         p: params,
         ppd,
         s_max: params.tracking.s_max(highest),
+        // A 1×1 node has rad² = 1/4, so ρ = 2·ppd.
+        leaf_beyond_cutoff: 2.0 * ppd > params.max_cpd,
     };
     let cell = ((params.cell_deg * ppd).round() as usize).max(1);
-    ec.par_chunks_mut(cell * w)
-        .enumerate()
-        .for_each_init(Vec::new, |ecs, (band, out)| {
+    ec.par_chunks_mut(cell * w).enumerate().for_each_init(
+        || Scratch {
+            ecs: Vec::new(),
+            cache: CsfCache::new(),
+        },
+        |sc, (band, out)| {
             let y0 = band * cell;
             let ch = cell.min(h - y0);
             let mut x0 = 0;
             while x0 < w {
                 let cw = cell.min(w - x0);
-                ecs.clear();
-                ctx.up(x0, y0, cw, ch, ecs);
+                sc.ecs.clear();
+                ctx.up(x0, y0, cw, ch, &mut Agg::default(), sc);
                 let mut k = 0;
-                ctx.down(x0, y0, cw, ch, 0.0, ecs, &mut k, out, y0);
+                ctx.down(x0, y0, cw, ch, 0.0, &sc.ecs, &mut k, out, y0);
                 x0 += cell;
             }
-        });
+        },
+    );
     Ok(EcMap {
         width: w,
         height: h,

@@ -1,0 +1,147 @@
+//! The `attend` binary end to end: info, preview, demo, and clear errors for bad input.
+
+use std::path::PathBuf;
+use std::process::Command;
+
+fn attend(args: &[&str]) -> (bool, String, String) {
+    let out = Command::new(env!("CARGO_BIN_EXE_attend"))
+        .args(args)
+        .output()
+        .expect("the binary runs");
+    (
+        out.status.success(),
+        String::from_utf8_lossy(&out.stdout).into_owned(),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
+}
+
+fn temp(tag: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("attend-cli-{tag}-{}", std::process::id()));
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+#[test]
+fn info_lists_demo_objects() {
+    let (ok, out, err) = attend(&["info", "builtin:demo"]);
+    assert!(ok, "{err}");
+    for needle in [
+        "teapot_1",
+        "teapot_5",
+        "desk_top",
+        "vase_tall",
+        "task: Count the teapots",
+        "48 frames",
+    ] {
+        assert!(out.contains(needle), "info output lacks {needle:?}:\n{out}");
+    }
+}
+
+#[test]
+fn info_on_shared_scenes_reports_warnings_not_failures() {
+    let shared = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../../shared/scenes");
+    if !shared.is_dir() {
+        println!(
+            "skipping info_on_shared_scenes_reports_warnings_not_failures: {} is absent",
+            shared.display()
+        );
+        return;
+    }
+    let fox = shared.join("gltf/Fox.glb");
+    let (ok, out, err) = attend(&["info", fox.to_str().unwrap()]);
+    assert!(ok, "{err}");
+    assert!(out.contains("skinning is not supported"), "{out}");
+    assert!(
+        out.contains("Survey") && out.contains("Walk") && out.contains("Run"),
+        "{out}"
+    );
+    let boxes = shared.join("gltf/BoxAnimated.gltf");
+    let (ok, out, _) = attend(&["info", boxes.to_str().unwrap()]);
+    assert!(ok);
+    assert!(out.contains("3.708 s"), "{out}");
+}
+
+#[test]
+fn preview_and_demo_write_pngs() {
+    let d = temp("preview");
+    let png = d.join("p.png");
+    let (ok, out, err) = attend(&[
+        "preview",
+        "builtin:demo",
+        "--size",
+        "48x36",
+        "--time",
+        "0.5",
+        "--out",
+        png.to_str().unwrap(),
+    ]);
+    assert!(ok, "{err}");
+    assert!(out.contains("48×36"));
+    let bytes = std::fs::read(&png).unwrap();
+    assert_eq!(&bytes[1..4], b"PNG");
+    let demo = d.join("demo");
+    let (ok, out, err) = attend(&["demo", "--out", demo.to_str().unwrap()]);
+    assert!(ok, "{err}");
+    assert!(out.contains("preview_"));
+    for f in [
+        "scene.txt",
+        "preview_first.png",
+        "preview_middle.png",
+        "preview_last.png",
+    ] {
+        assert!(demo.join(f).is_file(), "{f} missing");
+    }
+    // No temporary files are left behind by the atomic writes.
+    let leftovers: Vec<_> = std::fs::read_dir(&demo)
+        .unwrap()
+        .filter_map(|e| e.ok())
+        .filter(|e| e.file_name().to_string_lossy().ends_with(".tmp"))
+        .collect();
+    assert!(leftovers.is_empty());
+}
+
+#[test]
+fn bad_input_gives_clear_errors() {
+    let d = temp("bad");
+    let missing = d.join("missing.gltf");
+    let (ok, _, err) = attend(&["info", missing.to_str().unwrap()]);
+    assert!(!ok);
+    assert!(
+        err.contains("missing.gltf") && err.contains("cannot read"),
+        "{err}"
+    );
+    assert!(!err.contains("panicked"), "{err}");
+
+    let shot = d.join("bad.toml");
+    std::fs::write(
+        &shot,
+        "scene = \"builtin:office\"\nresolution = [640, 480]\n[frames]\nfsp = 24\n",
+    )
+    .unwrap();
+    let (ok, _, err) = attend(&["info", shot.to_str().unwrap()]);
+    assert!(!ok);
+    assert!(
+        err.contains("bad.toml") && err.contains("fsp") && err.contains("line 4"),
+        "{err}"
+    );
+
+    for size in ["0x10", "10", "99999x99999", "axb"] {
+        let (ok, _, err) = attend(&["preview", "builtin:demo", "--size", size]);
+        assert!(!ok, "--size {size} must be refused");
+        assert!(err.contains("--size"), "{err}");
+    }
+
+    let nocam = d.join("nocam.obj");
+    std::fs::write(&nocam, "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n").unwrap();
+    let (ok, _, err) = attend(&[
+        "preview",
+        nocam.to_str().unwrap(),
+        "--out",
+        d.join("x.png").to_str().unwrap(),
+    ]);
+    assert!(!ok);
+    assert!(
+        err.contains("no camera") && err.contains("[camera]"),
+        "{err}"
+    );
+}
