@@ -237,31 +237,39 @@ impl EcParams {
 /// stays 0: such regions are removed from the map entirely.
 pub fn saliency(importance: &[f32], width: usize, height: usize, d: usize) -> Vec<f32> {
     let mut out = vec![0.0; importance.len()];
-    out.par_chunks_mut(width.max(1))
-        .enumerate()
-        .for_each(|(y, row)| {
-            for (x, o) in row.iter_mut().enumerate() {
-                let i = y * width + x;
-                let own = importance[i];
-                if own <= 0.0 {
-                    continue;
-                }
-                let mut s = own;
-                if x >= d {
-                    s = s.max(importance[i - d]);
-                }
-                if x + d < width {
-                    s = s.max(importance[i + d]);
-                }
-                if y >= d {
-                    s = s.max(importance[i - d * width]);
-                }
-                if y + d < height {
-                    s = s.max(importance[i + d * width]);
-                }
-                *o = s;
+    if width == 0 {
+        return out;
+    }
+    out.par_chunks_mut(width).enumerate().for_each(|(y, o)| {
+        let row = &importance[y * width..(y + 1) * width];
+        let up = (y >= d).then(|| &importance[(y - d) * width..(y - d + 1) * width]);
+        let down = (y + d < height).then(|| &importance[(y + d) * width..(y + d + 1) * width]);
+        for (x, (o, &own)) in o.iter_mut().zip(row).enumerate() {
+            if own <= 0.0 {
+                continue;
             }
-        });
+            // Comparisons rather than f32::max, whose NaN handling costs in this loop;
+            // importance is never NaN (the framework checks the task).
+            let mut s = own;
+            if x >= d && row[x - d] > s {
+                s = row[x - d];
+            }
+            if x + d < width && row[x + d] > s {
+                s = row[x + d];
+            }
+            if let Some(u) = up {
+                if u[x] > s {
+                    s = u[x];
+                }
+            }
+            if let Some(v) = down {
+                if v[x] > s {
+                    s = v[x];
+                }
+            }
+            *o = s;
+        }
+    });
     out
 }
 
@@ -270,15 +278,16 @@ pub fn saliency(importance: &[f32], width: usize, height: usize, d: usize) -> Ve
 struct Agg {
     sum: [f64; 3],
     sum_sq: [f64; 3],
-    n: u64,
+    n: f64,
     err_sum: f64,
-    err_n: u32,
     motion: [f64; 2],
+    err_n: u32,
     pixels: u32,
     sal: f32,
 }
 
 impl Agg {
+    #[inline(always)]
     fn add(&mut self, o: &Agg) {
         for c in 0..3 {
             self.sum[c] += o.sum[c];
@@ -286,11 +295,127 @@ impl Agg {
         }
         self.n += o.n;
         self.err_sum += o.err_sum;
-        self.err_n += o.err_n;
         self.motion[0] += o.motion[0];
         self.motion[1] += o.motion[1];
+        self.err_n += o.err_n;
         self.pixels += o.pixels;
-        self.sal = self.sal.max(o.sal);
+        // A comparison, not f32::max: the NaN handling of max() costs here, and
+        // saliencies are never NaN.
+        if o.sal > self.sal {
+            self.sal = o.sal;
+        }
+    }
+}
+
+/// The quadtree's splits along one axis of a cell: at each depth the intervals of that
+/// depth, each interval's children at the next depth, and each interval's parent. A node
+/// of depth d is (x-interval at d) × (y-interval at d); an interval of length 1 carries
+/// over to the next depth unchanged, exactly as a recursive split of w into ⌈w/2⌉ and
+/// ⌊w/2⌋ (dropping empty halves) would leave it.
+struct Axis {
+    /// (start, length) of each interval, per depth.
+    intervals: Vec<Vec<(u32, u32)>>,
+    /// For depth d < last: (first child, child count) at depth d + 1.
+    children: Vec<Vec<(u32, u32)>>,
+}
+
+impl Axis {
+    fn new(len: usize, depths: usize) -> Self {
+        let mut intervals = vec![vec![(0u32, len as u32)]];
+        let mut children = Vec::new();
+        for _ in 1..depths {
+            let prev = intervals.last().expect("depth 0 exists");
+            let mut next = Vec::with_capacity(prev.len() * 2);
+            let mut ch = Vec::with_capacity(prev.len());
+            for &(s, l) in prev {
+                let first = next.len() as u32;
+                if l > 1 {
+                    let l0 = l.div_ceil(2);
+                    next.push((s, l0));
+                    next.push((s + l0, l - l0));
+                    ch.push((first, 2));
+                } else {
+                    next.push((s, l));
+                    ch.push((first, 1));
+                }
+            }
+            intervals.push(next);
+            children.push(ch);
+        }
+        Self {
+            intervals,
+            children,
+        }
+    }
+
+    /// Depths needed until every interval has length 1.
+    fn depths(len: usize) -> usize {
+        let mut d = 1;
+        let mut l = len.max(1);
+        while l > 1 {
+            l = l.div_ceil(2);
+            d += 1;
+        }
+        d
+    }
+}
+
+/// The split structure of one cell size, shared by every cell of that size. Nodes of
+/// depths `0..=base` are stored; `base` is the level just above single pixels (nodes of
+/// at most 2×2 pixels), which is pooled straight from the input buffers.
+struct CellShape {
+    x: Axis,
+    y: Axis,
+    /// Depth of the base level.
+    base: usize,
+    /// Offset of each stored depth's nodes in the flat node arrays.
+    offsets: Vec<usize>,
+    /// Nodes of depths `0..=base`.
+    total: usize,
+    /// Base-level x-interval of each column of the cell.
+    x_parent: Vec<u32>,
+    /// Base-level y-interval of each row of the cell.
+    y_parent: Vec<u32>,
+}
+
+impl CellShape {
+    fn new(w: usize, h: usize) -> Self {
+        let depths = Axis::depths(w).max(Axis::depths(h));
+        let x = Axis::new(w, depths);
+        let y = Axis::new(h, depths);
+        // With one depth the cell is a single pixel and is its own base level.
+        let base = depths.saturating_sub(2);
+        let base = if depths == 1 { 0 } else { base };
+        let mut offsets = Vec::with_capacity(base + 1);
+        let mut total = 0;
+        for d in 0..=base {
+            offsets.push(total);
+            total += x.intervals[d].len() * y.intervals[d].len();
+        }
+        let parents = |axis: &Axis, len: usize| {
+            let mut p = vec![0u32; len];
+            for (k, &(s, l)) in axis.intervals[base].iter().enumerate() {
+                for q in s..s + l {
+                    p[q as usize] = k as u32;
+                }
+            }
+            p
+        };
+        let x_parent = parents(&x, w);
+        let y_parent = parents(&y, h);
+        Self {
+            x,
+            y,
+            base,
+            offsets,
+            total,
+            x_parent,
+            y_parent,
+        }
+    }
+
+    fn base_nodes(&self) -> usize {
+        self.x.intervals[self.base].len() * self.y.intervals[self.base].len()
     }
 }
 
@@ -304,15 +429,17 @@ struct Ctx<'a> {
 }
 
 impl Ctx<'_> {
-    /// Adds pixel (x, y) to `a`.
+    /// Adds pixel `i` to `a`.
     #[inline(always)]
-    fn add_pixel(&self, a: &mut Agg, x: usize, y: usize) {
-        let i = y * self.b.width + x;
+    fn add_pixel(&self, a: &mut Agg, i: usize) {
         let m = self.b.motion[i];
         a.motion[0] += m[0] as f64;
         a.motion[1] += m[1] as f64;
         a.pixels += 1;
-        a.sal = a.sal.max(self.sal[i]);
+        let sal = self.sal[i];
+        if sal > a.sal {
+            a.sal = sal;
+        }
         let err = match self.b.accuracy[i] {
             Accuracy::Exact => return,
             Accuracy::Estimated(e) => e as f64,
@@ -325,7 +452,7 @@ impl Ctx<'_> {
         a.sum_sq[0] += s2[0] as f64;
         a.sum_sq[1] += s2[1] as f64;
         a.sum_sq[2] += s2[2] as f64;
-        a.n += self.b.count[i] as u64;
+        a.n += self.b.count[i] as f64;
         a.err_sum += err;
         a.err_n += 1;
     }
@@ -333,20 +460,20 @@ impl Ctx<'_> {
     /// Relative error of a node: pooled standard error of the mean when it has enough
     /// samples, else the mean of its pixels' own estimates.
     fn relative_error(&self, a: &Agg) -> f64 {
-        if a.n >= self.p.min_pooled_samples {
-            let n = a.n as f64;
+        if a.n >= self.p.min_pooled_samples as f64 {
+            let inv_n = 1.0 / a.n;
+            let inv_n1 = 1.0 / (a.n - 1.0);
             let mut max_var = 0.0f64;
             let mut lum = 0.0;
             for ((s, s2), wt) in a.sum.iter().zip(&a.sum_sq).zip(LUMINANCE_WEIGHTS) {
-                let mean = s / n;
-                let var = ((s2 - s * mean) / (n - 1.0)).max(0.0);
-                max_var = max_var.max(var);
+                let mean = s * inv_n;
+                max_var = max_var.max((s2 - s * mean) * inv_n1);
                 lum += wt * mean;
             }
             if lum < LUMINANCE_FLOOR {
                 return 1.0;
             }
-            (max_var / n).sqrt() / lum
+            (max_var.max(0.0) * inv_n).sqrt() / lum
         } else if a.err_n > 0 {
             a.err_sum / a.err_n as f64
         } else {
@@ -354,7 +481,7 @@ impl Ctx<'_> {
         }
     }
 
-    fn node_ec(&self, a: &Agg, w: usize, h: usize, cache: &mut CsfCache) -> f32 {
+    fn node_ec(&self, a: &Agg, w: u32, h: u32, cache: &mut CsfCache) -> f32 {
         if a.sal <= 0.0 || a.err_n == 0 {
             return 0.0;
         }
@@ -363,8 +490,8 @@ impl Ctx<'_> {
         if rho > self.p.max_cpd {
             return 0.0;
         }
-        let px = a.pixels as f64;
-        let (mx, my) = (a.motion[0] / px, a.motion[1] / px);
+        let inv_px = 1.0 / a.pixels as f64;
+        let (mx, my) = (a.motion[0] * inv_px, a.motion[1] * inv_px);
         let speed = (mx * mx + my * my).sqrt();
         let streak = self.p.shutter * speed;
         if self.p.shutter > 0.0 && streak * streak >= 4.0 * rad2 {
@@ -384,92 +511,95 @@ impl Ctx<'_> {
         crate::error_conspicuity(a.sal as f64, e, csf, self.p.nd) as f32
     }
 
-    /// Bottom-up pass: pools statistics into `parent`, records each node's EC in
-    /// pre-order (children in the order top-left, bottom-left, top-right, bottom-right).
-    fn up(&self, x: usize, y: usize, w: usize, h: usize, parent: &mut Agg, sc: &mut Scratch) {
-        let slot = sc.ecs.len();
-        sc.ecs.push(0.0);
-        let mut a = Agg::default();
-        if w <= 2 && h <= 2 {
-            // Children are single pixels: pool them without recursing.
-            let single = w == 1 && h == 1;
-            for cx in x..x + w {
-                for cy in y..y + h {
-                    if self.leaf_beyond_cutoff {
-                        self.add_pixel(&mut a, cx, cy);
-                        if !single {
-                            sc.ecs.push(0.0);
-                        }
-                    } else {
-                        let mut l = Agg::default();
-                        self.add_pixel(&mut l, cx, cy);
-                        if !single {
-                            let e = self.node_ec(&l, 1, 1, &mut sc.cache);
-                            sc.ecs.push(e);
-                        }
-                        a.add(&l);
-                    }
-                }
-            }
-        } else {
-            let (w0, h0) = (w.div_ceil(2), h.div_ceil(2));
-            for (cx, cw) in [(x, w0), (x + w0, w - w0)] {
-                for (cy, ch) in [(y, h0), (y + h0, h - h0)] {
-                    if cw > 0 && ch > 0 {
-                        self.up(cx, cy, cw, ch, &mut a, sc);
-                    }
-                }
-            }
-        }
-        sc.ecs[slot] = self.node_ec(&a, w, h, &mut sc.cache);
-        parent.add(&a);
-    }
-
-    fn write_pixel(&self, x: usize, y: usize, here: f32, out: &mut [f32], band_y: usize) {
-        let w = self.b.width;
-        let own = self.b.importance[y * w + x];
-        out[(y - band_y) * w + x] = if own <= 0.0 || (here as f64) < self.p.ec_floor {
-            0.0
-        } else {
-            here
-        };
-    }
-
-    /// Top-down pass in the same pre-order: each pixel gets the largest EC above it.
-    #[allow(clippy::too_many_arguments)]
-    fn down(
+    /// EC of one cell: evaluates the base level (pooled from the input by the band
+    /// pass into `base_nodes`), pools upward level by level, then carries the largest EC
+    /// down to the pixels. `out` is the band of rows holding the cell, `x0` its left
+    /// column; `pix_ec` (band-sized) holds single-pixel ECs when those are evaluated.
+    fn cell(
         &self,
-        x: usize,
-        y: usize,
-        w: usize,
-        h: usize,
-        above: f32,
-        ecs: &[f32],
-        k: &mut usize,
+        shape: &CellShape,
+        x0: usize,
+        base_nodes: &[Agg],
+        pix_ec: &[f32],
         out: &mut [f32],
-        band_y: usize,
+        y0: usize,
+        sc: &mut Scratch,
     ) {
-        let here = above.max(ecs[*k]);
-        *k += 1;
-        if w == 1 && h == 1 {
-            self.write_pixel(x, y, here, out, band_y);
-            return;
-        }
-        if w <= 2 && h <= 2 {
-            for cx in x..x + w {
-                for cy in y..y + h {
-                    self.write_pixel(cx, cy, here.max(ecs[*k]), out, band_y);
-                    *k += 1;
+        let w = self.b.width;
+        let base = shape.base;
+        sc.agg.clear();
+        sc.agg.resize(shape.offsets[base], Agg::default());
+        sc.ec.clear();
+        sc.ec.resize(shape.total, 0.0);
+        {
+            let (xs, ys) = (&shape.x.intervals[base], &shape.y.intervals[base]);
+            let off = shape.offsets[base];
+            for (j, &(_, lh)) in ys.iter().enumerate() {
+                for (i, &(_, lw)) in xs.iter().enumerate() {
+                    let k = j * xs.len() + i;
+                    sc.ec[off + k] = self.node_ec(&base_nodes[k], lw, lh, &mut sc.cache);
                 }
             }
-            return;
         }
-        let (w0, h0) = (w.div_ceil(2), h.div_ceil(2));
-        for (cx, cw) in [(x, w0), (x + w0, w - w0)] {
-            for (cy, ch) in [(y, h0), (y + h0, h - h0)] {
-                if cw > 0 && ch > 0 {
-                    self.down(cx, cy, cw, ch, here, ecs, k, out, band_y);
+        // Upper levels, bottom-up.
+        for d in (0..base).rev() {
+            let (xs, ys) = (&shape.x.intervals[d], &shape.y.intervals[d]);
+            let (xc, yc) = (&shape.x.children[d], &shape.y.children[d]);
+            let off = shape.offsets[d];
+            let child_nx = shape.x.intervals[d + 1].len();
+            // Level d lies before level d + 1 in `sc.agg`; the base level is `base_nodes`.
+            let (lower, upper) = sc.agg.split_at_mut(shape.offsets[d + 1]);
+            let children: &[Agg] = if d + 1 == base { base_nodes } else { upper };
+            for (j, &(_, lh)) in ys.iter().enumerate() {
+                let (fy, ny) = yc[j];
+                for (i, &(_, lw)) in xs.iter().enumerate() {
+                    let (fx, nx) = xc[i];
+                    let mut a = Agg::default();
+                    for cy in fy..fy + ny {
+                        let row = &children[cy as usize * child_nx..];
+                        for c in &row[fx as usize..(fx + nx) as usize] {
+                            a.add(c);
+                        }
+                    }
+                    let k = j * xs.len() + i;
+                    sc.ec[off + k] = self.node_ec(&a, lw, lh, &mut sc.cache);
+                    lower[off + k] = a;
                 }
+            }
+        }
+        // Top-down: each node takes the largest EC of itself and its ancestors.
+        for d in 0..base {
+            let (xc, yc) = (&shape.x.children[d], &shape.y.children[d]);
+            let nx = shape.x.intervals[d].len();
+            let (off, child_off) = (shape.offsets[d], shape.offsets[d + 1]);
+            let child_nx = shape.x.intervals[d + 1].len();
+            for (j, &(fy, ny)) in yc.iter().enumerate() {
+                for (i, &(fx, cnx)) in xc.iter().enumerate() {
+                    let here = sc.ec[off + j * nx + i];
+                    for cy in fy..fy + ny {
+                        let base = child_off + cy as usize * child_nx;
+                        for c in &mut sc.ec[base + fx as usize..base + (fx + cnx) as usize] {
+                            if here > *c {
+                                *c = here;
+                            }
+                        }
+                    }
+                }
+            }
+        }
+        let off = shape.offsets[base];
+        let bnx = shape.x.intervals[base].len();
+        let floor = self.p.ec_floor as f32;
+        for (ly, &py) in shape.y_parent.iter().enumerate() {
+            let row = ly * w + x0;
+            let node_row = &sc.ec[off + py as usize * bnx..];
+            let imp = &self.b.importance[(y0 + ly) * w + x0..];
+            for (lx, &px) in shape.x_parent.iter().enumerate() {
+                let mut e = node_row[px as usize];
+                if !self.leaf_beyond_cutoff && pix_ec[row + lx] > e {
+                    e = pix_ec[row + lx];
+                }
+                out[row + lx] = if imp[lx] <= 0.0 || e < floor { 0.0 } else { e };
             }
         }
     }
@@ -491,6 +621,7 @@ impl CsfCache {
         }
     }
 
+    #[inline]
     fn get(&mut self, csf: &Csf, rho: f64, v_r: f64) -> f64 {
         let (kr, kv) = (rho.to_bits(), v_r.to_bits());
         let slot = ((kr ^ kv.rotate_left(17)).wrapping_mul(0x9E37_79B9_7F4A_7C15) >> 58) as usize;
@@ -504,7 +635,10 @@ impl CsfCache {
 
 /// Per-thread working memory of the EC map.
 struct Scratch {
-    ecs: Vec<f32>,
+    base: Vec<Agg>,
+    pix_ec: Vec<f32>,
+    agg: Vec<Agg>,
+    ec: Vec<f32>,
     cache: CsfCache,
 }
 
@@ -540,23 +674,73 @@ pub fn ec_map(
         leaf_beyond_cutoff: 2.0 * ppd > params.max_cpd,
     };
     let cell = ((params.cell_deg * ppd).round() as usize).max(1);
+    // Cells are `cell` square except along the right and bottom edges.
+    let shapes: std::collections::HashMap<(usize, usize), CellShape> = [cell, w % cell]
+        .into_iter()
+        .filter(|&cw| cw > 0)
+        .flat_map(|cw| {
+            [cell, h % cell]
+                .into_iter()
+                .filter(|&ch| ch > 0)
+                .map(move |ch| ((cw.min(w), ch.min(h)), CellShape::new(cw.min(w), ch.min(h))))
+        })
+        .collect();
     ec.par_chunks_mut(cell * w).enumerate().for_each_init(
         || Scratch {
-            ecs: Vec::new(),
+            base: Vec::new(),
+            pix_ec: Vec::new(),
+            agg: Vec::new(),
+            ec: Vec::new(),
             cache: CsfCache::new(),
         },
         |sc, (band, out)| {
             let y0 = band * cell;
             let ch = cell.min(h - y0);
-            let mut x0 = 0;
-            while x0 < w {
-                let cw = cell.min(w - x0);
-                sc.ecs.clear();
-                ctx.up(x0, y0, cw, ch, &mut Agg::default(), sc);
-                let mut k = 0;
-                ctx.down(x0, y0, cw, ch, 0.0, &sc.ecs, &mut k, out, y0);
-                x0 += cell;
+            // Pool the band's pixels into the base level (nodes of ≤ 2×2 pixels) of
+            // every cell, reading the input row by row; cells' nodes lie contiguously.
+            let cells: Vec<(usize, &CellShape, usize)> = {
+                let mut off = 0;
+                (0..w)
+                    .step_by(cell)
+                    .map(|x0| {
+                        let cw = cell.min(w - x0);
+                        let shape = &shapes[&(cw, ch)];
+                        let c = (x0, shape, off);
+                        off += shape.base_nodes();
+                        c
+                    })
+                    .collect()
+            };
+            let total = cells.last().map_or(0, |c| c.2 + c.1.base_nodes());
+            let mut base = std::mem::take(&mut sc.base);
+            base.clear();
+            base.resize(total, Agg::default());
+            let mut pix_ec = std::mem::take(&mut sc.pix_ec);
+            pix_ec.clear();
+            if !ctx.leaf_beyond_cutoff {
+                pix_ec.resize(w * ch, 0.0);
             }
+            for ly in 0..ch {
+                let row = (y0 + ly) * w;
+                for &(x0, shape, off) in &cells {
+                    let bnx = shape.x.intervals[shape.base].len();
+                    let node_row = off + shape.y_parent[ly] as usize * bnx;
+                    for (lx, &px) in shape.x_parent.iter().enumerate() {
+                        ctx.add_pixel(&mut base[node_row + px as usize], row + x0 + lx);
+                        if !ctx.leaf_beyond_cutoff {
+                            let mut a = Agg::default();
+                            ctx.add_pixel(&mut a, row + x0 + lx);
+                            pix_ec[ly * w + x0 + lx] = ctx.node_ec(&a, 1, 1, &mut sc.cache);
+                        }
+                    }
+                }
+            }
+            for &(x0, shape, off) in &cells {
+                let nodes = &base[off..off + shape.base_nodes()];
+                ctx.cell(shape, x0, nodes, &pix_ec, out, y0, sc);
+            }
+            sc.base = base;
+            sc.pix_ec = pix_ec;
         },
     );
     Ok(EcMap {
