@@ -244,30 +244,30 @@ pub fn saliency(importance: &[f32], width: usize, height: usize, d: usize) -> Ve
         let row = &importance[y * width..(y + 1) * width];
         let up = (y >= d).then(|| &importance[(y - d) * width..(y - d + 1) * width]);
         let down = (y + d < height).then(|| &importance[(y + d) * width..(y + d + 1) * width]);
-        for (x, (o, &own)) in o.iter_mut().zip(row).enumerate() {
+        // `if b > a { b } else { a }` rather than f32::max: it compiles to maxss/maxps
+        // (importance is never NaN), so the interior loops vectorise.
+        #[inline(always)]
+        fn mx(a: f32, b: f32) -> f32 {
+            if b > a { b } else { a }
+        }
+        o.copy_from_slice(row);
+        if d < width {
+            for (o, &v) in o[d..].iter_mut().zip(&row[..width - d]) {
+                *o = mx(*o, v);
+            }
+            for (o, &v) in o[..width - d].iter_mut().zip(&row[d..]) {
+                *o = mx(*o, v);
+            }
+        }
+        for v in [up, down].into_iter().flatten() {
+            for (o, &v) in o.iter_mut().zip(v) {
+                *o = mx(*o, v);
+            }
+        }
+        for (o, &own) in o.iter_mut().zip(row) {
             if own <= 0.0 {
-                continue;
+                *o = 0.0;
             }
-            // Comparisons rather than f32::max, whose NaN handling costs in this loop;
-            // importance is never NaN (the framework checks the task).
-            let mut s = own;
-            if x >= d && row[x - d] > s {
-                s = row[x - d];
-            }
-            if x + d < width && row[x + d] > s {
-                s = row[x + d];
-            }
-            if let Some(u) = up {
-                if u[x] > s {
-                    s = u[x];
-                }
-            }
-            if let Some(v) = down {
-                if v[x] > s {
-                    s = v[x];
-                }
-            }
-            *o = s;
         }
     });
     out
@@ -303,6 +303,37 @@ impl Agg {
         // saliencies are never NaN.
         if o.sal > self.sal {
             self.sal = o.sal;
+        }
+    }
+}
+
+/// Statistics of a base-level node (at most 2×2 pixels), pooled in f32 — exact enough
+/// for four pixels — in lanes the compiler can add as vectors.
+#[derive(Clone, Copy, Default)]
+struct BaseAgg {
+    /// Σr, Σg, Σb, sample count.
+    sum: [f32; 4],
+    /// Σr², Σg², Σb², Σ relative error.
+    sum_sq: [f32; 4],
+    /// Σ motion x, Σ motion y, pixels with an error estimate, pixels.
+    misc: [f32; 4],
+    /// Largest saliency.
+    sal: f32,
+}
+
+impl BaseAgg {
+    fn widen(&self) -> Agg {
+        let [s0, s1, s2, n] = self.sum.map(f64::from);
+        let [q0, q1, q2, e] = self.sum_sq.map(f64::from);
+        Agg {
+            sum: [s0, s1, s2],
+            sum_sq: [q0, q1, q2],
+            n,
+            err_sum: e,
+            motion: [self.misc[0] as f64, self.misc[1] as f64],
+            err_n: self.misc[2] as u32,
+            pixels: self.misc[3] as u32,
+            sal: self.sal,
         }
     }
 }
@@ -431,30 +462,27 @@ struct Ctx<'a> {
 impl Ctx<'_> {
     /// Adds pixel `i` to `a`.
     #[inline(always)]
-    fn add_pixel(&self, a: &mut Agg, i: usize) {
+    fn add_pixel(&self, a: &mut BaseAgg, i: usize) {
         let m = self.b.motion[i];
-        a.motion[0] += m[0] as f64;
-        a.motion[1] += m[1] as f64;
-        a.pixels += 1;
+        let (err, has) = match self.b.accuracy[i] {
+            Accuracy::Exact => (0.0, 0.0),
+            Accuracy::Estimated(e) => (e, 1.0),
+            Accuracy::Unknown => (UNKNOWN_RELATIVE_ERROR as f32, 1.0),
+        };
+        let (s, q) = (self.b.sum[i], self.b.sum_sq[i]);
+        let n = self.b.count[i] as f32;
+        let add = |acc: &mut [f32; 4], v: [f32; 4]| {
+            for (a, v) in acc.iter_mut().zip(v) {
+                *a += v;
+            }
+        };
+        add(&mut a.sum, [s[0] * has, s[1] * has, s[2] * has, n * has]);
+        add(&mut a.sum_sq, [q[0] * has, q[1] * has, q[2] * has, err]);
+        add(&mut a.misc, [m[0], m[1], has, 1.0]);
         let sal = self.sal[i];
         if sal > a.sal {
             a.sal = sal;
         }
-        let err = match self.b.accuracy[i] {
-            Accuracy::Exact => return,
-            Accuracy::Estimated(e) => e as f64,
-            Accuracy::Unknown => UNKNOWN_RELATIVE_ERROR,
-        };
-        let (s, s2) = (self.b.sum[i], self.b.sum_sq[i]);
-        a.sum[0] += s[0] as f64;
-        a.sum[1] += s[1] as f64;
-        a.sum[2] += s[2] as f64;
-        a.sum_sq[0] += s2[0] as f64;
-        a.sum_sq[1] += s2[1] as f64;
-        a.sum_sq[2] += s2[2] as f64;
-        a.n += self.b.count[i] as f64;
-        a.err_sum += err;
-        a.err_n += 1;
     }
 
     /// Relative error of a node: pooled standard error of the mean when it has enough
@@ -635,7 +663,8 @@ impl CsfCache {
 
 /// Per-thread working memory of the EC map.
 struct Scratch {
-    base: Vec<Agg>,
+    base: Vec<BaseAgg>,
+    wide: Vec<Agg>,
     pix_ec: Vec<f32>,
     agg: Vec<Agg>,
     ec: Vec<f32>,
@@ -688,6 +717,7 @@ pub fn ec_map(
     ec.par_chunks_mut(cell * w).enumerate().for_each_init(
         || Scratch {
             base: Vec::new(),
+            wide: Vec::new(),
             pix_ec: Vec::new(),
             agg: Vec::new(),
             ec: Vec::new(),
@@ -714,7 +744,7 @@ pub fn ec_map(
             let total = cells.last().map_or(0, |c| c.2 + c.1.base_nodes());
             let mut base = std::mem::take(&mut sc.base);
             base.clear();
-            base.resize(total, Agg::default());
+            base.resize(total, BaseAgg::default());
             let mut pix_ec = std::mem::take(&mut sc.pix_ec);
             pix_ec.clear();
             if !ctx.leaf_beyond_cutoff {
@@ -728,17 +758,21 @@ pub fn ec_map(
                     for (lx, &px) in shape.x_parent.iter().enumerate() {
                         ctx.add_pixel(&mut base[node_row + px as usize], row + x0 + lx);
                         if !ctx.leaf_beyond_cutoff {
-                            let mut a = Agg::default();
+                            let mut a = BaseAgg::default();
                             ctx.add_pixel(&mut a, row + x0 + lx);
-                            pix_ec[ly * w + x0 + lx] = ctx.node_ec(&a, 1, 1, &mut sc.cache);
+                            pix_ec[ly * w + x0 + lx] =
+                                ctx.node_ec(&a.widen(), 1, 1, &mut sc.cache);
                         }
                     }
                 }
             }
+            let mut wide = std::mem::take(&mut sc.wide);
             for &(x0, shape, off) in &cells {
-                let nodes = &base[off..off + shape.base_nodes()];
-                ctx.cell(shape, x0, nodes, &pix_ec, out, y0, sc);
+                wide.clear();
+                wide.extend(base[off..off + shape.base_nodes()].iter().map(BaseAgg::widen));
+                ctx.cell(shape, x0, &wide, &pix_ec, out, y0, sc);
             }
+            sc.wide = wide;
             sc.base = base;
             sc.pix_ec = pix_ec;
         },
