@@ -1,7 +1,7 @@
 //! EC-map speed at 640×480 and 1920×1080, on one thread and on all threads.
 //! Run with `cargo bench -p attend-perception --bench ec_map`.
 
-use attend_perception::{Accuracy, EcParams, FrameBuffers, Viewing, ec_map};
+use attend_perception::{Accuracy, EcMap, EcParams, FrameBuffers, Viewing, ec_map_into};
 use criterion::{BenchmarkId, Criterion, criterion_group, criterion_main};
 
 /// A synthetic frame after a first-order pass: 1 sample in 8 pixels, the rest estimated
@@ -85,10 +85,16 @@ fn bench(c: &mut Criterion) {
             } else {
                 format!("{} threads", pool.current_num_threads())
             };
+            // As the progressive renderer calls it: into a reused map.
+            let mut map = EcMap::new();
             g.bench_with_input(
                 BenchmarkId::new(format!("{w}x{h}"), label),
                 &b,
-                |bench, b| bench.iter(|| pool.install(|| ec_map(b, viewing, &params).unwrap())),
+                |bench, b| {
+                    bench.iter(|| {
+                        pool.install(|| ec_map_into(b, viewing, &params, &mut map).unwrap())
+                    })
+                },
             );
         }
     }

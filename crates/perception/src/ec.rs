@@ -143,9 +143,22 @@ pub struct EcMap {
     pub height: usize,
     /// EC per pixel (0 where invisible).
     pub ec: Vec<f32>,
+    /// Saliency per pixel: the importance dilated by the 4-neighbour check (a
+    /// diagnostic; see [`saliency`]).
+    pub saliency: Vec<f32>,
 }
 
 impl EcMap {
+    /// An empty map, to be filled by [`ec_map_into`] (which reuses its buffers).
+    pub fn new() -> Self {
+        Self {
+            width: 0,
+            height: 0,
+            ec: Vec::new(),
+            saliency: Vec::new(),
+        }
+    }
+
     /// Whether no error is conspicuous anywhere (the "until invisible" stop rule).
     pub fn is_zero(&self) -> bool {
         self.ec.iter().all(|&e| e == 0.0)
@@ -237,8 +250,13 @@ impl EcParams {
 /// stays 0: such regions are removed from the map entirely.
 pub fn saliency(importance: &[f32], width: usize, height: usize, d: usize) -> Vec<f32> {
     let mut out = vec![0.0; importance.len()];
+    saliency_into(importance, width, height, d, &mut out);
+    out
+}
+
+fn saliency_into(importance: &[f32], width: usize, height: usize, d: usize, out: &mut [f32]) {
     if width == 0 {
-        return out;
+        return;
     }
     out.par_chunks_mut(width).enumerate().for_each(|(y, o)| {
         let row = &importance[y * width..(y + 1) * width];
@@ -270,7 +288,6 @@ pub fn saliency(importance: &[f32], width: usize, height: usize, d: usize) -> Ve
             }
         }
     });
-    out
 }
 
 /// Pooled statistics of a quadtree node.
@@ -336,6 +353,39 @@ impl BaseAgg {
             sal: self.sal,
         }
     }
+}
+
+/// Node statistics that can be pooled into a parent.
+trait Pool {
+    fn pool_into(&self, a: &mut Agg);
+}
+
+impl Pool for Agg {
+    #[inline(always)]
+    fn pool_into(&self, a: &mut Agg) {
+        a.add(self);
+    }
+}
+
+impl Pool for BaseAgg {
+    #[inline(always)]
+    fn pool_into(&self, a: &mut Agg) {
+        a.add(&self.widen());
+    }
+}
+
+/// Pools the children `(first, count)` in x and y of a node from the next level's
+/// row-major node array (`nx` nodes a row).
+#[inline(always)]
+fn pool<C: Pool>(children: &[C], nx: usize, (fx, cx): (u32, u32), (fy, cy): (u32, u32)) -> Agg {
+    let mut a = Agg::default();
+    for y in fy..fy + cy {
+        let row = &children[y as usize * nx..];
+        for c in &row[fx as usize..(fx + cx) as usize] {
+            c.pool_into(&mut a);
+        }
+    }
+    a
 }
 
 /// The quadtree's splits along one axis of a cell: at each depth the intervals of that
@@ -454,9 +504,14 @@ struct Ctx<'a> {
     b: &'a FrameBuffers<'a>,
     sal: &'a [f32],
     p: &'a EcParams,
-    ppd: f64,
     s_max: f64,
     leaf_beyond_cutoff: bool,
+    /// Image velocity in deg/s of one pixel per frame: fps / ppd.
+    deg_s_per_px_frame: f64,
+    /// Cell size in pixels.
+    cell: u32,
+    /// ρ = ppd / √((w² + h²) / 8) for node sizes w, h ≤ cell, at `w · (cell + 1) + h`.
+    rho: Vec<f64>,
 }
 
 impl Ctx<'_> {
@@ -464,24 +519,30 @@ impl Ctx<'_> {
     #[inline(always)]
     fn add_pixel(&self, a: &mut BaseAgg, i: usize) {
         let m = self.b.motion[i];
-        let (err, has) = match self.b.accuracy[i] {
-            Accuracy::Exact => (0.0, 0.0),
-            Accuracy::Estimated(e) => (e, 1.0),
-            Accuracy::Unknown => (UNKNOWN_RELATIVE_ERROR as f32, 1.0),
-        };
-        let (s, q) = (self.b.sum[i], self.b.sum_sq[i]);
-        let n = self.b.count[i] as f32;
-        let add = |acc: &mut [f32; 4], v: [f32; 4]| {
-            for (a, v) in acc.iter_mut().zip(v) {
-                *a += v;
-            }
-        };
-        add(&mut a.sum, [s[0] * has, s[1] * has, s[2] * has, n * has]);
-        add(&mut a.sum_sq, [q[0] * has, q[1] * has, q[2] * has, err]);
-        add(&mut a.misc, [m[0], m[1], has, 1.0]);
         let sal = self.sal[i];
         if sal > a.sal {
             a.sal = sal;
+        }
+        let err = match self.b.accuracy[i] {
+            Accuracy::Exact => {
+                a.misc[0] += m[0];
+                a.misc[1] += m[1];
+                a.misc[3] += 1.0;
+                return;
+            }
+            Accuracy::Estimated(e) => e,
+            Accuracy::Unknown => UNKNOWN_RELATIVE_ERROR as f32,
+        };
+        let (s, q) = (self.b.sum[i], self.b.sum_sq[i]);
+        let n = self.b.count[i] as f32;
+        for (acc, v) in [
+            (&mut a.sum, [s[0], s[1], s[2], n]),
+            (&mut a.sum_sq, [q[0], q[1], q[2], err]),
+            (&mut a.misc, [m[0], m[1], 1.0, 1.0]),
+        ] {
+            for (a, v) in acc.iter_mut().zip(v) {
+                *a += v;
+            }
         }
     }
 
@@ -514,7 +575,7 @@ impl Ctx<'_> {
             return 0.0;
         }
         let rad2 = ((w * w + h * h) as f64) / 8.0;
-        let rho = self.ppd / rad2.sqrt();
+        let rho = self.rho[(w * (self.cell + 1) + h) as usize];
         if rho > self.p.max_cpd {
             return 0.0;
         }
@@ -529,7 +590,7 @@ impl Ctx<'_> {
         if e <= 0.0 {
             return 0.0;
         }
-        let v_i = speed * self.p.fps / self.ppd;
+        let v_i = speed * self.deg_s_per_px_frame;
         let v_r = self
             .p
             .tracking
@@ -547,7 +608,7 @@ impl Ctx<'_> {
         &self,
         shape: &CellShape,
         x0: usize,
-        base_nodes: &[Agg],
+        base_nodes: &[BaseAgg],
         pix_ec: &[f32],
         out: &mut [f32],
         y0: usize,
@@ -565,7 +626,7 @@ impl Ctx<'_> {
             for (j, &(_, lh)) in ys.iter().enumerate() {
                 for (i, &(_, lw)) in xs.iter().enumerate() {
                     let k = j * xs.len() + i;
-                    sc.ec[off + k] = self.node_ec(&base_nodes[k], lw, lh, &mut sc.cache);
+                    sc.ec[off + k] = self.node_ec(&base_nodes[k].widen(), lw, lh, &mut sc.cache);
                 }
             }
         }
@@ -577,18 +638,13 @@ impl Ctx<'_> {
             let child_nx = shape.x.intervals[d + 1].len();
             // Level d lies before level d + 1 in `sc.agg`; the base level is `base_nodes`.
             let (lower, upper) = sc.agg.split_at_mut(shape.offsets[d + 1]);
-            let children: &[Agg] = if d + 1 == base { base_nodes } else { upper };
             for (j, &(_, lh)) in ys.iter().enumerate() {
-                let (fy, ny) = yc[j];
                 for (i, &(_, lw)) in xs.iter().enumerate() {
-                    let (fx, nx) = xc[i];
-                    let mut a = Agg::default();
-                    for cy in fy..fy + ny {
-                        let row = &children[cy as usize * child_nx..];
-                        for c in &row[fx as usize..(fx + nx) as usize] {
-                            a.add(c);
-                        }
-                    }
+                    let a = if d + 1 == base {
+                        pool(base_nodes, child_nx, xc[i], yc[j])
+                    } else {
+                        pool(upper, child_nx, xc[i], yc[j])
+                    };
                     let k = j * xs.len() + i;
                     sc.ec[off + k] = self.node_ec(&a, lw, lh, &mut sc.cache);
                     lower[off + k] = a;
@@ -622,12 +678,17 @@ impl Ctx<'_> {
             let row = ly * w + x0;
             let node_row = &sc.ec[off + py as usize * bnx..];
             let imp = &self.b.importance[(y0 + ly) * w + x0..];
-            for (lx, &px) in shape.x_parent.iter().enumerate() {
-                let mut e = node_row[px as usize];
-                if !self.leaf_beyond_cutoff && pix_ec[row + lx] > e {
-                    e = pix_ec[row + lx];
+            let o = &mut out[row..row + shape.x_parent.len()];
+            for ((o, &px), &own) in o.iter_mut().zip(&shape.x_parent).zip(imp) {
+                let e = node_row[px as usize];
+                *o = if own <= 0.0 || e < floor { 0.0 } else { e };
+            }
+            if !self.leaf_beyond_cutoff {
+                for ((o, &p), &own) in o.iter_mut().zip(&pix_ec[row..]).zip(imp) {
+                    if own > 0.0 && p >= floor && p > *o {
+                        *o = p;
+                    }
                 }
-                out[row + lx] = if imp[lx] <= 0.0 || e < floor { 0.0 } else { e };
             }
         }
     }
@@ -664,7 +725,6 @@ impl CsfCache {
 /// Per-thread working memory of the EC map.
 struct Scratch {
     base: Vec<BaseAgg>,
-    wide: Vec<Agg>,
     pix_ec: Vec<f32>,
     agg: Vec<Agg>,
     ec: Vec<f32>,
@@ -678,31 +738,48 @@ pub fn ec_map(
     viewing: Viewing,
     params: &EcParams,
 ) -> Result<EcMap, PerceptionError> {
+    let mut map = EcMap::new();
+    ec_map_into(buffers, viewing, params, &mut map)?;
+    Ok(map)
+}
+
+/// [`ec_map`] writing into `map`, reusing its buffers (the progressive renderer computes
+/// a map after every refinement round).
+pub fn ec_map_into(
+    buffers: &FrameBuffers,
+    viewing: Viewing,
+    params: &EcParams,
+    map: &mut EcMap,
+) -> Result<(), PerceptionError> {
     buffers.check()?;
     params.check(&viewing)?;
     let (w, h) = (buffers.width, buffers.height);
-    let mut ec = vec![0.0f32; w * h];
+    map.width = w;
+    map.height = h;
+    map.ec.resize(w * h, 0.0);
+    map.saliency.resize(w * h, 0.0);
     if w == 0 || h == 0 {
-        return Ok(EcMap {
-            width: w,
-            height: h,
-            ec,
-        });
+        return Ok(());
     }
     let ppd = viewing.ppd;
     let half_cell = ((params.cell_deg * 0.5 * ppd).round() as usize).max(1);
-    let sal = saliency(buffers.importance, w, h, half_cell);
+    saliency_into(buffers.importance, w, h, half_cell, &mut map.saliency);
+    let cell = ((params.cell_deg * ppd).round() as usize).max(1);
+    let sal = &map.saliency;
     let highest = buffers.importance.iter().copied().fold(0.0f32, f32::max) as f64;
     let ctx = Ctx {
         b: buffers,
-        sal: &sal,
+        sal,
         p: params,
-        ppd,
         s_max: params.tracking.s_max(highest),
         // A 1×1 node has rad² = 1/4, so ρ = 2·ppd.
         leaf_beyond_cutoff: 2.0 * ppd > params.max_cpd,
+        deg_s_per_px_frame: params.fps / ppd,
+        cell: cell as u32,
+        rho: (0..=cell)
+            .flat_map(|w| (0..=cell).map(move |h| ppd / (((w * w + h * h) as f64) / 8.0).sqrt()))
+            .collect(),
     };
-    let cell = ((params.cell_deg * ppd).round() as usize).max(1);
     // Cells are `cell` square except along the right and bottom edges.
     let shapes: std::collections::HashMap<(usize, usize), CellShape> = [cell, w % cell]
         .into_iter()
@@ -714,10 +791,9 @@ pub fn ec_map(
                 .map(move |ch| ((cw.min(w), ch.min(h)), CellShape::new(cw.min(w), ch.min(h))))
         })
         .collect();
-    ec.par_chunks_mut(cell * w).enumerate().for_each_init(
+    map.ec.par_chunks_mut(cell * w).enumerate().for_each_init(
         || Scratch {
             base: Vec::new(),
-            wide: Vec::new(),
             pix_ec: Vec::new(),
             agg: Vec::new(),
             ec: Vec::new(),
@@ -755,31 +831,29 @@ pub fn ec_map(
                 for &(x0, shape, off) in &cells {
                     let bnx = shape.x.intervals[shape.base].len();
                     let node_row = off + shape.y_parent[ly] as usize * bnx;
-                    for (lx, &px) in shape.x_parent.iter().enumerate() {
-                        ctx.add_pixel(&mut base[node_row + px as usize], row + x0 + lx);
-                        if !ctx.leaf_beyond_cutoff {
+                    let nodes = &mut base[node_row..];
+                    let pixels = row + x0..row + x0 + shape.x_parent.len();
+                    if ctx.leaf_beyond_cutoff {
+                        for (i, &px) in pixels.zip(&shape.x_parent) {
+                            ctx.add_pixel(&mut nodes[px as usize], i);
+                        }
+                    } else {
+                        for (lx, (i, &px)) in pixels.zip(&shape.x_parent).enumerate() {
+                            ctx.add_pixel(&mut nodes[px as usize], i);
                             let mut a = BaseAgg::default();
-                            ctx.add_pixel(&mut a, row + x0 + lx);
-                            pix_ec[ly * w + x0 + lx] =
-                                ctx.node_ec(&a.widen(), 1, 1, &mut sc.cache);
+                            ctx.add_pixel(&mut a, i);
+                            pix_ec[ly * w + x0 + lx] = ctx.node_ec(&a.widen(), 1, 1, &mut sc.cache);
                         }
                     }
                 }
             }
-            let mut wide = std::mem::take(&mut sc.wide);
             for &(x0, shape, off) in &cells {
-                wide.clear();
-                wide.extend(base[off..off + shape.base_nodes()].iter().map(BaseAgg::widen));
-                ctx.cell(shape, x0, &wide, &pix_ec, out, y0, sc);
+                let nodes = &base[off..off + shape.base_nodes()];
+                ctx.cell(shape, x0, nodes, &pix_ec, out, y0, sc);
             }
-            sc.wide = wide;
             sc.base = base;
             sc.pix_ec = pix_ec;
         },
     );
-    Ok(EcMap {
-        width: w,
-        height: h,
-        ec,
-    })
+    Ok(())
 }

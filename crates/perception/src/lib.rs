@@ -36,7 +36,9 @@ pub mod tracking;
 pub mod viewing;
 
 pub use csf::{Csf, CsfVariant};
-pub use ec::{Accuracy, EcMap, EcParams, FrameBuffers, PerceptionError, ec_map, saliency};
+pub use ec::{
+    Accuracy, EcMap, EcParams, FrameBuffers, PerceptionError, ec_map, ec_map_into, saliency,
+};
 pub use tracking::Tracking;
 pub use viewing::Viewing;
 

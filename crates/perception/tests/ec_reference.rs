@@ -35,11 +35,28 @@ fn reference(b: &FrameBuffers, v: Viewing, p: &EcParams) -> Vec<f32> {
     let mut out = vec![0.0f32; w * h];
     let cell = ((p.cell_deg * ppd).round() as usize).max(1);
     fn node(
-        b: &FrameBuffers, sal: &[f32], p: &EcParams, ppd: f64, s_max: f64,
-        x: usize, y: usize, nw: usize, nh: usize, above: f64, out: &mut [f32],
+        b: &FrameBuffers,
+        sal: &[f32],
+        p: &EcParams,
+        ppd: f64,
+        s_max: f64,
+        x: usize,
+        y: usize,
+        nw: usize,
+        nh: usize,
+        above: f64,
+        out: &mut [f32],
     ) {
-        let (mut s, mut s2, mut n, mut es, mut en, mut m, mut smax, mut px) =
-            ([0.0f64; 3], [0.0f64; 3], 0.0f64, 0.0f64, 0u32, [0.0f64; 2], 0.0f32, 0.0f64);
+        let (mut s, mut s2, mut n, mut es, mut en, mut m, mut smax, mut px) = (
+            [0.0f64; 3],
+            [0.0f64; 3],
+            0.0f64,
+            0.0f64,
+            0u32,
+            [0.0f64; 2],
+            0.0f32,
+            0.0f64,
+        );
         for yy in y..y + nh {
             for xx in x..x + nw {
                 let i = yy * b.width + xx;
@@ -76,13 +93,19 @@ fn reference(b: &FrameBuffers, v: Viewing, p: &EcParams) -> Vec<f32> {
                     var = var.max((s2[c] - s[c] * mean) / (n - 1.0));
                     lum += wts[c] * mean;
                 }
-                if lum < 1e-14 { 1.0 } else { (var.max(0.0) / n).sqrt() / lum }
+                if lum < 1e-14 {
+                    1.0
+                } else {
+                    (var.max(0.0) / n).sqrt() / lum
+                }
             } else {
                 es / en as f64
             };
             if e > 0.0 {
                 let v_i = speed * p.fps / ppd;
-                let v_r = Tracking::default().retinal_velocity(v_i, smax as f64, s_max).max(1e-6);
+                let v_r = Tracking::default()
+                    .retinal_velocity(v_i, smax as f64, s_max)
+                    .max(1e-6);
                 let csf = Csf::default().sensitivity(rho, v_r);
                 ec = smax as f64 * (e * csf / p.nd - 1.0).max(0.0);
             }
@@ -90,7 +113,11 @@ fn reference(b: &FrameBuffers, v: Viewing, p: &EcParams) -> Vec<f32> {
         let here = above.max(ec as f32 as f64);
         if nw == 1 && nh == 1 {
             let i = y * b.width + x;
-            out[i] = if b.importance[i] <= 0.0 || here < p.ec_floor { 0.0 } else { here as f32 };
+            out[i] = if b.importance[i] <= 0.0 || here < p.ec_floor {
+                0.0
+            } else {
+                here as f32
+            };
             return;
         }
         let (w0, h0) = (nw.div_ceil(2), nh.div_ceil(2));
@@ -104,7 +131,19 @@ fn reference(b: &FrameBuffers, v: Viewing, p: &EcParams) -> Vec<f32> {
     }
     for y0 in (0..h).step_by(cell) {
         for x0 in (0..w).step_by(cell) {
-            node(b, &sal, p, ppd, s_max, x0, y0, cell.min(w - x0), cell.min(h - y0), 0.0, &mut out);
+            node(
+                b,
+                &sal,
+                p,
+                ppd,
+                s_max,
+                x0,
+                y0,
+                cell.min(w - x0),
+                cell.min(h - y0),
+                0.0,
+                &mut out,
+            );
         }
     }
     out
