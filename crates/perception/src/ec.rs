@@ -135,7 +135,7 @@ pub enum PerceptionError {
 }
 
 /// Error conspicuity per pixel.
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq, Default)]
 pub struct EcMap {
     /// Image width.
     pub width: usize,
@@ -151,12 +151,7 @@ pub struct EcMap {
 impl EcMap {
     /// An empty map, to be filled by [`ec_map_into`] (which reuses its buffers).
     pub fn new() -> Self {
-        Self {
-            width: 0,
-            height: 0,
-            ec: Vec::new(),
-            saliency: Vec::new(),
-        }
+        Self::default()
     }
 
     /// Whether no error is conspicuous anywhere (the "until invisible" stop rule).
@@ -602,16 +597,16 @@ impl Ctx<'_> {
 
     /// EC of one cell: evaluates the base level (pooled from the input by the band
     /// pass into `base_nodes`), pools upward level by level, then carries the largest EC
-    /// down to the pixels. `out` is the band of rows holding the cell, `x0` its left
-    /// column; `pix_ec` (band-sized) holds single-pixel ECs when those are evaluated.
+    /// down to the pixels. `out` is the band of rows holding the cell, `(x0, y0)` the
+    /// cell's top-left pixel; `pix_ec` (band-sized) holds single-pixel ECs when those are
+    /// evaluated.
     fn cell(
         &self,
         shape: &CellShape,
-        x0: usize,
+        (x0, y0): (usize, usize),
         base_nodes: &[BaseAgg],
         pix_ec: &[f32],
         out: &mut [f32],
-        y0: usize,
         sc: &mut Scratch,
     ) {
         let w = self.b.width;
@@ -849,7 +844,7 @@ pub fn ec_map_into(
             }
             for &(x0, shape, off) in &cells {
                 let nodes = &base[off..off + shape.base_nodes()];
-                ctx.cell(shape, x0, nodes, &pix_ec, out, y0, sc);
+                ctx.cell(shape, (x0, y0), nodes, &pix_ec, out, sc);
             }
             sc.base = base;
             sc.pix_ec = pix_ec;
