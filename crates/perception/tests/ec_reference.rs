@@ -34,6 +34,7 @@ fn reference(b: &FrameBuffers, v: Viewing, p: &EcParams) -> Vec<f32> {
     let s_max = Tracking::default().s_max(b.importance.iter().copied().fold(0.0, f32::max) as f64);
     let mut out = vec![0.0f32; w * h];
     let cell = ((p.cell_deg * ppd).round() as usize).max(1);
+    #[allow(clippy::too_many_arguments)]
     fn node(
         b: &FrameBuffers,
         sal: &[f32],
