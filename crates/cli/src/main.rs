@@ -8,7 +8,7 @@ use std::time::Instant;
 
 use anyhow::{Context, Result, bail};
 use attend_scene::{Shot, demo::demo_shot, load_shot, shot::check_resolution};
-use attend_trace::{Camera, FlatBvh, preview};
+use attend_trace::{Camera, MeshBvhs, PathTracer, SceneBvh, TraceSettings, preview};
 use clap::{Parser, Subcommand};
 
 #[derive(Parser)]
@@ -36,6 +36,38 @@ enum Command {
         /// A .gltf, .glb, .obj or shot .toml file (or `builtin:demo`).
         file: String,
     },
+    /// Render one frame by path tracing, to linear EXR or exposure-adjusted sRGB PNG.
+    Still {
+        /// A .gltf, .glb, .obj or shot .toml file (or `builtin:demo`).
+        file: String,
+        /// A camera of the scene, by name (default: the shot's or scene's first camera).
+        #[arg(long)]
+        camera: Option<String>,
+        /// Scene time in seconds (default: the shot's first frame).
+        #[arg(long)]
+        time: Option<f32>,
+        /// Image size as WIDTHxHEIGHT (default: the shot's resolution).
+        #[arg(long, value_parser = parse_size)]
+        size: Option<[u32; 2]>,
+        /// Samples per pixel.
+        #[arg(long, value_parser = clap::value_parser!(u32).range(1..=MAX_SPP as i64))]
+        spp: u32,
+        /// Seed of the sample streams (same seed, same image, whatever the thread count).
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// Output file: .exr (linear, scene-referred) or .png (sRGB after exposure).
+        #[arg(long)]
+        out: PathBuf,
+        /// Exposure in stops applied to the PNG.
+        #[arg(long, default_value_t = 0.0, allow_hyphen_values = true)]
+        exposure: f32,
+        /// Longest path in segments, camera ray included.
+        #[arg(long, default_value_t = attend_trace::integrator::DEFAULT_MAX_DEPTH, value_parser = clap::value_parser!(u32).range(1..=1024))]
+        max_depth: u32,
+        /// Clamp each sample's luminance (fireflies); off by default.
+        #[arg(long)]
+        clamp: Option<f32>,
+    },
     /// A quick eye-light preview of one frame (no shadows, no indirect light).
     Preview {
         /// A .gltf, .glb, .obj or shot .toml file (or `builtin:demo`).
@@ -51,6 +83,9 @@ enum Command {
         out: PathBuf,
     },
 }
+
+/// Most samples per pixel `attend still` accepts.
+const MAX_SPP: u32 = 1 << 20;
 
 fn parse_size(s: &str) -> Result<[u32; 2], String> {
     let (w, h) = s
@@ -78,7 +113,8 @@ fn open(file: &str) -> Result<Shot> {
 fn render_preview(shot: &Shot, time: f32, size: [u32; 2], out: &Path) -> Result<()> {
     let view = shot.camera_at(time)?;
     let at = shot.scene.at(time, 0.0);
-    let bvh = FlatBvh::build(&shot.scene, &at);
+    let meshes = MeshBvhs::build(&shot.scene);
+    let bvh = SceneBvh::new(&meshes, &at);
     let camera = Camera::new(view, size);
     let img = preview(&shot.scene, &at, &bvh, &camera);
     output::write_png(out, &img, size, 0.0)
@@ -111,6 +147,99 @@ fn main() -> Result<()> {
                 size[0],
                 size[1],
                 start.elapsed().as_secs_f64()
+            );
+        }
+        Command::Still {
+            file,
+            camera,
+            time,
+            size,
+            spp,
+            seed,
+            out,
+            exposure,
+            max_depth,
+            clamp,
+        } => {
+            let shot = open(&file)?;
+            let t = time.unwrap_or(shot.frames.start);
+            if !t.is_finite() || !exposure.is_finite() {
+                bail!("--time and --exposure must be finite numbers");
+            }
+            if clamp.is_some_and(|c| !(c > 0.0 && c.is_finite())) {
+                bail!("--clamp must be a positive luminance");
+            }
+            let format = output::ImageFormat::from_path(&out)?;
+            let view = match &camera {
+                Some(name) => {
+                    let i = shot
+                        .scene
+                        .cameras
+                        .iter()
+                        .position(|c| &c.name == name)
+                        .with_context(|| {
+                            let names: Vec<&str> =
+                                shot.scene.cameras.iter().map(|c| c.name.as_str()).collect();
+                            format!(
+                                "--camera {name}: no such camera (the scene has: {})",
+                                if names.is_empty() {
+                                    "none".to_string()
+                                } else {
+                                    names.join(", ")
+                                }
+                            )
+                        })?;
+                    shot.scene.at(t, 0.0).cameras[i]
+                }
+                None => shot.camera_at(t)?,
+            };
+            let size = size.unwrap_or(shot.resolution);
+            let settings = TraceSettings {
+                seed,
+                max_depth,
+                clamp,
+                ..TraceSettings::default()
+            };
+            let start = Instant::now();
+            let meshes = MeshBvhs::build(&shot.scene);
+            let tracer = PathTracer::new(
+                &shot.scene,
+                &meshes,
+                shot.scene.at(t, 0.0),
+                Camera::new(view, size),
+                settings,
+                0,
+            );
+            let bar = indicatif::ProgressBar::new(size[1] as u64).with_message("rows");
+            bar.set_style(
+                indicatif::ProgressStyle::with_template(
+                    "{bar:40} {pos}/{len} {msg} [{elapsed_precise} < {eta_precise}]",
+                )
+                .expect("the template is valid"),
+            );
+            let render_start = Instant::now();
+            let img = tracer.render(spp, &|n| bar.inc(n as u64));
+            let render_s = render_start.elapsed().as_secs_f64();
+            bar.finish_and_clear();
+            match format {
+                output::ImageFormat::Exr => output::write_exr(&out, &img.pixels, size)?,
+                output::ImageFormat::Png => output::write_png(&out, &img.pixels, size, exposure)?,
+            }
+            println!(
+                "wrote {}: {}×{}, {} spp, {:.2} s ({:.2} s rendering), {} samples, {:.2} M rays/s{}",
+                out.display(),
+                size[0],
+                size[1],
+                spp,
+                start.elapsed().as_secs_f64(),
+                render_s,
+                img.samples,
+                img.rays as f64 / render_s / 1e6,
+                if img.invalid > 0 {
+                    format!(", {} NaN/Inf samples dropped", img.invalid)
+                } else {
+                    String::new()
+                }
             );
         }
         Command::Demo { out } => {

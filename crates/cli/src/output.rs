@@ -8,6 +8,31 @@ use anyhow::{Context, Result};
 use attend_scene::texture::linear_to_srgb;
 use glam::Vec3;
 
+/// Image file formats `attend` writes.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum ImageFormat {
+    /// OpenEXR, 32-bit float RGB, linear.
+    Exr,
+    /// PNG, 8-bit sRGB.
+    Png,
+}
+
+impl ImageFormat {
+    /// The format named by a path's extension.
+    pub fn from_path(path: &Path) -> Result<Self> {
+        match path
+            .extension()
+            .and_then(|e| e.to_str())
+            .map(str::to_ascii_lowercase)
+            .as_deref()
+        {
+            Some("exr") => Ok(Self::Exr),
+            Some("png") => Ok(Self::Png),
+            _ => anyhow::bail!("{}: expected an .exr or .png output file", path.display()),
+        }
+    }
+}
+
 /// Writes `bytes` to `path` atomically.
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
     let dir = path
@@ -48,4 +73,21 @@ pub fn write_png(path: &Path, pixels: &[Vec3], [w, h]: [u32; 2], exposure_ev: f3
     )
     .with_context(|| format!("cannot encode {}", path.display()))?;
     write_atomic(path, &png)
+}
+
+/// Encodes linear RGB as a 32-bit float OpenEXR file (scene-referred), written atomically.
+pub fn write_exr(path: &Path, pixels: &[Vec3], [w, h]: [u32; 2]) -> Result<()> {
+    use exr::prelude::*;
+    let (w, h) = (w as usize, h as usize);
+    let channels = SpecificChannels::rgb(|p: Vec2<usize>| {
+        let c = pixels[p.y() * w + p.x()];
+        (c.x, c.y, c.z)
+    });
+    let image = Image::from_channels((w, h), channels);
+    let mut bytes = std::io::Cursor::new(Vec::new());
+    image
+        .write()
+        .to_buffered(&mut bytes)
+        .with_context(|| format!("cannot encode {}", path.display()))?;
+    write_atomic(path, &bytes.into_inner())
 }

@@ -1,28 +1,40 @@
-//! Rendering for attend: ray queries behind a small trait ([`RayQuery`]), with the
-//! `obvhs` compressed-wide BVH as the first backend, a pinhole camera, and a quick
-//! eye-light preview renderer. The path tracer (two-level BVH, materials, lights,
-//! deterministic sampling) grows here.
+//! The path tracer of attend. It knows nothing of perception: the framework asks it for
+//! samples of pixels, one at a time, and it answers deterministically.
+//!
+//! * Ray queries sit behind a small trait ([`RayQuery`]); the backend is `obvhs`'s
+//!   compressed-wide BVH, two-level: one BVH per mesh built once ([`MeshBvhs`]), a
+//!   top level over the instances rebuilt per frame ([`SceneBvh`]).
+//! * [`PathTracer`] traces paths with next-event estimation and multiple importance
+//!   sampling, through the glTF metallic-roughness BSDF ([`bsdf`]).
+//! * The `k`-th sample of pixel `p` in frame `f` is a pure function of
+//!   `(seed, f, p, k, dimension)` ([`sampler`]), whatever thread draws it.
 //!
 //! ```
 //! use attend_scene::demo::demo_shot;
-//! use attend_trace::{Camera, FlatBvh, preview};
+//! use attend_trace::{Camera, MeshBvhs, PathTracer, TraceSettings};
 //!
 //! let shot = demo_shot();
-//! let at = shot.scene.at(0.0, 0.0);
-//! let bvh = FlatBvh::build(&shot.scene, &at);
-//! let camera = Camera::new(shot.camera_at(0.0).unwrap(), [32, 24]);
-//! let image = preview(&shot.scene, &at, &bvh, &camera);
-//! assert_eq!(image.len(), 32 * 24);
-//! assert!(image.iter().any(|c| c.max_element() > 0.0));
+//! let meshes = MeshBvhs::build(&shot.scene);
+//! let camera = Camera::new(shot.camera_at(0.0).unwrap(), [16, 12]);
+//! let tracer = PathTracer::new(&shot.scene, &meshes, shot.scene.at(0.0, 0.0), camera, TraceSettings::default(), 0);
+//! let image = tracer.render(2, &|_| {});
+//! assert_eq!(image.pixels.len(), 16 * 12);
+//! // The same sample, asked for again, is bit-identical.
+//! assert_eq!(tracer.sample(5, 7, 1), tracer.sample(5, 7, 1));
 //! ```
 #![deny(missing_docs)]
 
+pub mod accel;
+pub mod bsdf;
 mod camera;
-mod flat;
+pub mod integrator;
+pub mod lights;
 mod preview;
+pub mod sampler;
 
+pub use accel::{MeshBvhs, SceneBvh};
 pub use camera::Camera;
-pub use flat::FlatBvh;
+pub use integrator::{PathTracer, PixelSample, PrimaryHit, RenderedImage, TraceSettings};
 pub use preview::preview;
 
 use glam::Vec3;

@@ -1,0 +1,357 @@
+//! Two-level ray acceleration with `obvhs`: one compressed-wide BVH per mesh (BLAS),
+//! built once, in object space; a small top-level BVH over the instances (TLAS), rebuilt
+//! whenever instances move (every frame of an animation: it holds only instances).
+
+use std::time::Duration;
+
+use attend_scene::{Scene, SceneAt};
+use glam::{Affine3A, Vec3, Vec3A};
+use obvhs::BvhBuildParams;
+use obvhs::aabb::Aabb;
+use obvhs::cwbvh::CwBvh;
+use obvhs::cwbvh::builder::{build_cwbvh, build_cwbvh_from_tris};
+use obvhs::ray::{Ray, RayHit};
+use obvhs::triangle::Triangle;
+
+use crate::{Hit, RayQuery};
+
+/// Möller–Trumbore: distance and barycentrics (weights of v1 and v2) of a ray-triangle
+/// hit within the ray's `[tmin, tmax]`, `None` on a miss.
+#[inline(always)]
+fn intersect(t: &Triangle, ray: &Ray) -> Option<(f32, f32, f32)> {
+    let e1 = t.v1 - t.v0;
+    let e2 = t.v2 - t.v0;
+    let p = ray.direction.cross(e2);
+    let det = e1.dot(p);
+    if det.abs() < 1e-30 {
+        return None;
+    }
+    let inv = 1.0 / det;
+    let s = ray.origin - t.v0;
+    let u = s.dot(p) * inv;
+    if !(0.0..=1.0).contains(&u) {
+        return None;
+    }
+    let q = s.cross(e1);
+    let v = ray.direction.dot(q) * inv;
+    if v < 0.0 || u + v > 1.0 {
+        return None;
+    }
+    let d = e2.dot(q) * inv;
+    (d >= ray.tmin && d <= ray.tmax).then_some((d, u, v))
+}
+
+/// A mesh's bottom-level BVH with its triangles in BVH order.
+pub struct Blas {
+    bvh: CwBvh,
+    tris: Vec<Triangle>,
+    /// Original triangle index of each BVH-ordered triangle.
+    ids: Vec<u32>,
+    bounds: Aabb,
+}
+
+impl Blas {
+    /// Builds the BVH of one mesh.
+    pub fn build(mesh: &attend_scene::Mesh) -> Self {
+        let tris: Vec<Triangle> = mesh
+            .triangles
+            .iter()
+            .map(|t| {
+                let [a, b, c] = t.map(|i| Vec3A::from(mesh.positions[i as usize]));
+                Triangle {
+                    v0: a,
+                    v1: b,
+                    v2: c,
+                }
+            })
+            .collect();
+        let mut bounds = Aabb::empty();
+        for t in &tris {
+            bounds = bounds.union(&t.aabb());
+        }
+        if tris.is_empty() {
+            return Self {
+                bvh: CwBvh::default(),
+                tris,
+                ids: Vec::new(),
+                bounds,
+            };
+        }
+        let bvh = build_cwbvh_from_tris(
+            &tris,
+            BvhBuildParams::fast_build(),
+            &mut Duration::default(),
+        );
+        let ordered = bvh
+            .primitive_indices
+            .iter()
+            .map(|&i| tris[i as usize])
+            .collect();
+        let ids = bvh.primitive_indices.clone();
+        Self {
+            bvh,
+            tris: ordered,
+            ids,
+            bounds,
+        }
+    }
+
+    /// Approximate memory held, in bytes.
+    pub fn memory_bytes(&self) -> usize {
+        self.tris.len() * std::mem::size_of::<Triangle>()
+            + self.ids.len() * 4
+            + self.bvh.nodes.len() * std::mem::size_of::<obvhs::cwbvh::node::CwBvhNode>()
+            + self.bvh.primitive_indices.len() * 4
+    }
+}
+
+/// The per-mesh BVHs of a scene, built once and shared by every frame.
+pub struct MeshBvhs {
+    /// One per [`Scene::meshes`].
+    pub blas: Vec<Blas>,
+}
+
+impl MeshBvhs {
+    /// Builds every mesh's BVH (in parallel).
+    pub fn build(scene: &Scene) -> Self {
+        use rayon::prelude::*;
+        Self {
+            blas: scene.meshes.par_iter().map(Blas::build).collect(),
+        }
+    }
+
+    /// Total triangles.
+    pub fn triangles(&self) -> usize {
+        self.blas.iter().map(|b| b.tris.len()).sum()
+    }
+
+    /// Approximate memory held, in bytes.
+    pub fn memory_bytes(&self) -> usize {
+        self.blas.iter().map(Blas::memory_bytes).sum()
+    }
+}
+
+struct PlacedInstance {
+    mesh: usize,
+    world_to_object: Affine3A,
+}
+
+/// The scene's instances at one time over shared mesh BVHs: answers ray queries.
+pub struct SceneBvh<'a> {
+    meshes: &'a MeshBvhs,
+    tlas: CwBvh,
+    /// Instances in TLAS order, with the index into `SceneAt::instances`.
+    placed: Vec<(u32, PlacedInstance)>,
+}
+
+impl<'a> SceneBvh<'a> {
+    /// Places the instances of `at` over `meshes` (builds the top level).
+    pub fn new(meshes: &'a MeshBvhs, at: &SceneAt) -> Self {
+        let mut boxes = Vec::new();
+        let mut placed = Vec::new();
+        for (i, inst) in at.instances.iter().enumerate() {
+            let blas = &meshes.blas[inst.mesh];
+            if blas.tris.is_empty() {
+                continue;
+            }
+            let m = Affine3A::from_mat4(inst.transform);
+            let inv = m.inverse();
+            if !m.is_finite() || !inv.is_finite() || m.matrix3.determinant().abs() < 1e-30 {
+                continue; // A collapsed instance (scale 0) holds no visible surface.
+            }
+            let (lo, hi) = (blas.bounds.min, blas.bounds.max);
+            let mut b = Aabb::empty();
+            for c in 0..8 {
+                let p = Vec3A::new(
+                    if c & 1 == 0 { lo.x } else { hi.x },
+                    if c & 2 == 0 { lo.y } else { hi.y },
+                    if c & 4 == 0 { lo.z } else { hi.z },
+                );
+                b.extend(m.transform_point3a(p));
+            }
+            boxes.push(b);
+            placed.push((
+                i as u32,
+                PlacedInstance {
+                    mesh: inst.mesh,
+                    world_to_object: inv,
+                },
+            ));
+        }
+        let tlas = if boxes.is_empty() {
+            CwBvh::default()
+        } else {
+            build_cwbvh(
+                &boxes,
+                BvhBuildParams::fast_build(),
+                &mut Duration::default(),
+            )
+        };
+        let mut order: Vec<Option<(u32, PlacedInstance)>> = placed.into_iter().map(Some).collect();
+        let placed = tlas
+            .primitive_indices
+            .iter()
+            .map(|&i| {
+                order[i as usize]
+                    .take()
+                    .expect("each instance appears once in the TLAS")
+            })
+            .collect();
+        Self {
+            meshes,
+            tlas,
+            placed,
+        }
+    }
+
+    /// Number of instances in the top level.
+    pub fn instances(&self) -> usize {
+        self.placed.len()
+    }
+}
+
+impl RayQuery for SceneBvh<'_> {
+    fn closest(&self, origin: Vec3, dir: Vec3, t_min: f32, t_max: f32) -> Option<Hit> {
+        if self.placed.is_empty() {
+            return None;
+        }
+        let ray = Ray::new(Vec3A::from(origin), Vec3A::from(dir), t_min, t_max);
+        let mut best: Option<Hit> = None;
+        let mut best_t = t_max;
+        let mut top = RayHit::none();
+        self.tlas.ray_traverse(ray, &mut top, |r, id| {
+            let (index, inst) = &self.placed[id];
+            let blas = &self.meshes.blas[inst.mesh];
+            let local = Ray::new(
+                inst.world_to_object.transform_point3a(r.origin),
+                inst.world_to_object.transform_vector3a(r.direction),
+                r.tmin,
+                best_t.min(r.tmax),
+            );
+            let mut found = f32::INFINITY;
+            let mut bottom = RayHit::none();
+            blas.bvh.ray_traverse(local, &mut bottom, |lr, tid| {
+                match intersect(&blas.tris[tid], lr) {
+                    Some((t, u, v)) if t < best_t => {
+                        best_t = t;
+                        found = t;
+                        best = Some(Hit {
+                            t,
+                            instance: *index,
+                            triangle: blas.ids[tid],
+                            u,
+                            v,
+                        });
+                        t
+                    }
+                    _ => f32::INFINITY,
+                }
+            });
+            found
+        });
+        best
+    }
+
+    fn occluded(&self, origin: Vec3, dir: Vec3, t_min: f32, t_max: f32) -> bool {
+        if self.placed.is_empty() {
+            return false;
+        }
+        let ray = Ray::new(Vec3A::from(origin), Vec3A::from(dir), t_min, t_max);
+        let mut blocked = false;
+        self.tlas.ray_traverse_anyhit(ray, |r, id| {
+            if blocked {
+                return;
+            }
+            let (_, inst) = &self.placed[id];
+            let blas = &self.meshes.blas[inst.mesh];
+            let local = Ray::new(
+                inst.world_to_object.transform_point3a(r.origin),
+                inst.world_to_object.transform_vector3a(r.direction),
+                r.tmin,
+                r.tmax,
+            );
+            blocked = !blas.bvh.ray_traverse_miss(local, |lr, tid| {
+                intersect(&blas.tris[tid], lr).map_or(f32::INFINITY, |h| h.0)
+            });
+        });
+        blocked
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use attend_scene::build::trs;
+    use attend_scene::shapes::{cuboid, quad};
+    use attend_scene::{LocalTransform, Material};
+
+    fn scene() -> Scene {
+        let mut s = Scene::default();
+        let m = s.add_material(Material::diffuse("g", Vec3::ONE));
+        let q = s.add_mesh(quad(
+            "q",
+            Vec3::new(-1.0, -1.0, 0.0),
+            Vec3::X * 2.0,
+            Vec3::Y * 2.0,
+            m,
+        ));
+        let b = s.add_mesh(cuboid("b", Vec3::ONE, m));
+        s.add_object(
+            "wall",
+            q,
+            trs(Vec3::new(0.0, 0.0, -5.0), Vec3::ZERO, Vec3::ONE),
+        );
+        s.add_object(
+            "box",
+            b,
+            trs(
+                Vec3::new(0.0, 0.0, -2.0),
+                Vec3::new(0.0, 45.0, 0.0),
+                Vec3::splat(0.5),
+            ),
+        );
+        s.add_object(
+            "gone",
+            b,
+            trs(Vec3::new(0.0, 0.0, -1.0), Vec3::ZERO, Vec3::ZERO),
+        );
+        s.add_object("far", b, LocalTransform::default());
+        s
+    }
+
+    #[test]
+    fn closest_hit_through_instances() {
+        let mut s = scene();
+        s.objects.pop();
+        let meshes = MeshBvhs::build(&s);
+        let at = s.at(0.0, 0.0);
+        let bvh = SceneBvh::new(&meshes, &at);
+        assert_eq!(bvh.instances(), 2, "the zero-scale instance is skipped");
+        // Box of half-size 0.25 rotated 45° about Y at z = −2: its front edge at
+        // z = −2 + 0.25·√2.
+        let h = bvh
+            .closest(Vec3::ZERO, Vec3::NEG_Z, 0.0, f32::INFINITY)
+            .unwrap();
+        assert_eq!(h.instance, 1);
+        assert!((h.t - (2.0 - 0.25 * 2f32.sqrt())).abs() < 1e-4, "{}", h.t);
+        // Beside the box, the wall at z = −5.
+        let h = bvh
+            .closest(Vec3::new(0.6, 0.0, 0.0), Vec3::NEG_Z, 0.0, f32::INFINITY)
+            .unwrap();
+        assert_eq!(h.instance, 0);
+        assert!((h.t - 5.0).abs() < 1e-4);
+        assert!(bvh.occluded(Vec3::ZERO, Vec3::NEG_Z, 0.0, 10.0));
+        assert!(!bvh.occluded(Vec3::ZERO, Vec3::NEG_Z, 0.0, 1.0));
+        assert!(
+            bvh.closest(Vec3::ZERO, Vec3::Z, 0.0, f32::INFINITY)
+                .is_none()
+        );
+        // Barycentrics reconstruct the hit point.
+        let inst = &at.instances[h.instance as usize];
+        let mesh = &s.meshes[inst.mesh];
+        let [a, b, c] = mesh.triangles[h.triangle as usize]
+            .map(|i| inst.transform.transform_point3(mesh.positions[i as usize]));
+        let p = a * (1.0 - h.u - h.v) + b * h.u + c * h.v;
+        assert!((p - Vec3::new(0.6, 0.0, -5.0)).length() < 1e-4, "{p}");
+    }
+}

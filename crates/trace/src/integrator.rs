@@ -1,0 +1,484 @@
+//! Unidirectional path tracing with next-event estimation and multiple importance
+//! sampling (power heuristic) for area lights and the environment, punctual lights by
+//! next-event estimation, Russian roulette, a maximum depth, an optional clamp.
+
+use attend_scene::{Material, Scene, SceneAt};
+use glam::{Mat3, Vec2, Vec3};
+use rayon::prelude::*;
+
+use crate::accel::{MeshBvhs, SceneBvh};
+use crate::bsdf::{Bsdf, Frame};
+use crate::lights::{AreaLight, Lights};
+use crate::sampler::{SampleKey, SampleStream};
+use crate::{Camera, Hit, RayQuery};
+
+/// Longest path, in segments including the camera ray (Mitsuba's `max_depth`); the
+/// Cornell-box references use 18.
+pub const DEFAULT_MAX_DEPTH: u32 = 18;
+/// Russian roulette starts after this many segments.
+pub const DEFAULT_RR_DEPTH: u32 = 4;
+/// Lowest survival probability of Russian roulette.
+pub const MIN_SURVIVAL: f32 = 0.05;
+/// Secondary rays start this far (relative to the hit point's magnitude, at least in
+/// absolute scene units) off the surface, to avoid re-hitting it.
+pub const RAY_EPSILON: f32 = 1e-4;
+/// Dimensions used by each path vertex: light choice, light point (2), environment
+/// direction (2), BSDF lobe, BSDF direction (2), Russian roulette.
+const DIMS_PER_VERTEX: u32 = 9;
+/// Dimensions used by the camera (subpixel position).
+const CAMERA_DIMS: u32 = 2;
+
+/// How paths are traced.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct TraceSettings {
+    /// Seed of the sample streams.
+    pub seed: u64,
+    /// Longest path in segments (camera ray included).
+    pub max_depth: u32,
+    /// Russian roulette after this many segments.
+    pub rr_depth: u32,
+    /// Clamp each sample's radiance to this luminance (fireflies); `None` = no clamp.
+    pub clamp: Option<f32>,
+}
+
+impl Default for TraceSettings {
+    fn default() -> Self {
+        Self {
+            seed: 0,
+            max_depth: DEFAULT_MAX_DEPTH,
+            rr_depth: DEFAULT_RR_DEPTH,
+            clamp: None,
+        }
+    }
+}
+
+/// The first surface a camera ray hits.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct PrimaryHit {
+    /// Object (index into the scene's objects).
+    pub object: u32,
+    /// Distance from the camera along the ray.
+    pub depth: f32,
+    /// World-space position.
+    pub position: Vec3,
+    /// World-space shading normal, facing the camera.
+    pub normal: Vec3,
+}
+
+/// One pixel sample.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct PixelSample {
+    /// Radiance (zero when the sample was not finite).
+    pub radiance: Vec3,
+    /// The primary hit, `None` when the camera ray escaped.
+    pub primary: Option<PrimaryHit>,
+    /// Rays traced (closest-hit and shadow).
+    pub rays: u32,
+    /// Whether the path produced NaN or ∞ (then `radiance` is zero).
+    pub invalid: bool,
+}
+
+/// A surface point with everything shading needs.
+struct Surface {
+    p: Vec3,
+    /// Geometric normal facing the incoming ray.
+    ng: Vec3,
+    /// Shading normal on the same side as `ng`.
+    ns: Vec3,
+    uv: Vec2,
+    material: usize,
+    /// Whether the ray hit the triangle's front (winding) side.
+    front: bool,
+    object: u32,
+}
+
+/// A path tracer for one frame: the scene at a time, its BVH, its lights and a camera.
+pub struct PathTracer<'a> {
+    scene: &'a Scene,
+    at: SceneAt,
+    bvh: SceneBvh<'a>,
+    lights: Lights,
+    camera: Camera,
+    normal_matrices: Vec<Mat3>,
+    settings: TraceSettings,
+    frame: u32,
+}
+
+fn power_heuristic(a: f32, b: f32) -> f32 {
+    let (a2, b2) = (a * a, b * b);
+    if a2 + b2 > 0.0 { a2 / (a2 + b2) } else { 0.0 }
+}
+
+fn luminance(c: Vec3) -> f32 {
+    c.dot(Vec3::new(0.2126, 0.7152, 0.0722))
+}
+
+impl<'a> PathTracer<'a> {
+    /// Prepares frame `frame`: the scene placed at `at`, over the shared mesh BVHs.
+    pub fn new(
+        scene: &'a Scene,
+        meshes: &'a MeshBvhs,
+        at: SceneAt,
+        camera: Camera,
+        settings: TraceSettings,
+        frame: u32,
+    ) -> Self {
+        let bvh = SceneBvh::new(meshes, &at);
+        let lights = Lights::new(scene, &at);
+        let normal_matrices = at
+            .instances
+            .iter()
+            .map(|i| Mat3::from_mat4(i.transform).inverse().transpose())
+            .collect();
+        Self {
+            scene,
+            at,
+            bvh,
+            lights,
+            camera,
+            normal_matrices,
+            settings,
+            frame,
+        }
+    }
+
+    /// The camera.
+    pub fn camera(&self) -> &Camera {
+        &self.camera
+    }
+
+    /// The scene at this frame's time.
+    pub fn scene_at(&self) -> &SceneAt {
+        &self.at
+    }
+
+    /// The ray queries of this frame.
+    pub fn rays(&self) -> &SceneBvh<'a> {
+        &self.bvh
+    }
+
+    fn key(&self, pixel: u32, index: u32) -> SampleKey {
+        SampleKey {
+            seed: self.settings.seed,
+            frame: self.frame,
+            pixel,
+            index,
+        }
+    }
+
+    fn surface(&self, hit: &Hit, dir: Vec3) -> Surface {
+        let inst = &self.at.instances[hit.instance as usize];
+        let mesh = &self.scene.meshes[inst.mesh];
+        let tri = mesh.triangles[hit.triangle as usize];
+        let (b1, b2) = (hit.u, hit.v);
+        let b0 = 1.0 - b1 - b2;
+        let [a, b, c] = tri.map(|i| inst.transform.transform_point3(mesh.positions[i as usize]));
+        let p = a * b0 + b * b1 + c * b2;
+        let mut ng = (b - a).cross(c - a).normalize_or(Vec3::Z);
+        let front = ng.dot(dir) < 0.0;
+        if !front {
+            ng = -ng;
+        }
+        let ns = match &mesh.normals {
+            Some(n) => {
+                let [na, nb, nc] = tri.map(|i| n[i as usize]);
+                let n = (self.normal_matrices[hit.instance as usize]
+                    * (na * b0 + nb * b1 + nc * b2))
+                    .normalize_or(ng);
+                let n = if n.dot(ng) < 0.0 { -n } else { n };
+                if n.dot(-dir) <= 0.0 { ng } else { n }
+            }
+            None => ng,
+        };
+        let uv = match &mesh.uvs {
+            Some(uv) => {
+                let [ua, ub, uc] = tri.map(|i| uv[i as usize]);
+                ua * b0 + ub * b1 + uc * b2
+            }
+            None => Vec2::ZERO,
+        };
+        Surface {
+            p,
+            ng,
+            ns,
+            uv,
+            material: mesh.triangle_materials[hit.triangle as usize],
+            front,
+            object: inst.object as u32,
+        }
+    }
+
+    fn texture(&self, t: Option<attend_scene::TextureRef>, uv: Vec2) -> glam::Vec4 {
+        match t {
+            Some(r) => self.scene.textures[r.texture].sample_bilinear(uv),
+            None => glam::Vec4::ONE,
+        }
+    }
+
+    fn bsdf(&self, m: &Material, uv: Vec2) -> Bsdf {
+        let base = m.base_color * self.texture(m.base_color_texture, uv);
+        let mr = self.texture(m.metallic_roughness_texture, uv);
+        Bsdf::new(
+            base.truncate(),
+            m.metallic * mr.z,
+            m.roughness * mr.y,
+            m.specular_factor,
+            m.specular_color,
+            m.ior,
+        )
+    }
+
+    fn emission(&self, m: &Material, uv: Vec2) -> Vec3 {
+        if !m.is_emissive() {
+            return Vec3::ZERO;
+        }
+        m.emissive * self.texture(m.emissive_texture, uv).truncate()
+    }
+
+    fn area_emission(&self, l: &AreaLight, uv: Vec2) -> Vec3 {
+        self.emission(&self.scene.materials[l.material], uv)
+    }
+
+    fn offset(p: Vec3, n: Vec3, towards: Vec3) -> Vec3 {
+        let eps = RAY_EPSILON * p.abs().max_element().max(1.0);
+        if n.dot(towards) >= 0.0 {
+            p + n * eps
+        } else {
+            p - n * eps
+        }
+    }
+
+    /// The primary hit through image position `pos` (pixels), without shading.
+    pub fn primary(&self, pos: Vec2) -> Option<PrimaryHit> {
+        let (o, d) = self.camera.ray(pos);
+        let hit = self.bvh.closest(o, d, 0.0, f32::INFINITY)?;
+        let s = self.surface(&hit, d);
+        Some(PrimaryHit {
+            object: s.object,
+            depth: hit.t,
+            position: s.p,
+            normal: s.ns,
+        })
+    }
+
+    /// Sample `index` of pixel (x, y): jittered camera ray, full path.
+    pub fn sample(&self, x: u32, y: u32, index: u32) -> PixelSample {
+        let pixel = y * self.camera.size[0] + x;
+        let mut s = self.key(pixel, index).stream();
+        let (jx, jy) = s.next_2d();
+        let (o, d) = self.camera.ray(Vec2::new(x as f32 + jx, y as f32 + jy));
+        let mut out = self.trace(o, d, &mut s);
+        if !out.radiance.is_finite() {
+            out.radiance = Vec3::ZERO;
+            out.invalid = true;
+        } else if let Some(c) = self.settings.clamp {
+            let l = luminance(out.radiance);
+            if l > c {
+                out.radiance *= c / l;
+            }
+        }
+        out
+    }
+
+    fn trace(&self, mut o: Vec3, mut d: Vec3, s: &mut SampleStream) -> PixelSample {
+        let max = self.settings.max_depth;
+        let mut out = PixelSample {
+            radiance: Vec3::ZERO,
+            primary: None,
+            rays: 0,
+            invalid: false,
+        };
+        let mut beta = Vec3::ONE;
+        // Density of the BSDF sample that produced the current ray (0 = delta/camera).
+        let mut prev_pdf = 0.0f32;
+        let mut prev_n = Vec3::ZERO;
+        for vertex in 0..max {
+            // This ray is segment `vertex + 1`.
+            s.at(CAMERA_DIMS + vertex * DIMS_PER_VERTEX);
+            out.rays += 1;
+            let Some(hit) = self.bvh.closest(o, d, 0.0, f32::INFINITY) else {
+                let le = self.lights.env.radiance(d);
+                if le.max_element() > 0.0 {
+                    let w = if prev_pdf > 0.0 {
+                        power_heuristic(prev_pdf, self.lights.env.pdf(prev_n, d))
+                    } else {
+                        1.0
+                    };
+                    out.radiance += beta * le * w;
+                }
+                break;
+            };
+            let surf = self.surface(&hit, d);
+            if vertex == 0 {
+                out.primary = Some(PrimaryHit {
+                    object: surf.object,
+                    depth: hit.t,
+                    position: surf.p,
+                    normal: surf.ns,
+                });
+            }
+            let mat = &self.scene.materials[surf.material];
+            if mat.is_emissive() && (surf.front || mat.double_sided) {
+                let le = self.emission(mat, surf.uv);
+                let w = if prev_pdf > 0.0 {
+                    power_heuristic(
+                        prev_pdf,
+                        self.lights.area_pdf(hit.instance, hit.triangle, d, hit.t),
+                    )
+                } else {
+                    1.0
+                };
+                out.radiance += beta * le * w;
+            }
+            if vertex + 2 > max {
+                break;
+            }
+            let bsdf = self.bsdf(mat, surf.uv);
+            let frame = Frame::new(surf.ns);
+            let wo = frame.to_local(-d);
+            let p = surf.p;
+            // Next-event estimation: one area light, every punctual light, the environment.
+            let (u, u1, u2) = (s.next_1d(), s.next_1d(), s.next_1d());
+            if let Some(ls) = self
+                .lights
+                .sample_area(p, u, u1, u2, |l, uv| self.area_emission(l, uv))
+            {
+                out.radiance +=
+                    self.direct(&bsdf, &frame, wo, &surf, ls, true, &mut out.rays) * beta;
+            }
+            for l in &self.lights.punctual {
+                if let Some(ls) = Lights::punctual_at(l, p) {
+                    out.radiance +=
+                        self.direct(&bsdf, &frame, wo, &surf, ls, false, &mut out.rays) * beta;
+                }
+            }
+            let (e1, e2) = s.next_2d();
+            if self.lights.env.is_some() {
+                if let Some(ls) = self.lights.env.sample(surf.ns, e1, e2) {
+                    out.radiance +=
+                        self.direct(&bsdf, &frame, wo, &surf, ls, true, &mut out.rays) * beta;
+                }
+            }
+            // Continue the path by sampling the BSDF.
+            let (ul, ua, ub) = (s.next_1d(), s.next_1d(), s.next_1d());
+            let Some(bs) = bsdf.sample(wo, ul, ua, ub) else {
+                break;
+            };
+            let wi = frame.to_world(bs.wi);
+            if wi.dot(surf.ng) <= 0.0 {
+                break; // Below the geometric surface: shading-normal artefact.
+            }
+            beta *= bs.f * bs.wi.z / bs.pdf;
+            prev_pdf = bs.pdf;
+            prev_n = surf.ns;
+            if vertex + 1 >= self.settings.rr_depth {
+                let survive = beta.max_element().clamp(MIN_SURVIVAL, 1.0);
+                if s.next_1d() >= survive {
+                    break;
+                }
+                beta /= survive;
+            }
+            if !beta.is_finite() || beta == Vec3::ZERO {
+                break;
+            }
+            o = Self::offset(p, surf.ng, wi);
+            d = wi;
+        }
+        out
+    }
+
+    /// Contribution of one light sample (shadow ray included), MIS-weighted against BSDF
+    /// sampling when `mis` (area and environment lights).
+    #[allow(clippy::too_many_arguments)]
+    fn direct(
+        &self,
+        bsdf: &Bsdf,
+        frame: &Frame,
+        wo: Vec3,
+        surf: &Surface,
+        ls: crate::lights::LightSample,
+        mis: bool,
+        rays: &mut u32,
+    ) -> Vec3 {
+        if ls.value.max_element() <= 0.0 || ls.wi.dot(surf.ng) <= 0.0 {
+            return Vec3::ZERO;
+        }
+        let wi_l = frame.to_local(ls.wi);
+        let f = bsdf.eval(wo, wi_l);
+        if f.max_element() <= 0.0 {
+            return Vec3::ZERO;
+        }
+        let origin = Self::offset(surf.p, surf.ng, ls.wi);
+        let t_max = if ls.dist.is_finite() {
+            (ls.dist * (1.0 - 1e-4) - RAY_EPSILON * surf.p.abs().max_element().max(1.0)).max(0.0)
+        } else {
+            f32::INFINITY
+        };
+        *rays += 1;
+        if self.bvh.occluded(origin, ls.wi, 0.0, t_max) {
+            return Vec3::ZERO;
+        }
+        let cos = wi_l.z.max(0.0);
+        if mis {
+            let w = power_heuristic(ls.pdf, bsdf.pdf(wo, wi_l));
+            f * ls.value * cos * w / ls.pdf
+        } else {
+            f * ls.value * cos
+        }
+    }
+}
+
+/// A rendered image with its statistics.
+#[derive(Clone, Debug)]
+pub struct RenderedImage {
+    /// Width and height.
+    pub size: [u32; 2],
+    /// Mean radiance per pixel, row-major from the top-left.
+    pub pixels: Vec<Vec3>,
+    /// Samples taken.
+    pub samples: u64,
+    /// Rays traced.
+    pub rays: u64,
+    /// Samples that were NaN or ∞ (dropped, counted as zero).
+    pub invalid: u64,
+}
+
+impl PathTracer<'_> {
+    /// Renders every pixel with `spp` samples (rows in parallel; the result does not
+    /// depend on the thread count). `progress` is called with each finished row count.
+    pub fn render(&self, spp: u32, progress: &(dyn Fn(u32) + Sync)) -> RenderedImage {
+        let [w, h] = self.camera.size;
+        let rows: Vec<(Vec<Vec3>, u64, u64)> = (0..h)
+            .into_par_iter()
+            .map(|y| {
+                let mut row = Vec::with_capacity(w as usize);
+                let (mut rays, mut invalid) = (0u64, 0u64);
+                for x in 0..w {
+                    let mut sum = Vec3::ZERO;
+                    for k in 0..spp {
+                        let smp = self.sample(x, y, k);
+                        sum += smp.radiance;
+                        rays += smp.rays as u64;
+                        invalid += smp.invalid as u64;
+                    }
+                    row.push(sum / spp.max(1) as f32);
+                }
+                progress(1);
+                (row, rays, invalid)
+            })
+            .collect();
+        let mut img = RenderedImage {
+            size: [w, h],
+            pixels: Vec::with_capacity(w as usize * h as usize),
+            samples: w as u64 * h as u64 * spp as u64,
+            rays: 0,
+            invalid: 0,
+        };
+        for (row, rays, invalid) in rows {
+            img.pixels.extend(row);
+            img.rays += rays;
+            img.invalid += invalid;
+        }
+        img
+    }
+}
