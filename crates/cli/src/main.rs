@@ -65,7 +65,7 @@ enum Command {
         #[arg(long, default_value_t = attend_trace::integrator::DEFAULT_MAX_DEPTH, value_parser = clap::value_parser!(u32).range(1..=1024))]
         max_depth: u32,
         /// Clamp each sample's luminance (fireflies); off by default.
-        #[arg(long)]
+        #[arg(long, allow_hyphen_values = true)]
         clamp: Option<f32>,
     },
     /// A quick eye-light preview of one frame (no shadows, no indirect light).
