@@ -165,15 +165,40 @@ fn still_is_bit_identical_across_thread_counts() {
     let (a, b) = (d.join("one.exr"), d.join("two.exr"));
     for (path, threads) in [(&a, "1"), (&b, "2")] {
         let (ok, out, err) = attend_env(
-            &["still", "builtin:demo", "--size", "40x30", "--spp", "2", "--seed", "3", "--out", path.to_str().unwrap()],
+            &[
+                "still",
+                "builtin:demo",
+                "--size",
+                "40x30",
+                "--spp",
+                "2",
+                "--seed",
+                "3",
+                "--out",
+                path.to_str().unwrap(),
+            ],
             &[("RAYON_NUM_THREADS", threads)],
         );
         assert!(ok, "{err}");
-        assert!(out.contains("M rays/s") && out.contains("2400 samples"), "{out}");
+        assert!(
+            out.contains("M rays/s") && out.contains("2400 samples"),
+            "{out}"
+        );
     }
     assert_eq!(std::fs::read(&a).unwrap(), std::fs::read(&b).unwrap());
     let png = d.join("x.png");
-    let (ok, _, err) = attend(&["still", "builtin:demo", "--size", "16x12", "--spp", "1", "--exposure", "-1", "--out", png.to_str().unwrap()]);
+    let (ok, _, err) = attend(&[
+        "still",
+        "builtin:demo",
+        "--size",
+        "16x12",
+        "--spp",
+        "1",
+        "--exposure",
+        "-1",
+        "--out",
+        png.to_str().unwrap(),
+    ]);
     assert!(ok, "{err}");
     assert_eq!(&std::fs::read(&png).unwrap()[1..4], b"PNG");
 }
@@ -184,10 +209,47 @@ fn still_refuses_bad_arguments() {
     let out = d.join("x.exr");
     let o = out.to_str().unwrap();
     for (args, needle) in [
-        (vec!["still", "builtin:demo", "--spp", "0", "--out", o], "--spp"),
-        (vec!["still", "builtin:demo", "--spp", "1", "--out", d.join("x.jpg").to_str().unwrap()], ".exr or .png"),
-        (vec!["still", "builtin:demo", "--spp", "1", "--camera", "nope", "--out", o], "no such camera"),
-        (vec!["still", "builtin:demo", "--spp", "1", "--clamp", "-3", "--out", o], "--clamp"),
+        (
+            vec!["still", "builtin:demo", "--spp", "0", "--out", o],
+            "--spp",
+        ),
+        (
+            vec![
+                "still",
+                "builtin:demo",
+                "--spp",
+                "1",
+                "--out",
+                d.join("x.jpg").to_str().unwrap(),
+            ],
+            ".exr or .png",
+        ),
+        (
+            vec![
+                "still",
+                "builtin:demo",
+                "--spp",
+                "1",
+                "--camera",
+                "nope",
+                "--out",
+                o,
+            ],
+            "no such camera",
+        ),
+        (
+            vec![
+                "still",
+                "builtin:demo",
+                "--spp",
+                "1",
+                "--clamp",
+                "-3",
+                "--out",
+                o,
+            ],
+            "--clamp",
+        ),
     ] {
         let (ok, _, err) = attend(&args);
         assert!(!ok, "{args:?} must fail");

@@ -62,10 +62,18 @@ fn bench_scene(name: &str, shot: &Shot, rows: &mut Vec<String>) {
     let t1 = Instant::now();
     let bvh = SceneBvh::new(&meshes, &at);
     let tlas_s = t1.elapsed().as_secs_f64();
-    let camera = Camera::new(shot.camera_at(0.0).expect("bench scenes have cameras"), SIZE);
+    let camera = Camera::new(
+        shot.camera_at(0.0).expect("bench scenes have cameras"),
+        SIZE,
+    );
     let lights = Lights::new(scene, &at);
     let n = (SIZE[0] * SIZE[1]) as usize;
-    let pos = |i: usize| Vec2::new((i % SIZE[0] as usize) as f32 + 0.5, (i / SIZE[0] as usize) as f32 + 0.5);
+    let pos = |i: usize| {
+        Vec2::new(
+            (i % SIZE[0] as usize) as f32 + 0.5,
+            (i / SIZE[0] as usize) as f32 + 0.5,
+        )
+    };
     let hits: Vec<Option<(Vec3, Vec3)>> = (0..n)
         .into_par_iter()
         .map(|i| {
@@ -86,7 +94,10 @@ fn bench_scene(name: &str, shot: &Shot, rows: &mut Vec<String>) {
         .collect();
     let origins: Vec<(Vec3, Vec3)> = hits.iter().flatten().copied().collect();
     for threads in [1usize, 2] {
-        let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().expect("a pool");
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .expect("a pool");
         let primary = pool.install(|| {
             best(|| {
                 (0..n)
@@ -104,7 +115,13 @@ fn bench_scene(name: &str, shot: &Shot, rows: &mut Vec<String>) {
                     .par_iter()
                     .enumerate()
                     .filter(|(i, (p, nrm))| {
-                        let mut s = SampleKey { seed: 1, frame: 0, pixel: *i as u32, index: 0 }.stream();
+                        let mut s = SampleKey {
+                            seed: 1,
+                            frame: 0,
+                            pixel: *i as u32,
+                            index: 0,
+                        }
+                        .stream();
                         let (u1, u2) = s.next_2d();
                         let d = Frame::new(*nrm).to_world(sample_cosine(u1, u2));
                         bvh.closest(*p, d, 0.0, f32::INFINITY).is_some()
@@ -118,7 +135,13 @@ fn bench_scene(name: &str, shot: &Shot, rows: &mut Vec<String>) {
                     .par_iter()
                     .enumerate()
                     .filter(|(i, (p, _))| {
-                        let mut s = SampleKey { seed: 2, frame: 0, pixel: *i as u32, index: 0 }.stream();
+                        let mut s = SampleKey {
+                            seed: 2,
+                            frame: 0,
+                            pixel: *i as u32,
+                            index: 0,
+                        }
+                        .stream();
                         let (u, u1, u2) = (s.next_1d(), s.next_1d(), s.next_1d());
                         match lights.sample_area(*p, u, u1, u2, |_, _| Vec3::ONE) {
                             Some(ls) => bvh.occluded(*p, ls.wi, 0.0, ls.dist * 0.999),
@@ -128,7 +151,14 @@ fn bench_scene(name: &str, shot: &Shot, rows: &mut Vec<String>) {
                     .count()
             })
         });
-        let tracer = PathTracer::new(scene, &meshes, at.clone(), Camera::new(camera.view, [320, 240]), TraceSettings::default(), 0);
+        let tracer = PathTracer::new(
+            scene,
+            &meshes,
+            at.clone(),
+            Camera::new(camera.view, [320, 240]),
+            TraceSettings::default(),
+            0,
+        );
         let (path_s, img) = pool.install(|| best(|| tracer.render(1, &|_| {})));
         rows.push(format!(
             "| {name} | {threads} | {:.2} | {:.2} | {:.2} | {:.3} | {:.2} |",
@@ -161,7 +191,10 @@ fn main() {
     ];
     match conference() {
         Some(shot) => bench_scene("conference (331k tris)", &shot, &mut rows),
-        None => println!("skipping the conference room: {} is absent", shared().display()),
+        None => println!(
+            "skipping the conference room: {} is absent",
+            shared().display()
+        ),
     }
     let cbox: &Path = &shared().join("reference/cbox/cbox.gltf");
     match load_shot(cbox) {

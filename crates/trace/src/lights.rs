@@ -39,6 +39,116 @@ pub struct LightSample {
     pub pdf: f32,
 }
 
+/// Share of environment-map samples drawn uniformly over the sphere rather than from the
+/// map's luminance: keeps the density positive wherever bilinear filtering makes the
+/// radiance positive, so importance sampling stays unbiased.
+pub const ENV_UNIFORM_SHARE: f32 = 0.1;
+
+/// Piecewise-constant 2-D distribution over an equirectangular map's texels, in
+/// proportion to luminance × sin θ (the solid angle a texel covers).
+#[derive(Clone, Debug)]
+pub struct EnvDistribution {
+    w: usize,
+    h: usize,
+    /// Per-row conditional CDFs (w + 1 entries a row).
+    conditional: Vec<f32>,
+    /// Marginal CDF over rows (h + 1 entries).
+    marginal: Vec<f32>,
+    /// Normalised density over (u, v) ∈ [0, 1)² of each texel.
+    density: Vec<f32>,
+}
+
+fn sample_cdf(cdf: &[f32], u: f32) -> (usize, f32) {
+    // cdf[0] = 0, cdf[n] = 1; find k with cdf[k] <= u < cdf[k + 1].
+    let n = cdf.len() - 1;
+    let k = cdf
+        .partition_point(|&c| c <= u)
+        .saturating_sub(1)
+        .min(n - 1);
+    let width = cdf[k + 1] - cdf[k];
+    let t = if width > 0.0 {
+        (u - cdf[k]) / width
+    } else {
+        0.5
+    };
+    (k, t.clamp(0.0, 1.0 - 1e-6))
+}
+
+impl EnvDistribution {
+    /// Builds the distribution of a map, `None` if it is black.
+    pub fn new(texture: &attend_scene::Texture) -> Option<Self> {
+        let (w, h) = (texture.width as usize, texture.height as usize);
+        if w == 0 || h == 0 || texture.texels.len() < w * h {
+            return None;
+        }
+        let mut f = vec![0f64; w * h];
+        for y in 0..h {
+            let sin = (PI * (y as f32 + 0.5) / h as f32).sin() as f64;
+            for x in 0..w {
+                let t = texture.texels[y * w + x];
+                let lum = 0.2126 * t.x + 0.7152 * t.y + 0.0722 * t.z;
+                f[y * w + x] = (lum.max(0.0) as f64) * sin;
+            }
+        }
+        let total: f64 = f.iter().sum();
+        if !(total > 0.0 && total.is_finite()) {
+            return None;
+        }
+        let mut conditional = Vec::with_capacity(h * (w + 1));
+        let mut marginal = Vec::with_capacity(h + 1);
+        marginal.push(0.0);
+        let mut acc_rows = 0.0f64;
+        for y in 0..h {
+            let row = &f[y * w..(y + 1) * w];
+            let row_sum: f64 = row.iter().sum();
+            let mut acc = 0.0f64;
+            conditional.push(0.0);
+            for &v in row {
+                acc += v;
+                conditional.push(if row_sum > 0.0 {
+                    (acc / row_sum) as f32
+                } else {
+                    0.0
+                });
+            }
+            if row_sum > 0.0 {
+                *conditional.last_mut().expect("the row has entries") = 1.0;
+            }
+            acc_rows += row_sum;
+            marginal.push((acc_rows / total) as f32);
+        }
+        *marginal.last_mut().expect("rows exist") = 1.0;
+        let scale = (w * h) as f64 / total;
+        let density = f.iter().map(|&v| (v * scale) as f32).collect();
+        Some(Self {
+            w,
+            h,
+            conditional,
+            marginal,
+            density,
+        })
+    }
+
+    /// A (u, v) in [0, 1)² drawn in proportion to the map, with its density over (u, v).
+    pub fn sample(&self, u1: f32, u2: f32) -> (Vec2, f32) {
+        let (y, ty) = sample_cdf(&self.marginal, u1);
+        let row = &self.conditional[y * (self.w + 1)..(y + 1) * (self.w + 1)];
+        let (x, tx) = sample_cdf(row, u2);
+        let uv = Vec2::new(
+            (x as f32 + tx) / self.w as f32,
+            (y as f32 + ty) / self.h as f32,
+        );
+        (uv, self.density[y * self.w + x])
+    }
+
+    /// Density over (u, v) at `uv`.
+    pub fn density(&self, uv: Vec2) -> f32 {
+        let x = ((uv.x * self.w as f32) as usize).min(self.w - 1);
+        let y = ((uv.y * self.h as f32) as usize).min(self.h - 1);
+        self.density[y * self.w + x]
+    }
+}
+
 /// The environment as a light.
 #[derive(Clone, Debug)]
 pub enum EnvLight {
@@ -46,8 +156,8 @@ pub enum EnvLight {
     None,
     /// Constant radiance.
     Constant(Vec3),
-    /// An equirectangular map (sampled uniformly over the sphere for next-event
-    /// estimation; importance sampling the map is future work).
+    /// An equirectangular map, importance-sampled by luminance (mixed with
+    /// [`ENV_UNIFORM_SHARE`] of uniform sphere sampling).
     Map {
         /// Texels, row 0 at the top (+Y).
         texture: attend_scene::Texture,
@@ -55,10 +165,29 @@ pub enum EnvLight {
         intensity: f32,
         /// Rotation about +Y, radians.
         rotation: f32,
+        /// Sampling distribution (`None` for a black map).
+        dist: Option<Box<EnvDistribution>>,
     },
 }
 
 impl EnvLight {
+    /// Map coordinates of direction `d` (unit): u along the azimuth, v = θ / π from +Y.
+    fn uv(d: Vec3, rotation: f32) -> Vec2 {
+        let phi = d.x.atan2(-d.z) + rotation;
+        Vec2::new(
+            (phi / TAU + 0.5).rem_euclid(1.0),
+            d.y.clamp(-1.0, 1.0).acos() * FRAC_1_PI,
+        )
+    }
+
+    /// Direction of map coordinates `uv` (inverse of [`EnvLight::uv`]).
+    fn direction(uv: Vec2, rotation: f32) -> Vec3 {
+        let phi = (uv.x - 0.5) * TAU - rotation;
+        let theta = uv.y * PI;
+        let st = theta.sin();
+        Vec3::new(st * phi.sin(), theta.cos(), -st * phi.cos())
+    }
+
     /// Radiance arriving from direction `d` (unit, pointing away from the scene).
     pub fn radiance(&self, d: Vec3) -> Vec3 {
         match self {
@@ -68,12 +197,8 @@ impl EnvLight {
                 texture,
                 intensity,
                 rotation,
-            } => {
-                let phi = d.x.atan2(-d.z) + rotation;
-                let u = (phi / TAU + 0.5).rem_euclid(1.0);
-                let v = d.y.clamp(-1.0, 1.0).acos() * FRAC_1_PI;
-                texture.sample_bilinear(Vec2::new(u, v)).truncate() * *intensity
-            }
+                ..
+            } => texture.sample_bilinear(Self::uv(d, *rotation)).truncate() * *intensity,
         }
     }
 
@@ -82,7 +207,9 @@ impl EnvLight {
         match self {
             Self::None => false,
             Self::Constant(c) => c.max_element() > 0.0,
-            Self::Map { intensity, .. } => *intensity > 0.0,
+            Self::Map {
+                intensity, dist, ..
+            } => *intensity > 0.0 && dist.is_some(),
         }
     }
 
@@ -91,22 +218,44 @@ impl EnvLight {
         match self {
             Self::None => 0.0,
             Self::Constant(_) => (n.dot(wi)).max(0.0) * FRAC_1_PI,
-            Self::Map { .. } => 1.0 / (4.0 * PI),
+            Self::Map { rotation, dist, .. } => {
+                let uniform = 1.0 / (4.0 * PI);
+                let Some(dist) = dist else { return uniform };
+                let uv = Self::uv(wi, *rotation);
+                let sin = (uv.y * PI).sin();
+                let map = if sin > 0.0 {
+                    dist.density(uv) / (2.0 * PI * PI * sin)
+                } else {
+                    0.0
+                };
+                ENV_UNIFORM_SHARE * uniform + (1.0 - ENV_UNIFORM_SHARE) * map
+            }
         }
     }
 
-    /// Samples a direction: cosine-weighted about `n` for a constant environment,
-    /// uniform over the sphere for a map.
+    /// Samples a direction: cosine-weighted about `n` for a constant environment, by the
+    /// map's luminance (or, with probability [`ENV_UNIFORM_SHARE`], uniformly) for a map.
     pub fn sample(&self, n: Vec3, u1: f32, u2: f32) -> Option<LightSample> {
         let wi = match self {
             Self::None => return None,
             Self::Constant(_) => Frame::new(n).to_world(sample_cosine(u1, u2)),
-            Self::Map { .. } => {
-                let z = 1.0 - 2.0 * u1;
-                let r = (1.0 - z * z).max(0.0).sqrt();
-                let phi = TAU * u2;
-                Vec3::new(r * phi.cos(), z, r * phi.sin())
-            }
+            Self::Map { rotation, dist, .. } => match dist {
+                Some(dist) if u1 >= ENV_UNIFORM_SHARE => {
+                    let u1 = (u1 - ENV_UNIFORM_SHARE) / (1.0 - ENV_UNIFORM_SHARE);
+                    Self::direction(dist.sample(u1, u2).0, *rotation)
+                }
+                _ => {
+                    let u1 = if dist.is_some() {
+                        u1 / ENV_UNIFORM_SHARE
+                    } else {
+                        u1
+                    };
+                    let z = 1.0 - 2.0 * u1.min(1.0);
+                    let r = (1.0 - z * z).max(0.0).sqrt();
+                    let phi = TAU * u2;
+                    Vec3::new(r * phi.cos(), z, r * phi.sin())
+                }
+            },
         };
         let pdf = self.pdf(n, wi);
         (pdf > 0.0).then(|| LightSample {
@@ -174,6 +323,7 @@ impl Lights {
             Environment::None => EnvLight::None,
             Environment::Constant(c) => EnvLight::Constant(*c),
             Environment::Map(m) => EnvLight::Map {
+                dist: EnvDistribution::new(&m.texture).map(Box::new),
                 texture: m.texture.clone(),
                 intensity: m.intensity,
                 rotation: m.rotation,
@@ -298,6 +448,74 @@ impl Lights {
                     pdf: 0.0,
                 })
             }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use glam::Vec4;
+
+    fn map() -> EnvLight {
+        let (w, h) = (16u32, 8u32);
+        let texels = (0..w * h)
+            .map(|i| {
+                let (x, y) = (i % w, i / w);
+                let v = if (3..6).contains(&x) && (1..3).contains(&y) {
+                    40.0
+                } else {
+                    0.5 + 0.1 * y as f32
+                };
+                Vec4::new(v, v * 0.8, v * 0.6, 1.0)
+            })
+            .collect();
+        let texture = attend_scene::Texture {
+            name: "t".into(),
+            width: w,
+            height: h,
+            texels,
+        };
+        EnvLight::Map {
+            dist: EnvDistribution::new(&texture).map(Box::new),
+            texture,
+            intensity: 1.0,
+            rotation: 0.7,
+        }
+    }
+
+    #[test]
+    fn map_pdf_integrates_to_one_and_uv_round_trips() {
+        let env = map();
+        let (nt, np) = (400, 800);
+        let mut total = 0.0f64;
+        for i in 0..nt {
+            let theta = PI * (i as f32 + 0.5) / nt as f32;
+            for j in 0..np {
+                let phi = TAU * (j as f32 + 0.5) / np as f32;
+                let d = Vec3::new(
+                    theta.sin() * phi.cos(),
+                    theta.cos(),
+                    theta.sin() * phi.sin(),
+                );
+                total += (env.pdf(Vec3::Y, d) * theta.sin()) as f64;
+            }
+        }
+        total *= (PI as f64 / nt as f64) * (TAU as f64 / np as f64);
+        assert!((total - 1.0).abs() < 2e-3, "∫ pdf dω = {total}");
+        for uv in [
+            Vec2::new(0.1, 0.2),
+            Vec2::new(0.7, 0.9),
+            Vec2::new(0.5, 0.5),
+        ] {
+            let back = EnvLight::uv(EnvLight::direction(uv, 0.7), 0.7);
+            assert!((back - uv).abs().max_element() < 1e-5, "{uv} → {back}");
+        }
+        // Sampled directions carry the density the pdf reports.
+        for k in 0..200 {
+            let (u1, u2) = ((k as f32 + 0.5) / 200.0, ((k * 37) % 200) as f32 / 200.0);
+            let ls = env.sample(Vec3::Y, u1, u2).unwrap();
+            assert!((ls.pdf - env.pdf(Vec3::Y, ls.wi)).abs() <= 1e-4 * ls.pdf.max(1.0));
         }
     }
 }

@@ -5,9 +5,22 @@ use attend_scene::{CameraView, Environment, LocalTransform, Material, Scene};
 use attend_trace::{Camera, MeshBvhs, PathTracer, RenderedImage, TraceSettings};
 use glam::{Vec2, Vec3};
 
-fn render(scene: &Scene, view: CameraView, size: [u32; 2], spp: u32, settings: TraceSettings) -> RenderedImage {
+fn render(
+    scene: &Scene,
+    view: CameraView,
+    size: [u32; 2],
+    spp: u32,
+    settings: TraceSettings,
+) -> RenderedImage {
     let meshes = MeshBvhs::build(scene);
-    let tracer = PathTracer::new(scene, &meshes, scene.at(0.0, 0.0), Camera::new(view, size), settings, 0);
+    let tracer = PathTracer::new(
+        scene,
+        &meshes,
+        scene.at(0.0, 0.0),
+        Camera::new(view, size),
+        settings,
+        0,
+    );
     tracer.render(spp, &|_| {})
 }
 
@@ -49,7 +62,10 @@ fn diffuse_sphere_in_uniform_environment() {
         .map(|(x, y)| img.pixels[(y * size[0] + x) as usize].x)
         .collect();
     let (m, se) = stats(&inner);
-    assert!((m - 1.0).abs() < 4.0 * se + 0.005, "sphere radiance {m} ± {se}, expected a·L = 1");
+    assert!(
+        (m - 1.0).abs() < 4.0 * se + 0.005,
+        "sphere radiance {m} ± {se}, expected a·L = 1"
+    );
     // The background is the environment itself.
     assert!((img.pixels[0].x - 2.0).abs() < 1e-6);
 }
@@ -67,9 +83,24 @@ fn closed_emitting_enclosure() {
     // An outward-facing box seen from inside: the walls emit from both sides.
     let mesh = s.add_mesh(cuboid("room", Vec3::splat(4.0), m));
     s.add_object("room", mesh, LocalTransform::default());
-    let view = CameraView::look_at(Vec3::new(0.3, -0.2, 0.5), Vec3::new(1.0, 0.4, -1.0), Vec3::Y, 1.2).unwrap();
+    let view = CameraView::look_at(
+        Vec3::new(0.3, -0.2, 0.5),
+        Vec3::new(1.0, 0.4, -1.0),
+        Vec3::Y,
+        1.2,
+    )
+    .unwrap();
     let max_depth = 64;
-    let img = render(&s, view, [24, 16], 64, TraceSettings { max_depth, ..TraceSettings::default() });
+    let img = render(
+        &s,
+        view,
+        [24, 16],
+        64,
+        TraceSettings {
+            max_depth,
+            ..TraceSettings::default()
+        },
+    );
     let expected = le * (1.0 - a.powi(max_depth as i32)) / (1.0 - a);
     let lum: Vec<f32> = img.pixels.iter().map(|c| c.x).collect();
     let (m, se) = stats(&lum);
@@ -88,11 +119,96 @@ fn bit_identical_for_one_and_two_threads() {
             .num_threads(threads)
             .build()
             .unwrap()
-            .install(|| render(&shot.scene, view, [32, 24], 3, TraceSettings { seed: 9, ..TraceSettings::default() }))
+            .install(|| {
+                render(
+                    &shot.scene,
+                    view,
+                    [32, 24],
+                    3,
+                    TraceSettings {
+                        seed: 9,
+                        ..TraceSettings::default()
+                    },
+                )
+            })
     };
     let (one, two) = (run(1), run(2));
-    let bits = |img: &RenderedImage| img.pixels.iter().flat_map(|c| c.to_array().map(f32::to_bits)).collect::<Vec<u32>>();
+    let bits = |img: &RenderedImage| {
+        img.pixels
+            .iter()
+            .flat_map(|c| c.to_array().map(f32::to_bits))
+            .collect::<Vec<u32>>()
+    };
     assert_eq!(bits(&one), bits(&two));
     assert_eq!(one.rays, two.rays);
     assert!(one.pixels.iter().any(|c| c.max_element() > 0.0));
+}
+
+/// A diffuse sphere under a non-uniform environment map: at the point facing the camera
+/// (normal +Z) the radiance is (a/π)·∫ L(ω) cos θ dω over the hemisphere, evaluated here
+/// by quadrature of the same bilinear map lookup. Exercises map importance sampling and
+/// its MIS with BSDF sampling.
+#[test]
+fn diffuse_sphere_under_environment_map() {
+    use attend_scene::{EnvironmentMap, Texture};
+    use glam::Vec4;
+    let (w, h) = (32u32, 16u32);
+    let texels: Vec<Vec4> = (0..w * h)
+        .map(|i| {
+            let (x, y) = (i % w, i / w);
+            let v = if (10..14).contains(&x) && (4..7).contains(&y) {
+                30.0
+            } else {
+                0.2 + 0.05 * x as f32
+            };
+            Vec4::new(v, v, v, 1.0)
+        })
+        .collect();
+    let texture = Texture {
+        name: "env".into(),
+        width: w,
+        height: h,
+        texels,
+    };
+    let mut s = Scene::default();
+    sphere(&mut s, 0.5);
+    s.environment = Environment::Map(Box::new(EnvironmentMap {
+        path: "env".into(),
+        texture: texture.clone(),
+        intensity: 1.0,
+        rotation: 0.3,
+    }));
+    // A 1-pixel camera with a tiny field of view looking at the sphere's +Z pole.
+    let view = CameraView::look_at(Vec3::new(0.0, 0.0, 3.0), Vec3::ZERO, Vec3::Y, 0.002).unwrap();
+    let img = render(&s, view, [1, 1], 20_000, TraceSettings::default());
+    let got = img.pixels[0].x as f64;
+    // Quadrature: L(ω) for ω = (sin θ cos φ, sin θ sin φ, cos θ) around +Z.
+    let lookup = |d: Vec3| {
+        let phi = d.x.atan2(-d.z) + 0.3;
+        let uv = Vec2::new(
+            (phi / std::f32::consts::TAU + 0.5).rem_euclid(1.0),
+            d.y.clamp(-1.0, 1.0).acos() / std::f32::consts::PI,
+        );
+        texture.sample_bilinear(uv).x as f64
+    };
+    let (nt, np) = (300, 600);
+    let mut e = 0.0f64;
+    for i in 0..nt {
+        let theta = std::f64::consts::FRAC_PI_2 * (i as f64 + 0.5) / nt as f64;
+        for j in 0..np {
+            let phi = std::f64::consts::TAU * (j as f64 + 0.5) / np as f64;
+            let d = Vec3::new(
+                (theta.sin() * phi.cos()) as f32,
+                (theta.sin() * phi.sin()) as f32,
+                theta.cos() as f32,
+            );
+            e += lookup(d) * theta.cos() * theta.sin();
+        }
+    }
+    e *= (std::f64::consts::FRAC_PI_2 / nt as f64) * (std::f64::consts::TAU / np as f64);
+    let expected = 0.5 / std::f64::consts::PI * e;
+    assert!(
+        (got / expected - 1.0).abs() < 0.02,
+        "radiance {got}, expected {expected}"
+    );
 }
