@@ -285,9 +285,8 @@ fn saliency_into(importance: &[f32], width: usize, height: usize, d: usize, out:
     });
 }
 
-/// Pooled statistics of a quadtree node.
-#[derive(Clone, Copy, Default)]
-struct Agg {
+/// A node's pooled statistics in f64, as the conspicuity evaluation reads them.
+struct Stats {
     sum: [f64; 3],
     sum_sq: [f64; 3],
     n: f64,
@@ -298,31 +297,11 @@ struct Agg {
     sal: f32,
 }
 
-impl Agg {
-    #[inline(always)]
-    fn add(&mut self, o: &Agg) {
-        for c in 0..3 {
-            self.sum[c] += o.sum[c];
-            self.sum_sq[c] += o.sum_sq[c];
-        }
-        self.n += o.n;
-        self.err_sum += o.err_sum;
-        self.motion[0] += o.motion[0];
-        self.motion[1] += o.motion[1];
-        self.err_n += o.err_n;
-        self.pixels += o.pixels;
-        // A comparison, not f32::max: the NaN handling of max() costs here, and
-        // saliencies are never NaN.
-        if o.sal > self.sal {
-            self.sal = o.sal;
-        }
-    }
-}
-
-/// Statistics of a base-level node (at most 2×2 pixels), pooled in f32 — exact enough
-/// for four pixels — in lanes the compiler can add as vectors.
+/// Pooled statistics of a quadtree node, stored in f32 lanes the compiler adds as
+/// vectors. The quadtree sums pairwise (four children at a time), so f32 rounding grows
+/// only with the tree's depth, far below the precision of the f32 per-pixel input sums.
 #[derive(Clone, Copy, Default)]
-struct BaseAgg {
+struct Agg {
     /// Σr, Σg, Σb, sample count.
     sum: [f32; 4],
     /// Σr², Σg², Σb², Σ relative error.
@@ -333,11 +312,29 @@ struct BaseAgg {
     sal: f32,
 }
 
-impl BaseAgg {
-    fn widen(&self) -> Agg {
+impl Agg {
+    #[inline(always)]
+    fn merge(&mut self, o: &Agg) {
+        for (a, b) in [
+            (&mut self.sum, &o.sum),
+            (&mut self.sum_sq, &o.sum_sq),
+            (&mut self.misc, &o.misc),
+        ] {
+            for (a, b) in a.iter_mut().zip(b) {
+                *a += b;
+            }
+        }
+        // A comparison, not f32::max: the NaN handling of max() costs here, and
+        // saliencies are never NaN.
+        if o.sal > self.sal {
+            self.sal = o.sal;
+        }
+    }
+
+    fn widen(&self) -> Stats {
         let [s0, s1, s2, n] = self.sum.map(f64::from);
         let [q0, q1, q2, e] = self.sum_sq.map(f64::from);
-        Agg {
+        Stats {
             sum: [s0, s1, s2],
             sum_sq: [q0, q1, q2],
             n,
@@ -350,34 +347,15 @@ impl BaseAgg {
     }
 }
 
-/// Node statistics that can be pooled into a parent.
-trait Pool {
-    fn pool_into(&self, a: &mut Agg);
-}
-
-impl Pool for Agg {
-    #[inline(always)]
-    fn pool_into(&self, a: &mut Agg) {
-        a.add(self);
-    }
-}
-
-impl Pool for BaseAgg {
-    #[inline(always)]
-    fn pool_into(&self, a: &mut Agg) {
-        a.add(&self.widen());
-    }
-}
-
 /// Pools the children `(first, count)` in x and y of a node from the next level's
 /// row-major node array (`nx` nodes a row).
 #[inline(always)]
-fn pool<C: Pool>(children: &[C], nx: usize, (fx, cx): (u32, u32), (fy, cy): (u32, u32)) -> Agg {
+fn pool(children: &[Agg], nx: usize, (fx, cx): (u32, u32), (fy, cy): (u32, u32)) -> Agg {
     let mut a = Agg::default();
     for y in fy..fy + cy {
         let row = &children[y as usize * nx..];
         for c in &row[fx as usize..(fx + cx) as usize] {
-            c.pool_into(&mut a);
+            a.merge(c);
         }
     }
     a
@@ -512,7 +490,7 @@ struct Ctx<'a> {
 impl Ctx<'_> {
     /// Adds pixel `i` to `a`.
     #[inline(always)]
-    fn add_pixel(&self, a: &mut BaseAgg, i: usize) {
+    fn add_pixel(&self, a: &mut Agg, i: usize) {
         let m = self.b.motion[i];
         let sal = self.sal[i];
         if sal > a.sal {
@@ -543,7 +521,7 @@ impl Ctx<'_> {
 
     /// Relative error of a node: pooled standard error of the mean when it has enough
     /// samples, else the mean of its pixels' own estimates.
-    fn relative_error(&self, a: &Agg) -> f64 {
+    fn relative_error(&self, a: &Stats) -> f64 {
         if a.n >= self.p.min_pooled_samples as f64 {
             let inv_n = 1.0 / a.n;
             let inv_n1 = 1.0 / (a.n - 1.0);
@@ -566,9 +544,10 @@ impl Ctx<'_> {
     }
 
     fn node_ec(&self, a: &Agg, w: u32, h: u32, cache: &mut CsfCache) -> f32 {
-        if a.sal <= 0.0 || a.err_n == 0 {
+        if a.sal <= 0.0 || a.misc[2] == 0.0 {
             return 0.0;
         }
+        let a = &a.widen();
         let rad2 = ((w * w + h * h) as f64) / 8.0;
         let rho = self.rho[(w * (self.cell + 1) + h) as usize];
         if rho > self.p.max_cpd {
@@ -604,7 +583,7 @@ impl Ctx<'_> {
         &self,
         shape: &CellShape,
         (x0, y0): (usize, usize),
-        base_nodes: &[BaseAgg],
+        base_nodes: &[Agg],
         pix_ec: &[f32],
         out: &mut [f32],
         sc: &mut Scratch,
@@ -621,7 +600,7 @@ impl Ctx<'_> {
             for (j, &(_, lh)) in ys.iter().enumerate() {
                 for (i, &(_, lw)) in xs.iter().enumerate() {
                     let k = j * xs.len() + i;
-                    sc.ec[off + k] = self.node_ec(&base_nodes[k].widen(), lw, lh, &mut sc.cache);
+                    sc.ec[off + k] = self.node_ec(&base_nodes[k], lw, lh, &mut sc.cache);
                 }
             }
         }
@@ -719,7 +698,7 @@ impl CsfCache {
 
 /// Per-thread working memory of the EC map.
 struct Scratch {
-    base: Vec<BaseAgg>,
+    base: Vec<Agg>,
     pix_ec: Vec<f32>,
     agg: Vec<Agg>,
     ec: Vec<f32>,
@@ -815,7 +794,7 @@ pub fn ec_map_into(
             let total = cells.last().map_or(0, |c| c.2 + c.1.base_nodes());
             let mut base = std::mem::take(&mut sc.base);
             base.clear();
-            base.resize(total, BaseAgg::default());
+            base.resize(total, Agg::default());
             let mut pix_ec = std::mem::take(&mut sc.pix_ec);
             pix_ec.clear();
             if !ctx.leaf_beyond_cutoff {
@@ -835,9 +814,9 @@ pub fn ec_map_into(
                     } else {
                         for (lx, (i, &px)) in pixels.zip(&shape.x_parent).enumerate() {
                             ctx.add_pixel(&mut nodes[px as usize], i);
-                            let mut a = BaseAgg::default();
+                            let mut a = Agg::default();
                             ctx.add_pixel(&mut a, i);
-                            pix_ec[ly * w + x0 + lx] = ctx.node_ec(&a.widen(), 1, 1, &mut sc.cache);
+                            pix_ec[ly * w + x0 + lx] = ctx.node_ec(&a, 1, 1, &mut sc.cache);
                         }
                     }
                 }

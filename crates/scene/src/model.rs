@@ -137,7 +137,7 @@ pub struct TextureRef {
 }
 
 /// The glTF 2.0 metallic-roughness material, with the extensions this project reads.
-/// OBJ materials are mapped onto it (see [`crate::obj`]).
+/// OBJ materials are mapped onto it (see [`crate::obj_load`]).
 #[derive(Clone, Debug, PartialEq)]
 pub struct Material {
     /// Name from the file.
