@@ -285,18 +285,6 @@ fn saliency_into(importance: &[f32], width: usize, height: usize, d: usize, out:
     });
 }
 
-/// A node's pooled statistics in f64, as the conspicuity evaluation reads them.
-struct Stats {
-    sum: [f64; 3],
-    sum_sq: [f64; 3],
-    n: f64,
-    err_sum: f64,
-    motion: [f64; 2],
-    err_n: u32,
-    pixels: u32,
-    sal: f32,
-}
-
 /// Pooled statistics of a quadtree node, stored in f32 lanes the compiler adds as
 /// vectors. The quadtree sums pairwise (four children at a time), so f32 rounding grows
 /// only with the tree's depth, far below the precision of the f32 per-pixel input sums.
@@ -328,21 +316,6 @@ impl Agg {
         // saliencies are never NaN.
         if o.sal > self.sal {
             self.sal = o.sal;
-        }
-    }
-
-    fn widen(&self) -> Stats {
-        let [s0, s1, s2, n] = self.sum.map(f64::from);
-        let [q0, q1, q2, e] = self.sum_sq.map(f64::from);
-        Stats {
-            sum: [s0, s1, s2],
-            sum_sq: [q0, q1, q2],
-            n,
-            err_sum: e,
-            motion: [self.misc[0] as f64, self.misc[1] as f64],
-            err_n: self.misc[2] as u32,
-            pixels: self.misc[3] as u32,
-            sal: self.sal,
         }
     }
 }
@@ -521,25 +494,26 @@ impl Ctx<'_> {
 
     /// Relative error of a node: pooled standard error of the mean when it has enough
     /// samples, else the mean of its pixels' own estimates.
-    fn relative_error(&self, a: &Stats) -> f64 {
-        if a.n >= self.p.min_pooled_samples as f64 {
-            let inv_n = 1.0 / a.n;
-            let inv_n1 = 1.0 / (a.n - 1.0);
+    fn relative_error(&self, a: &Agg) -> f64 {
+        let n = a.sum[3] as f64;
+        if n >= self.p.min_pooled_samples as f64 {
+            let inv_n = 1.0 / n;
+            let inv_n1 = 1.0 / (n - 1.0);
             let mut max_var = 0.0f64;
             let mut lum = 0.0;
-            for ((s, s2), wt) in a.sum.iter().zip(&a.sum_sq).zip(LUMINANCE_WEIGHTS) {
+            for c in 0..3 {
+                let (s, s2) = (a.sum[c] as f64, a.sum_sq[c] as f64);
                 let mean = s * inv_n;
                 max_var = max_var.max((s2 - s * mean) * inv_n1);
-                lum += wt * mean;
+                lum += LUMINANCE_WEIGHTS[c] * mean;
             }
             if lum < LUMINANCE_FLOOR {
                 return 1.0;
             }
             (max_var.max(0.0) * inv_n).sqrt() / lum
-        } else if a.err_n > 0 {
-            a.err_sum / a.err_n as f64
         } else {
-            0.0
+            // misc[2] (pixels with an estimate) is > 0 here: node_ec checked it.
+            a.sum_sq[3] as f64 / a.misc[2] as f64
         }
     }
 
@@ -547,14 +521,13 @@ impl Ctx<'_> {
         if a.sal <= 0.0 || a.misc[2] == 0.0 {
             return 0.0;
         }
-        let a = &a.widen();
         let rad2 = ((w * w + h * h) as f64) / 8.0;
         let rho = self.rho[(w * (self.cell + 1) + h) as usize];
         if rho > self.p.max_cpd {
             return 0.0;
         }
-        let inv_px = 1.0 / a.pixels as f64;
-        let (mx, my) = (a.motion[0] * inv_px, a.motion[1] * inv_px);
+        let inv_px = 1.0 / a.misc[3] as f64;
+        let (mx, my) = (a.misc[0] as f64 * inv_px, a.misc[1] as f64 * inv_px);
         let speed = (mx * mx + my * my).sqrt();
         let streak = self.p.shutter * speed;
         if self.p.shutter > 0.0 && streak * streak >= 4.0 * rad2 {
