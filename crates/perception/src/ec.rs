@@ -501,11 +501,11 @@ impl Ctx<'_> {
             let inv_n1 = 1.0 / (n - 1.0);
             let mut max_var = 0.0f64;
             let mut lum = 0.0;
-            for c in 0..3 {
-                let (s, s2) = (a.sum[c] as f64, a.sum_sq[c] as f64);
+            for ((&s, &s2), wt) in a.sum.iter().zip(&a.sum_sq).zip(LUMINANCE_WEIGHTS) {
+                let (s, s2) = (s as f64, s2 as f64);
                 let mean = s * inv_n;
                 max_var = max_var.max((s2 - s * mean) * inv_n1);
-                lum += LUMINANCE_WEIGHTS[c] * mean;
+                lum += wt * mean;
             }
             if lum < LUMINANCE_FLOOR {
                 return 1.0;
