@@ -24,11 +24,15 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Command {
-    /// Render the built-in demo (an office with five teapots) and say where the output is.
+    /// Render the built-in demo (an office with five teapots): its first, middle and last
+    /// frames, path traced, plus eye-light previews; says where the output is.
     Demo {
         /// Output folder.
         #[arg(long, default_value = "out/demo")]
         out: PathBuf,
+        /// Samples per pixel of the path-traced frames.
+        #[arg(long, default_value_t = 16, value_parser = clap::value_parser!(u32).range(1..=MAX_SPP as i64))]
+        spp: u32,
     },
     /// Print what a scene or shot file holds: objects (the names a task refers to),
     /// triangles, materials, lights, cameras, animation clips and warnings.
@@ -242,7 +246,7 @@ fn main() -> Result<()> {
                 }
             );
         }
-        Command::Demo { out } => {
+        Command::Demo { out, spp } => {
             let start = Instant::now();
             let shot = demo_shot();
             std::fs::create_dir_all(&out)
@@ -250,14 +254,46 @@ fn main() -> Result<()> {
             let summary = info::describe(&shot);
             output::write_atomic(&out.join("scene.txt"), summary.as_bytes())?;
             print!("{summary}");
+            let meshes = MeshBvhs::build(&shot.scene);
             let n = shot.frames.count;
+            let mut samples = 0;
             for (label, frame) in [("first", 0), ("middle", n / 2), ("last", n - 1)] {
-                let path = out.join(format!("preview_{label}.png"));
-                render_preview(&shot, shot.frames.time(frame), shot.resolution, &path)?;
+                let t = shot.frames.time(frame);
+                render_preview(
+                    &shot,
+                    t,
+                    shot.resolution,
+                    &out.join(format!("preview_{label}.png")),
+                )?;
+                let camera = Camera::new(shot.camera_at(t)?, shot.resolution);
+                let tracer = PathTracer::new(
+                    &shot.scene,
+                    &meshes,
+                    shot.scene.at(t, 0.0),
+                    camera,
+                    TraceSettings::default(),
+                    frame,
+                );
+                let img = tracer.render(spp, &|_| {});
+                samples += img.samples;
+                output::write_exr(
+                    &out.join(format!("frame_{frame:04}.exr")),
+                    &img.pixels,
+                    shot.resolution,
+                )?;
+                output::write_png(
+                    &out.join(format!("frame_{frame:04}.png")),
+                    &img.pixels,
+                    shot.resolution,
+                    0.0,
+                )?;
             }
             println!(
-                "\nwrote {0}/scene.txt and {0}/preview_{{first,middle,last}}.png in {1:.2} s",
+                "\nwrote to {}: scene.txt, preview_{{first,middle,last}}.png (eye-light previews) and \
+                 frame_{{0000,{:04},{:04}}}.exr/.png (path traced, {spp} spp, {samples} samples) in {:.2} s",
                 out.display(),
+                n / 2,
+                n - 1,
                 start.elapsed().as_secs_f64()
             );
         }

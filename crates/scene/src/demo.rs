@@ -144,7 +144,7 @@ pub fn office() -> Scene {
     let frame_mat = o.mat(Material::glossy("frame", Vec3::new(0.15, 0.10, 0.06), 0.4));
     let picture = o.mat(Material::diffuse("picture", Vec3::new(0.30, 0.50, 0.25)));
     let screen = o.mat(Material::glossy("monitor_screen", Vec3::splat(0.02), 0.1));
-    let light = o.mat(Material::emitter("ceiling_light", Vec3::splat(12.0)));
+    let light = o.mat(Material::emitter("ceiling_light", Vec3::splat(20.0)));
 
     // Shell: inward-facing quads.
     let quads = [
