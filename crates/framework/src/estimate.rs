@@ -1,0 +1,126 @@
+//! Per-pixel sample accumulation and the relative error estimate (SPEC §3).
+
+use attend_perception::Accuracy;
+use attend_perception::ec::{LUMINANCE_FLOOR, LUMINANCE_WEIGHTS};
+
+use crate::maps::Maps;
+use crate::renderer::NO_OBJECT;
+
+/// How many same-object sampled neighbours pool into the estimate of a pixel with at
+/// most one sample (SPEC §3, ranimove).
+pub const NEIGHBOURS: usize = 5;
+/// Half width of the neighbour window (7×7, SPEC §3).
+pub const NEIGHBOUR_RADIUS: i32 = 3;
+
+/// Running sums of each pixel's samples.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Samples {
+    /// Σc per pixel.
+    pub sum: Vec<[f32; 3]>,
+    /// Σc² per pixel and channel.
+    pub sum_sq: Vec<[f32; 3]>,
+    /// Samples per pixel.
+    pub count: Vec<u32>,
+}
+
+impl Samples {
+    /// Empty sums for `n` pixels.
+    pub fn new(n: usize) -> Self {
+        Self {
+            sum: vec![[0.0; 3]; n],
+            sum_sq: vec![[0.0; 3]; n],
+            count: vec![0; n],
+        }
+    }
+
+    /// Adds one sample to pixel `i`.
+    pub fn add(&mut self, i: usize, c: [f32; 3]) {
+        for ((s, q), v) in self.sum[i].iter_mut().zip(&mut self.sum_sq[i]).zip(c) {
+            *s += v;
+            *q += v * v;
+        }
+        self.count[i] += 1;
+    }
+
+    /// Mean colour of pixel `i` (black without samples).
+    pub fn mean(&self, i: usize) -> [f32; 3] {
+        let n = self.count[i].max(1) as f32;
+        self.sum[i].map(|s| s / n)
+    }
+}
+
+fn luminance(c: [f32; 3]) -> f64 {
+    c.iter()
+        .zip(LUMINANCE_WEIGHTS)
+        .map(|(&v, w)| v as f64 * w)
+        .sum()
+}
+
+/// Relative error of every pixel (SPEC §3):
+/// * background pixels are exact after one sample;
+/// * n ≥ 2: standard error of the mean over mean luminance (largest channel variance);
+/// * n ≤ 1: relative standard deviation of up to [`NEIGHBOURS`] nearest sampled pixels on
+///   the same object within the 7×7 window, divided by √max(n, 1); too few → unknown.
+pub fn relative_errors(s: &Samples, maps: &Maps, out: &mut Vec<Accuracy>) {
+    let (w, h) = (maps.width, maps.height);
+    out.clear();
+    out.resize(w * h, Accuracy::Unknown);
+    let mut near: Vec<(i32, usize)> = Vec::with_capacity(49);
+    for (i, slot) in out.iter_mut().enumerate() {
+        let n = s.count[i];
+        if maps.object[i] == NO_OBJECT {
+            *slot = if n >= 1 {
+                Accuracy::Exact
+            } else {
+                Accuracy::Unknown
+            };
+            continue;
+        }
+        if n >= 2 {
+            let nf = n as f64;
+            let mean = s.sum[i].map(|v| (v as f64 / nf) as f32);
+            let max_var = (0..3)
+                .map(|k| {
+                    ((s.sum_sq[i][k] as f64 - s.sum[i][k] as f64 * mean[k] as f64) / (nf - 1.0))
+                        .max(0.0)
+                })
+                .fold(0.0, f64::max);
+            let lum = luminance(mean);
+            *slot = Accuracy::Estimated(if lum < LUMINANCE_FLOOR {
+                1.0
+            } else {
+                ((max_var / nf).sqrt() / lum) as f32
+            });
+            continue;
+        }
+        // Nearest sampled same-object neighbours in the 7×7 window.
+        let (x, y) = ((i % w) as i32, (i / w) as i32);
+        near.clear();
+        for dy in -NEIGHBOUR_RADIUS..=NEIGHBOUR_RADIUS {
+            for dx in -NEIGHBOUR_RADIUS..=NEIGHBOUR_RADIUS {
+                let (nx, ny) = (x + dx, y + dy);
+                if nx < 0 || ny < 0 || nx >= w as i32 || ny >= h as i32 {
+                    continue;
+                }
+                let j = ny as usize * w + nx as usize;
+                if s.count[j] > 0 && maps.object[j] == maps.object[i] {
+                    near.push((dx * dx + dy * dy, j));
+                }
+            }
+        }
+        near.sort_unstable();
+        near.truncate(NEIGHBOURS);
+        if near.len() < 2 {
+            *slot = Accuracy::Unknown;
+            continue;
+        }
+        let lums: Vec<f64> = near.iter().map(|&(_, j)| luminance(s.mean(j))).collect();
+        let m = lums.iter().sum::<f64>() / lums.len() as f64;
+        let var = lums.iter().map(|l| (l - m).powi(2)).sum::<f64>() / (lums.len() - 1) as f64;
+        *slot = Accuracy::Estimated(if m < LUMINANCE_FLOOR {
+            1.0
+        } else {
+            (var.sqrt() / m / (n.max(1) as f64).sqrt()) as f32
+        });
+    }
+}

@@ -1,0 +1,311 @@
+//! The perceptual rendering framework of attend: the paper's Figure 9 (Cater, Chalmers &
+//! Ward 2003; `../shared/SPEC.md` §1–§8), talking to any renderer through the small
+//! [`Renderer`] trait.
+//!
+//! [`render_frame`] reads as the figure: entity ranking → object, depth and motion maps →
+//! task map → sparse first-order render → error estimate → refine the most conspicuous
+//! pixels (error-conspicuity map from Daly's CSF) until the frame's budget is spent or no
+//! error is visible → fill unsampled pixels.
+//!
+//! ```
+//! use attend_framework::{FrameSettings, Primary, Quality, Renderer, Shaded, render_frame};
+//!
+//! /// A grey wall (object 0) with noise of known size.
+//! struct Wall;
+//! impl Renderer for Wall {
+//!     fn size(&self) -> [u32; 2] { [32, 24] }
+//!     fn primary(&self, _x: u32, _y: u32) -> Primary {
+//!         Primary { object: 0, depth: 1.0, motion: None }
+//!     }
+//!     fn shade(&self, x: u32, y: u32, k: u32, _q: Quality) -> Shaded {
+//!         let noise = if (x + y + k) % 2 == 0 { 0.1 } else { -0.1 };
+//!         Shaded { color: [0.5 + noise; 3], rays: 1 }
+//!     }
+//! }
+//!
+//! let settings = FrameSettings { samples: 32 * 24 * 2, ..FrameSettings::default() };
+//! let frame = render_frame(&Wall, &[1.0], &settings);
+//! assert_eq!(frame.stats.samples, 32 * 24 * 2);
+//! assert!((frame.pixels[0][0] - 0.5).abs() <= 0.1);
+//! ```
+#![deny(missing_docs)]
+
+pub mod estimate;
+pub mod fill;
+pub mod maps;
+mod renderer;
+pub mod schedule;
+
+use std::time::Instant;
+
+use attend_perception::{Accuracy, EcMap, EcParams, FrameBuffers, Viewing, ec_map_into};
+
+pub use estimate::Samples;
+pub use maps::Maps;
+pub use renderer::{NO_OBJECT, Primary, Quality, Renderer, Shaded};
+pub use schedule::{FirstOrderDensity, Priority};
+
+/// Share of the image re-sorted and refined per round after the first full pass
+/// (SPEC §6: re-sort after every W·H/8 samples and continue with the top 1/8).
+pub const REFINE_FRACTION: usize = 8;
+
+/// How refinement chooses pixels.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub enum Mode {
+    /// The paper's framework: task map and CSF (error conspicuity) first.
+    #[default]
+    Task,
+    /// The honest baseline: the same renderer and budget, every pixel equally important,
+    /// refinement by relative error alone.
+    Uniform,
+}
+
+/// Per-frame settings.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct FrameSettings {
+    /// Samples per frame, first order included (a deterministic budget).
+    pub samples: u64,
+    /// Stop early once no error is conspicuous anywhere (EC map all zero).
+    pub until_invisible: bool,
+    /// Task or uniform refinement.
+    pub mode: Mode,
+    /// First-order pattern.
+    pub first_order: FirstOrderDensity,
+    /// Viewing conditions (pixels per degree).
+    pub viewing: Viewing,
+    /// EC-map parameters (fps, shutter, CSF …).
+    pub ec: EcParams,
+}
+
+impl Default for FrameSettings {
+    fn default() -> Self {
+        Self {
+            samples: 0,
+            until_invisible: false,
+            mode: Mode::Task,
+            first_order: FirstOrderDensity::default(),
+            viewing: Viewing::paper(640),
+            ec: EcParams::default(),
+        }
+    }
+}
+
+/// Why a frame stopped refining.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Stop {
+    /// The sample budget was spent.
+    Budget,
+    /// No error was conspicuous any more.
+    Invisible,
+}
+
+/// What a frame cost and where its time went.
+#[derive(Clone, Debug, PartialEq)]
+pub struct FrameStats {
+    /// Samples taken.
+    pub samples: u64,
+    /// Rays those samples cost.
+    pub rays: u64,
+    /// Share of pixels that received at least one refinement sample.
+    pub refined_share: f64,
+    /// Largest and mean EC of the last EC map.
+    pub ec_max: f32,
+    /// Mean EC of the last EC map.
+    pub ec_mean: f64,
+    /// Why refinement stopped.
+    pub stop: Stop,
+    /// Seconds per stage: maps, first order, error estimate, EC map, refinement, fill.
+    pub seconds: [f64; 6],
+}
+
+/// A finished frame.
+#[derive(Clone, Debug)]
+pub struct Frame {
+    /// Linear RGB per pixel.
+    pub pixels: Vec<[f32; 3]>,
+    /// The per-frame maps.
+    pub maps: Maps,
+    /// The per-pixel sums.
+    pub samples: Samples,
+    /// The last relative-error estimate.
+    pub accuracy: Vec<Accuracy>,
+    /// The last EC map.
+    pub ec: EcMap,
+    /// Statistics.
+    pub stats: FrameStats,
+}
+
+struct Budget {
+    limit: u64,
+    used: u64,
+    rays: u64,
+}
+
+impl Budget {
+    fn left(&self) -> u64 {
+        self.limit.saturating_sub(self.used)
+    }
+}
+
+/// Adds the time since `clock` to stage `k` and restarts the clock.
+fn lap(seconds: &mut [f64; 6], k: usize, clock: &mut Instant) {
+    seconds[k] += clock.elapsed().as_secs_f64();
+    *clock = Instant::now();
+}
+
+fn shade_into(
+    r: &dyn Renderer,
+    s: &mut Samples,
+    budget: &mut Budget,
+    pixels: &[usize],
+    q: Quality,
+) {
+    use rayon::prelude::*;
+    let w = r.size()[0] as usize;
+    let take = pixels.len().min(budget.left() as usize);
+    let shaded: Vec<Shaded> = pixels[..take]
+        .par_iter()
+        .map(|&i| r.shade((i % w) as u32, (i / w) as u32, s.count[i], q))
+        .collect();
+    for (&i, sh) in pixels[..take].iter().zip(shaded) {
+        s.add(i, sh.color);
+        budget.rays += sh.rays as u64;
+    }
+    budget.used += take as u64;
+}
+
+/// Renders one frame as Figure 9: `importance` is the entity ranking (task importance
+/// per object id, ids beyond it count as 1).
+pub fn render_frame(
+    renderer: &dyn Renderer,
+    importance: &[f32],
+    settings: &FrameSettings,
+) -> Frame {
+    let mut seconds = [0.0; 6];
+    let mut clock = Instant::now();
+    // Entity ranking → object, depth and motion maps → task map.
+    let ranking: Vec<f32> = match settings.mode {
+        Mode::Task => importance.to_vec(),
+        Mode::Uniform => Vec::new(),
+    };
+    let maps = Maps::build(renderer, &ranking);
+    let (w, h) = (maps.width, maps.height);
+    let n = w * h;
+    lap(&mut seconds, 0, &mut clock);
+    // Sparse first-order render.
+    let mut samples = Samples::new(n);
+    let mut budget = Budget {
+        limit: settings.samples,
+        used: 0,
+        rays: 0,
+    };
+    let first: Vec<usize> = (0..n)
+        .filter(|&i| settings.first_order.contains(i % w, i / w))
+        .collect();
+    shade_into(renderer, &mut samples, &mut budget, &first, Quality::First);
+    lap(&mut seconds, 1, &mut clock);
+    // Error estimate and error conspicuity.
+    let mut accuracy = Vec::new();
+    let mut ec = EcMap::new();
+    let mut refined = vec![false; n];
+    let evaluate = |samples: &Samples,
+                    accuracy: &mut Vec<Accuracy>,
+                    ec: &mut EcMap,
+                    seconds: &mut [f64; 6]| {
+        let t = Instant::now();
+        estimate::relative_errors(samples, &maps, accuracy);
+        seconds[2] += t.elapsed().as_secs_f64();
+        let t = Instant::now();
+        let buffers = FrameBuffers {
+            width: w,
+            height: h,
+            sum: &samples.sum,
+            sum_sq: &samples.sum_sq,
+            count: &samples.count,
+            accuracy,
+            motion: &maps.motion,
+            importance: &maps.task,
+        };
+        ec_map_into(&buffers, settings.viewing, &settings.ec, ec)
+            .expect("the framework's buffers are consistent");
+        seconds[3] += t.elapsed().as_secs_f64();
+    };
+    let order = |samples: &Samples,
+                 accuracy: &[Accuracy],
+                 ec: &EcMap,
+                 only_unsampled: bool|
+     -> Vec<usize> {
+        let mut keys: Vec<Priority> = (0..n)
+            .filter(|&i| {
+                let exact = accuracy[i] == Accuracy::Exact;
+                !exact && (!only_unsampled || samples.count[i] == 0)
+            })
+            .map(|i| {
+                let c = if settings.mode == Mode::Task {
+                    ec.ec[i]
+                } else {
+                    0.0
+                };
+                Priority::new(i, c, accuracy[i], samples.count[i])
+            })
+            .collect();
+        keys.sort_by(Priority::rank);
+        keys.into_iter().map(|p| p.pixel as usize).collect()
+    };
+    evaluate(&samples, &mut accuracy, &mut ec, &mut seconds);
+    clock = Instant::now();
+    let mut stop = Stop::Budget;
+    // The first full pass: every pixel sampled once if the budget allows.
+    if settings.until_invisible && ec.is_zero() {
+        stop = Stop::Invisible;
+    } else {
+        let list = order(&samples, &accuracy, &ec, true);
+        for &i in list.iter().take(budget.left() as usize) {
+            refined[i] = true;
+        }
+        shade_into(renderer, &mut samples, &mut budget, &list, Quality::Full);
+        lap(&mut seconds, 4, &mut clock);
+        // Refinement rounds: re-estimate, re-sort, refine the top 1/8.
+        let batch = (n / REFINE_FRACTION).max(1);
+        while budget.left() > 0 {
+            evaluate(&samples, &mut accuracy, &mut ec, &mut seconds);
+            clock = Instant::now();
+            if settings.until_invisible && ec.is_zero() {
+                stop = Stop::Invisible;
+                break;
+            }
+            let list = order(&samples, &accuracy, &ec, false);
+            if list.is_empty() {
+                break;
+            }
+            let top = &list[..list.len().min(batch)];
+            for &i in top.iter().take(budget.left() as usize) {
+                refined[i] = true;
+            }
+            shade_into(renderer, &mut samples, &mut budget, top, Quality::Full);
+            lap(&mut seconds, 4, &mut clock);
+        }
+    }
+    evaluate(&samples, &mut accuracy, &mut ec, &mut seconds);
+    clock = Instant::now();
+    // Fill unsampled pixels.
+    let pixels = fill::fill(&samples, &maps, settings.first_order.spacing());
+    lap(&mut seconds, 5, &mut clock);
+    let stats = FrameStats {
+        samples: budget.used,
+        rays: budget.rays,
+        refined_share: refined.iter().filter(|&&r| r).count() as f64 / n.max(1) as f64,
+        ec_max: ec.max(),
+        ec_mean: ec.mean(),
+        stop,
+        seconds,
+    };
+    Frame {
+        pixels,
+        maps,
+        samples,
+        accuracy,
+        ec,
+        stats,
+    }
+}

@@ -1,0 +1,62 @@
+//! The seam between the perceptual framework and any renderer: a path tracer, a GPU
+//! renderer, or a test double with known noise. The renderer knows nothing of
+//! perception; the framework knows nothing of rays.
+
+/// Object id meaning "no object": the ray escaped to the background.
+pub const NO_OBJECT: u32 = u32::MAX;
+
+/// What a ray through a pixel centre first hits (no shading).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Primary {
+    /// Task-level entity hit ([`NO_OBJECT`] for the background).
+    pub object: u32,
+    /// Distance along the ray (∞ for the background).
+    pub depth: f32,
+    /// Where the surface point was in the previous frame, relative to this pixel:
+    /// displacement in pixels (previous − current), `None` when unknown (first frame,
+    /// background, or off-screen before).
+    pub motion: Option<[f32; 2]>,
+}
+
+impl Primary {
+    /// A background pixel.
+    pub const BACKGROUND: Self = Self {
+        object: NO_OBJECT,
+        depth: f32::INFINITY,
+        motion: None,
+    };
+
+    /// Whether the ray hit an object.
+    pub fn is_object(&self) -> bool {
+        self.object != NO_OBJECT
+    }
+}
+
+/// Rendering quality of a sample (SPEC §7).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Quality {
+    /// The cheap first-order sample.
+    First,
+    /// A full-quality refinement sample.
+    Full,
+}
+
+/// One shaded sample.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Shaded {
+    /// Linear RGB.
+    pub color: [f32; 3],
+    /// Rays the sample cost (for ray budgets and statistics).
+    pub rays: u32,
+}
+
+/// What the framework needs of a renderer for one frame.
+pub trait Renderer: Sync {
+    /// Image width and height in pixels.
+    fn size(&self) -> [u32; 2];
+    /// The primary hit through the centre of pixel (x, y).
+    fn primary(&self, x: u32, y: u32) -> Primary;
+    /// Sample `index` of pixel (x, y) at quality `q`: deterministic in (pixel, index,
+    /// frame), whatever thread asks and in whatever order.
+    fn shade(&self, x: u32, y: u32, index: u32, q: Quality) -> Shaded;
+}

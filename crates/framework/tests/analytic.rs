@@ -1,0 +1,265 @@
+//! The framework against an analytic renderer with known mean and noise per object.
+
+use attend_framework::{
+    FrameSettings, Mode, NO_OBJECT, Primary, Quality, Renderer, Shaded, Stop, render_frame,
+};
+
+/// Three vertical bands: object 0, object 1, background. Each object has a known mean
+/// grey and noise of known standard deviation (uniform, from a hash of pixel and index).
+struct Bands {
+    w: u32,
+    h: u32,
+    mean: [f32; 2],
+    sigma: [f32; 2],
+    background: f32,
+}
+
+fn hash(mut x: u64) -> f32 {
+    x ^= x >> 33;
+    x = x.wrapping_mul(0xff51_afd7_ed55_8ccd);
+    x ^= x >> 33;
+    x = x.wrapping_mul(0xc4ce_b9fe_1a85_ec53);
+    x ^= x >> 33;
+    (x >> 40) as f32 / (1u64 << 24) as f32
+}
+
+impl Bands {
+    fn object(&self, x: u32) -> u32 {
+        match 3 * x / self.w {
+            0 => 0,
+            1 => 1,
+            _ => NO_OBJECT,
+        }
+    }
+}
+
+impl Renderer for Bands {
+    fn size(&self) -> [u32; 2] {
+        [self.w, self.h]
+    }
+    fn primary(&self, x: u32, _y: u32) -> Primary {
+        let object = self.object(x);
+        if object == NO_OBJECT {
+            Primary::BACKGROUND
+        } else {
+            Primary {
+                object,
+                depth: 1.0,
+                motion: Some([0.0, 0.0]),
+            }
+        }
+    }
+    fn shade(&self, x: u32, y: u32, k: u32, _q: Quality) -> Shaded {
+        let o = self.object(x);
+        if o == NO_OBJECT {
+            return Shaded {
+                color: [self.background; 3],
+                rays: 1,
+            };
+        }
+        let u = hash(((y as u64) << 40) ^ ((x as u64) << 20) ^ k as u64);
+        // Uniform on [−√3σ, √3σ] has standard deviation σ.
+        let v = self.mean[o as usize] + (2.0 * u - 1.0) * 3f32.sqrt() * self.sigma[o as usize];
+        Shaded {
+            color: [v; 3],
+            rays: 3,
+        }
+    }
+}
+
+fn bands(sigma: f32) -> Bands {
+    Bands {
+        w: 96,
+        h: 64,
+        mean: [0.5, 0.5],
+        sigma: [sigma, sigma],
+        background: 0.2,
+    }
+}
+
+fn per_object_spp(frame: &attend_framework::Frame, r: &Bands) -> [f64; 2] {
+    let mut s = [0.0f64; 2];
+    let mut n = [0.0f64; 2];
+    for (i, &c) in frame.samples.count.iter().enumerate() {
+        let o = r.object((i % r.w as usize) as u32);
+        if o != NO_OBJECT {
+            s[o as usize] += c as f64;
+            n[o as usize] += 1.0;
+        }
+    }
+    [s[0] / n[0], s[1] / n[1]]
+}
+
+#[test]
+fn sample_budget_is_respected_exactly() {
+    let r = bands(0.2);
+    for budget in [100u64, 96 * 64, 96 * 64 * 3 + 17] {
+        let f = render_frame(
+            &r,
+            &[1.0, 1.0],
+            &FrameSettings {
+                samples: budget,
+                ..FrameSettings::default()
+            },
+        );
+        assert_eq!(f.stats.samples, budget);
+        assert_eq!(
+            f.samples.count.iter().map(|&c| c as u64).sum::<u64>(),
+            budget
+        );
+        assert_eq!(f.stats.stop, Stop::Budget);
+        assert!(f.stats.rays >= budget);
+    }
+}
+
+#[test]
+fn refinement_goes_where_importance_is_high() {
+    let r = bands(0.3);
+    let settings = FrameSettings {
+        samples: 96 * 64 * 4,
+        ..FrameSettings::default()
+    };
+    let f = render_frame(&r, &[3.0, 1.0], &settings);
+    let [a, b] = per_object_spp(&f, &r);
+    assert!(
+        a > 1.5 * b,
+        "important object {a:.2} spp, ordinary {b:.2} spp"
+    );
+    // Swapping the task swaps where the samples go.
+    let g = render_frame(&r, &[1.0, 3.0], &settings);
+    let [c, d] = per_object_spp(&g, &r);
+    assert!(d > 1.5 * c, "{c:.2} vs {d:.2}");
+}
+
+#[test]
+fn uniform_mode_ignores_the_task() {
+    let r = bands(0.3);
+    let base = FrameSettings {
+        samples: 96 * 64 * 3,
+        mode: Mode::Uniform,
+        ..FrameSettings::default()
+    };
+    let a = render_frame(&r, &[3.0, 1.0], &base);
+    let b = render_frame(&r, &[0.0, 2.5], &base);
+    assert_eq!(a.samples.count, b.samples.count);
+    let [x, y] = per_object_spp(&a, &r);
+    assert!(
+        (x / y - 1.0).abs() < 0.15,
+        "uniform mode should split evenly: {x:.2} vs {y:.2}"
+    );
+}
+
+#[test]
+fn until_invisible_stops_with_a_zero_map() {
+    let r = bands(0.004);
+    let settings = FrameSettings {
+        samples: 96 * 64 * 64,
+        until_invisible: true,
+        ..FrameSettings::default()
+    };
+    let f = render_frame(&r, &[3.0, 1.0], &settings);
+    assert_eq!(f.stats.stop, Stop::Invisible);
+    assert!(f.ec.is_zero());
+    assert!(f.stats.samples < settings.samples);
+}
+
+#[test]
+fn background_is_exact_after_one_sample_and_never_refined() {
+    let r = bands(0.3);
+    let f = render_frame(
+        &r,
+        &[1.0, 1.0],
+        &FrameSettings {
+            samples: 96 * 64 * 3,
+            ..FrameSettings::default()
+        },
+    );
+    for (i, &c) in f.samples.count.iter().enumerate() {
+        if r.object((i % 96) as u32) == NO_OBJECT {
+            assert_eq!(c, 1, "background pixel {i}");
+            assert_eq!(f.pixels[i], [0.2; 3]);
+        }
+    }
+}
+
+#[test]
+fn error_estimate_matches_the_known_noise() {
+    // σ = 0.1 on a mean of 0.5 with n samples: relative standard error 0.2 / √n.
+    let r = bands(0.1);
+    let f = render_frame(
+        &r,
+        &[1.0, 1.0],
+        &FrameSettings {
+            samples: 96 * 64 * 8,
+            mode: Mode::Uniform,
+            ..FrameSettings::default()
+        },
+    );
+    let mut ratio = 0.0;
+    let mut k = 0.0;
+    for (i, a) in f.accuracy.iter().enumerate() {
+        let n = f.samples.count[i];
+        if let (attend_perception::Accuracy::Estimated(e), true) = (a, n >= 4) {
+            ratio += *e as f64 / (0.2 / (n as f64).sqrt());
+            k += 1.0;
+        }
+    }
+    let mean_ratio = ratio / k;
+    // The sample standard deviation is biased low by a few per cent for small n.
+    assert!(
+        (mean_ratio - 1.0).abs() < 0.1,
+        "estimated / true relative error = {mean_ratio}"
+    );
+}
+
+#[test]
+fn noiseless_objects_fill_exactly_from_the_first_order_pass() {
+    let r = Bands {
+        w: 96,
+        h: 64,
+        mean: [0.7, 0.3],
+        sigma: [0.0, 0.0],
+        background: 0.1,
+    };
+    let first_order = (96 * 64 / 8) as u64;
+    let f = render_frame(
+        &r,
+        &[1.0, 1.0],
+        &FrameSettings {
+            samples: first_order,
+            ..FrameSettings::default()
+        },
+    );
+    for (i, p) in f.pixels.iter().enumerate() {
+        let expected = match r.object((i % 96) as u32) {
+            0 => 0.7,
+            1 => 0.3,
+            _ => 0.1,
+        };
+        // Same-object neighbours first: band edges do not bleed.
+        assert!(
+            (p[0] - expected).abs() < 1e-6,
+            "pixel {i}: {} vs {expected}",
+            p[0]
+        );
+    }
+}
+
+#[test]
+fn identical_frames_for_one_and_two_threads() {
+    let r = bands(0.3);
+    let settings = FrameSettings {
+        samples: 96 * 64 * 3,
+        ..FrameSettings::default()
+    };
+    let run = |t| {
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(t)
+            .build()
+            .unwrap()
+            .install(|| render_frame(&r, &[2.0, 1.0], &settings))
+    };
+    let (a, b) = (run(1), run(2));
+    assert_eq!(a.samples, b.samples);
+    assert_eq!(a.pixels, b.pixels);
+}
