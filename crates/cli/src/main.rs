@@ -2,6 +2,7 @@
 
 mod info;
 mod output;
+mod render;
 
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -72,6 +73,37 @@ enum Command {
         #[arg(long, allow_hyphen_values = true)]
         clamp: Option<f32>,
     },
+    /// Render a shot's frames with the perceptual framework (task map + CSF driving the
+    /// path tracer's refinement), or with `--mode uniform` as the baseline.
+    Render {
+        /// A shot .toml (or .gltf/.glb/.obj with its own camera); omit with --demo.
+        file: Option<String>,
+        /// Render the built-in demo shot.
+        #[arg(long)]
+        demo: bool,
+        /// Frames A..B (A included, B not; default: all).
+        #[arg(long, value_parser = parse_range)]
+        frames: Option<std::ops::Range<u32>>,
+        /// Samples per frame, first order included (deterministic budget; default:
+        /// 4 per pixel).
+        #[arg(long)]
+        samples_per_frame: Option<u64>,
+        /// Stop a frame as soon as no error is conspicuous (within the budget).
+        #[arg(long)]
+        until_invisible: bool,
+        /// task (the paper's framework) or uniform (the baseline).
+        #[arg(long, default_value = "task")]
+        mode: String,
+        /// Also write false-colour maps (task, objects, depth, motion, error, EC, spp).
+        #[arg(long)]
+        maps: bool,
+        /// Output folder.
+        #[arg(long, default_value = "out/render")]
+        out: PathBuf,
+        /// Seed of the sample streams.
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+    },
     /// A quick eye-light preview of one frame (no shadows, no indirect light).
     Preview {
         /// A .gltf, .glb, .obj or shot .toml file (or `builtin:demo`).
@@ -90,6 +122,21 @@ enum Command {
 
 /// Most samples per pixel `attend still` accepts.
 const MAX_SPP: u32 = 1 << 20;
+
+fn parse_range(s: &str) -> Result<std::ops::Range<u32>, String> {
+    let (a, b) = s
+        .split_once("..")
+        .ok_or_else(|| format!("\"{s}\": expected A..B, e.g. 0..24 (A included, B not)"))?;
+    let a: u32 = a
+        .trim()
+        .parse()
+        .map_err(|e| format!("start \"{a}\": {e}"))?;
+    let b: u32 = b.trim().parse().map_err(|e| format!("end \"{b}\": {e}"))?;
+    if a >= b {
+        return Err(format!("{a}..{b} is empty"));
+    }
+    Ok(a..b)
+}
 
 fn parse_size(s: &str) -> Result<[u32; 2], String> {
     let (w, h) = s
@@ -245,6 +292,48 @@ fn main() -> Result<()> {
                     String::new()
                 }
             );
+        }
+        Command::Render {
+            file,
+            demo,
+            frames,
+            samples_per_frame,
+            until_invisible,
+            mode,
+            maps,
+            out,
+            seed,
+        } => {
+            let shot = match (file, demo) {
+                (Some(f), false) => open(&f)?,
+                (None, true) => demo_shot(),
+                (Some(_), true) => bail!("give a shot file or --demo, not both"),
+                (None, false) => bail!("give a shot file, or --demo for the built-in shot"),
+            };
+            let mode = match mode.as_str() {
+                "task" => attend_framework::Mode::Task,
+                "uniform" => attend_framework::Mode::Uniform,
+                m => bail!("--mode {m}: expected task or uniform"),
+            };
+            let pixels = shot.resolution[0] as u64 * shot.resolution[1] as u64;
+            let samples = samples_per_frame.unwrap_or(4 * pixels);
+            if samples == 0 || samples > pixels * MAX_SPP as u64 {
+                bail!(
+                    "--samples-per-frame {samples}: expected 1 to {} ({MAX_SPP} per pixel)",
+                    pixels * MAX_SPP as u64
+                );
+            }
+            let job = render::RenderJob {
+                shot: &shot,
+                frames: frames.unwrap_or(0..shot.frames.count),
+                samples,
+                until_invisible,
+                mode,
+                maps,
+                out: &out,
+                seed,
+            };
+            print!("{}", render::render(&job)?);
         }
         Command::Demo { out, spp } => {
             let start = Instant::now();

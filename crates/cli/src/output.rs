@@ -83,10 +83,19 @@ pub fn write_exr(path: &Path, pixels: &[Vec3], [w, h]: [u32; 2]) -> Result<()> {
         let c = pixels[p.y() * w + p.x()];
         (c.x, c.y, c.z)
     });
-    let image = Image::from_channels((w, h), channels);
+    // Scan lines in increasing order, compressed on this thread: parallel compression
+    // would store the blocks in completion order and make the bytes of identical images
+    // differ between runs.
+    let encoding = Encoding {
+        compression: Compression::ZIP16,
+        blocks: Blocks::ScanLines,
+        line_order: LineOrder::Increasing,
+    };
+    let image = Image::from_encoded_channels((w, h), encoding, channels);
     let mut bytes = std::io::Cursor::new(Vec::new());
     image
         .write()
+        .non_parallel()
         .to_buffered(&mut bytes)
         .with_context(|| format!("cannot encode {}", path.display()))?;
     write_atomic(path, &bytes.into_inner())

@@ -257,3 +257,67 @@ fn still_refuses_bad_arguments() {
     }
     assert!(!out.exists(), "a refused run writes nothing");
 }
+
+#[test]
+fn render_writes_frames_maps_and_stats_deterministically() {
+    let d = temp("render");
+    let run = |dir: &std::path::Path, threads: &str| {
+        attend_env(
+            &[
+                "render",
+                "--demo",
+                "--frames",
+                "2..4",
+                "--samples-per-frame",
+                "30000",
+                "--maps",
+                "--out",
+                dir.to_str().unwrap(),
+            ],
+            &[("RAYON_NUM_THREADS", threads)],
+        )
+    };
+    let (a, b) = (d.join("a"), d.join("b"));
+    let (ok, out, err) = run(&a, "1");
+    assert!(ok, "{err}");
+    assert!(out.contains("time per stage"), "{out}");
+    let (ok, _, err) = run(&b, "2");
+    assert!(ok, "{err}");
+    for f in ["frame_0002.exr", "frame_0003.exr", "frame_0003.png"] {
+        assert_eq!(
+            std::fs::read(a.join(f)).unwrap(),
+            std::fs::read(b.join(f)).unwrap(),
+            "{f} differs"
+        );
+    }
+    for m in ["task", "objects", "depth", "motion", "error", "ec", "spp"] {
+        assert!(
+            a.join(format!("maps/frame_0003_{m}.png")).is_file(),
+            "{m} map missing"
+        );
+    }
+    let stats = std::fs::read_to_string(a.join("stats.jsonl")).unwrap();
+    let lines: Vec<&str> = stats.lines().collect();
+    assert_eq!(lines.len(), 2);
+    assert!(
+        lines[1].starts_with("{\"frame\":3,") && lines[1].contains("\"samples\":30000"),
+        "{}",
+        lines[1]
+    );
+    // Bad requests are refused with a reason.
+    for (args, needle) in [
+        (
+            vec!["render", "--demo", "--frames", "40..99"],
+            "the shot has frames 0..48",
+        ),
+        (vec!["render", "--demo", "--frames", "5..5"], "empty"),
+        (
+            vec!["render", "--demo", "--mode", "fast"],
+            "task or uniform",
+        ),
+        (vec!["render"], "--demo"),
+    ] {
+        let (ok, _, err) = attend(&args);
+        assert!(!ok && err.contains(needle), "{args:?}: {err}");
+    }
+}

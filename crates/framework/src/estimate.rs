@@ -62,65 +62,75 @@ fn luminance(c: [f32; 3]) -> f64 {
 /// * n ≤ 1: relative standard deviation of up to [`NEIGHBOURS`] nearest sampled pixels on
 ///   the same object within the 7×7 window, divided by √max(n, 1); too few → unknown.
 pub fn relative_errors(s: &Samples, maps: &Maps, out: &mut Vec<Accuracy>) {
+    use rayon::prelude::*;
     let (w, h) = (maps.width, maps.height);
     out.clear();
     out.resize(w * h, Accuracy::Unknown);
-    let mut near: Vec<(i32, usize)> = Vec::with_capacity(49);
-    for (i, slot) in out.iter_mut().enumerate() {
-        let n = s.count[i];
-        if maps.object[i] == NO_OBJECT {
-            *slot = if n >= 1 {
-                Accuracy::Exact
-            } else {
-                Accuracy::Unknown
-            };
-            continue;
-        }
-        if n >= 2 {
-            let nf = n as f64;
-            let mean = s.sum[i].map(|v| (v as f64 / nf) as f32);
-            let max_var = (0..3)
-                .map(|k| {
-                    ((s.sum_sq[i][k] as f64 - s.sum[i][k] as f64 * mean[k] as f64) / (nf - 1.0))
-                        .max(0.0)
-                })
-                .fold(0.0, f64::max);
-            let lum = luminance(mean);
-            *slot = Accuracy::Estimated(if lum < LUMINANCE_FLOOR {
-                1.0
-            } else {
-                ((max_var / nf).sqrt() / lum) as f32
-            });
-            continue;
-        }
-        // Nearest sampled same-object neighbours in the 7×7 window.
-        let (x, y) = ((i % w) as i32, (i / w) as i32);
-        near.clear();
-        for dy in -NEIGHBOUR_RADIUS..=NEIGHBOUR_RADIUS {
-            for dx in -NEIGHBOUR_RADIUS..=NEIGHBOUR_RADIUS {
-                let (nx, ny) = (x + dx, y + dy);
-                if nx < 0 || ny < 0 || nx >= w as i32 || ny >= h as i32 {
-                    continue;
-                }
-                let j = ny as usize * w + nx as usize;
-                if s.count[j] > 0 && maps.object[j] == maps.object[i] {
-                    near.push((dx * dx + dy * dy, j));
-                }
+    out.par_chunks_mut(w.max(1))
+        .enumerate()
+        .for_each(|(y, row)| {
+            let mut near: Vec<(i32, usize)> = Vec::with_capacity(49);
+            for (x, slot) in row.iter_mut().enumerate() {
+                *slot = pixel_error(s, maps, y * w + x, &mut near);
             }
-        }
-        near.sort_unstable();
-        near.truncate(NEIGHBOURS);
-        if near.len() < 2 {
-            *slot = Accuracy::Unknown;
-            continue;
-        }
-        let lums: Vec<f64> = near.iter().map(|&(_, j)| luminance(s.mean(j))).collect();
-        let m = lums.iter().sum::<f64>() / lums.len() as f64;
-        let var = lums.iter().map(|l| (l - m).powi(2)).sum::<f64>() / (lums.len() - 1) as f64;
-        *slot = Accuracy::Estimated(if m < LUMINANCE_FLOOR {
+        });
+}
+
+/// The relative error of pixel `i` (see [`relative_errors`]); `near` is scratch space.
+fn pixel_error(s: &Samples, maps: &Maps, i: usize, near: &mut Vec<(i32, usize)>) -> Accuracy {
+    let (w, h) = (maps.width, maps.height);
+    let n = s.count[i];
+    if maps.object[i] == NO_OBJECT {
+        return if n >= 1 {
+            Accuracy::Exact
+        } else {
+            Accuracy::Unknown
+        };
+    }
+    if n >= 2 {
+        let nf = n as f64;
+        let mean = s.sum[i].map(|v| (v as f64 / nf) as f32);
+        let max_var = (0..3)
+            .map(|k| {
+                ((s.sum_sq[i][k] as f64 - s.sum[i][k] as f64 * mean[k] as f64) / (nf - 1.0))
+                    .max(0.0)
+            })
+            .fold(0.0, f64::max);
+        let lum = luminance(mean);
+        return Accuracy::Estimated(if lum < LUMINANCE_FLOOR {
             1.0
         } else {
-            (var.sqrt() / m / (n.max(1) as f64).sqrt()) as f32
+            ((max_var / nf).sqrt() / lum) as f32
         });
     }
+    // Nearest sampled same-object neighbours in the 7×7 window.
+    let (x, y) = ((i % w) as i32, (i / w) as i32);
+    near.clear();
+    for dy in -NEIGHBOUR_RADIUS..=NEIGHBOUR_RADIUS {
+        for dx in -NEIGHBOUR_RADIUS..=NEIGHBOUR_RADIUS {
+            let (nx, ny) = (x + dx, y + dy);
+            if nx < 0 || ny < 0 || nx >= w as i32 || ny >= h as i32 {
+                continue;
+            }
+            let j = ny as usize * w + nx as usize;
+            if s.count[j] > 0 && maps.object[j] == maps.object[i] {
+                near.push((dx * dx + dy * dy, j));
+            }
+        }
+    }
+    near.sort_unstable();
+    near.truncate(NEIGHBOURS);
+    if near.len() < 2 {
+        return Accuracy::Unknown;
+    }
+    let lums: [f64; NEIGHBOURS] =
+        std::array::from_fn(|k| near.get(k).map_or(0.0, |&(_, j)| luminance(s.mean(j))));
+    let lums = &lums[..near.len()];
+    let m = lums.iter().sum::<f64>() / lums.len() as f64;
+    let var = lums.iter().map(|l| (l - m).powi(2)).sum::<f64>() / (lums.len() - 1) as f64;
+    Accuracy::Estimated(if m < LUMINANCE_FLOOR {
+        1.0
+    } else {
+        (var.sqrt() / m / (n.max(1) as f64).sqrt()) as f32
+    })
 }

@@ -231,3 +231,26 @@ fn bad_buffers_and_parameters_are_errors() {
     let e = ec_map(&s.buffers(), Viewing::from_ppd(0.0), &EcParams::default()).unwrap_err();
     assert!(e.to_string().contains("ppd"));
 }
+
+#[test]
+fn low_ppd_map_is_repeatable_on_many_threads() {
+    // At 7.6 pixels per degree single pixels are below the 30 cpd cut-off, so their own
+    // nodes are evaluated too.
+    let mut s = Synthetic::uniform(320, 240, 3, 0.4, 0.3, 1.0);
+    s.set_rect(50, 20, 120, 90, |s, i| {
+        s.importance[i] = 2.5;
+        s.motion[i] = [2.0, -1.0];
+    });
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(4)
+        .build()
+        .unwrap();
+    let first = pool
+        .install(|| ec_map(&s.buffers(), Viewing::from_ppd(7.6), &EcParams::default()).unwrap());
+    for _ in 0..20 {
+        let again = pool.install(|| {
+            ec_map(&s.buffers(), Viewing::from_ppd(7.6), &EcParams::default()).unwrap()
+        });
+        assert_eq!(first, again);
+    }
+}

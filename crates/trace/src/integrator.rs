@@ -57,6 +57,8 @@ impl Default for TraceSettings {
 pub struct PrimaryHit {
     /// Object (index into the scene's objects).
     pub object: u32,
+    /// Instance hit (index into [`SceneAt::instances`]), for motion vectors.
+    pub instance: u32,
     /// Distance from the camera along the ray.
     pub depth: f32,
     /// World-space position.
@@ -255,6 +257,7 @@ impl<'a> PathTracer<'a> {
         let s = self.surface(&hit, d);
         Some(PrimaryHit {
             object: s.object,
+            instance: hit.instance,
             depth: hit.t,
             position: s.p,
             normal: s.ns,
@@ -312,6 +315,7 @@ impl<'a> PathTracer<'a> {
             if vertex == 0 {
                 out.primary = Some(PrimaryHit {
                     object: surf.object,
+                    instance: hit.instance,
                     depth: hit.t,
                     position: surf.p,
                     normal: surf.ns,

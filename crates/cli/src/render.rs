@@ -1,0 +1,275 @@
+//! `attend render`: the perceptual framework driving the path tracer over a shot.
+
+use std::fmt::Write as _;
+use std::path::Path;
+use std::time::Instant;
+
+use anyhow::{Context, Result, bail};
+use attend_framework::{
+    Frame, FrameSettings, Mode, Primary, Quality, Renderer, Shaded, Stop, render_frame,
+};
+use attend_perception::colormap::false_colour_png;
+use attend_perception::{Accuracy, Viewing};
+use attend_scene::{Shot, ViewingSpec};
+use attend_trace::{Camera, MeshBvhs, PathTracer, TraceSettings};
+use glam::{Mat4, Vec2, Vec3};
+
+use crate::output;
+
+/// The path tracer seen through the framework's renderer seam for one frame, with the
+/// previous frame's camera and instance transforms for motion vectors.
+struct TracedFrame<'a> {
+    tracer: PathTracer<'a>,
+    /// Previous camera and each instance's object → previous-world transform composed
+    /// with its current world → object transform, `None` on the first frame.
+    previous: Option<(Camera, Vec<Mat4>)>,
+}
+
+impl Renderer for TracedFrame<'_> {
+    fn size(&self) -> [u32; 2] {
+        self.tracer.camera().size
+    }
+
+    fn primary(&self, x: u32, y: u32) -> Primary {
+        let pos = Vec2::new(x as f32 + 0.5, y as f32 + 0.5);
+        let Some(h) = self.tracer.primary(pos) else {
+            return Primary::BACKGROUND;
+        };
+        let motion = self.previous.as_ref().and_then(|(cam, to_prev)| {
+            let before: Vec3 = to_prev[h.instance as usize].transform_point3(h.position);
+            let q = cam.project(before)?;
+            let [w, hh] = cam.size;
+            (q.x >= 0.0 && q.y >= 0.0 && q.x < w as f32 && q.y < hh as f32)
+                .then_some([q.x - pos.x, q.y - pos.y])
+        });
+        Primary {
+            object: h.object,
+            depth: h.depth,
+            motion,
+        }
+    }
+
+    fn shade(&self, x: u32, y: u32, index: u32, _q: Quality) -> Shaded {
+        let s = self.tracer.sample(x, y, index);
+        Shaded {
+            color: s.radiance.to_array(),
+            rays: s.rays,
+        }
+    }
+}
+
+/// What `attend render` was asked to do.
+pub struct RenderJob<'a> {
+    /// The shot.
+    pub shot: &'a Shot,
+    /// Frames to render (A included, B not).
+    pub frames: std::ops::Range<u32>,
+    /// Samples per frame.
+    pub samples: u64,
+    /// Stop a frame early when no error is conspicuous.
+    pub until_invisible: bool,
+    /// Task or uniform.
+    pub mode: Mode,
+    /// Write diagnostic maps.
+    pub maps: bool,
+    /// Output folder.
+    pub out: &'a Path,
+    /// Seed.
+    pub seed: u64,
+}
+
+fn viewing(shot: &Shot) -> Viewing {
+    match shot.viewing {
+        ViewingSpec::Screen {
+            width_m,
+            distance_m,
+        } => Viewing::from_screen(shot.resolution[0], width_m, distance_m),
+        ViewingSpec::PixelsPerDegree(p) => Viewing::from_ppd(p),
+    }
+}
+
+fn write_maps(dir: &Path, f: u32, frame: &Frame, size: [u32; 2]) -> Result<()> {
+    let m = &frame.maps;
+    let n = m.width * m.height;
+    let depth: Vec<f32> = m
+        .depth
+        .iter()
+        .map(|&d| if d.is_finite() { d } else { 0.0 })
+        .collect();
+    let objects: Vec<f32> = m
+        .object
+        .iter()
+        .map(|&o| {
+            if o == attend_framework::NO_OBJECT {
+                0.0
+            } else {
+                1.0 + (o.wrapping_mul(2_654_435_761) % 97) as f32
+            }
+        })
+        .collect();
+    let motion: Vec<f32> = m.motion.iter().map(|v| v[0].hypot(v[1])).collect();
+    let error: Vec<f32> = frame
+        .accuracy
+        .iter()
+        .map(|a| match a {
+            Accuracy::Unknown => f32::INFINITY,
+            Accuracy::Estimated(e) => *e,
+            Accuracy::Exact => 0.0,
+        })
+        .collect();
+    let spp: Vec<f32> = frame.samples.count.iter().map(|&c| c as f32).collect();
+    let layers: [(&str, &[f32], Option<f32>); 7] = [
+        ("task", &m.task, Some(3.0)),
+        ("objects", &objects, Some(98.0)),
+        ("depth", &depth, None),
+        ("motion", &motion, None),
+        ("error", &error, Some(1.0)),
+        ("ec", &frame.ec.ec, None),
+        ("spp", &spp, None),
+    ];
+    for (name, values, scale) in layers {
+        debug_assert_eq!(values.len(), n);
+        let png = false_colour_png(values, size[0], size[1], scale)
+            .with_context(|| format!("encoding the {name} map"))?;
+        output::write_atomic(&dir.join(format!("frame_{f:04}_{name}.png")), &png)?;
+    }
+    Ok(())
+}
+
+/// Renders the job's frames; returns the summary lines.
+pub fn render(job: &RenderJob) -> Result<String> {
+    let shot = job.shot;
+    if job.frames.start >= job.frames.end || job.frames.end > shot.frames.count {
+        bail!(
+            "--frames {}..{}: the shot has frames 0..{} (A included, B not)",
+            job.frames.start,
+            job.frames.end,
+            shot.frames.count
+        );
+    }
+    std::fs::create_dir_all(job.out)
+        .with_context(|| format!("cannot create {}", job.out.display()))?;
+    let maps_dir = job.out.join("maps");
+    if job.maps {
+        std::fs::create_dir_all(&maps_dir)
+            .with_context(|| format!("cannot create {}", maps_dir.display()))?;
+    }
+    let meshes = MeshBvhs::build(&shot.scene);
+    let settings = FrameSettings {
+        samples: job.samples,
+        until_invisible: job.until_invisible,
+        mode: job.mode,
+        viewing: viewing(shot),
+        ec: attend_perception::EcParams {
+            fps: shot.frames.fps as f64,
+            ..attend_perception::EcParams::default()
+        },
+        ..FrameSettings::default()
+    };
+    let dt = shot.frames.interval();
+    let bar = indicatif::ProgressBar::new(job.frames.len() as u64);
+    bar.set_style(
+        indicatif::ProgressStyle::with_template(
+            "frame {pos}/{len} {bar:30} [{elapsed_precise} < {eta_precise}] {msg}",
+        )
+        .expect("the template is valid"),
+    );
+    let mut stats = String::new();
+    let mut totals = [0.0f64; 6];
+    let (mut samples, mut rays) = (0u64, 0u64);
+    let start = Instant::now();
+    for f in job.frames.clone() {
+        let t = shot.frames.time(f);
+        let frame_start = Instant::now();
+        let at = shot.scene.at(t, if f > 0 { dt } else { 0.0 });
+        let camera = Camera::new(shot.camera_at(t)?, shot.resolution);
+        let previous = if f > 0 {
+            let cam = Camera::new(shot.camera_at(t - dt)?, shot.resolution);
+            let to_prev = at
+                .instances
+                .iter()
+                .map(|i| i.prev_transform * i.transform.inverse())
+                .collect();
+            Some((cam, to_prev))
+        } else {
+            None
+        };
+        let importance = shot.task.at_frame(f);
+        let tracer = PathTracer::new(
+            &shot.scene,
+            &meshes,
+            at,
+            camera,
+            TraceSettings {
+                seed: job.seed,
+                ..TraceSettings::default()
+            },
+            f,
+        );
+        let renderer = TracedFrame { tracer, previous };
+        let frame = render_frame(&renderer, &importance, &settings);
+        let pixels: Vec<Vec3> = frame.pixels.iter().map(|&c| Vec3::from(c)).collect();
+        let out_t = Instant::now();
+        output::write_exr(
+            &job.out.join(format!("frame_{f:04}.exr")),
+            &pixels,
+            shot.resolution,
+        )?;
+        output::write_png(
+            &job.out.join(format!("frame_{f:04}.png")),
+            &pixels,
+            shot.resolution,
+            0.0,
+        )?;
+        if job.maps {
+            write_maps(&maps_dir, f, &frame, shot.resolution)?;
+        }
+        let output_s = out_t.elapsed().as_secs_f64();
+        let s = &frame.stats;
+        for (t, v) in totals.iter_mut().zip(s.seconds) {
+            *t += v;
+        }
+        samples += s.samples;
+        rays += s.rays;
+        let names = ["maps", "first_order", "error", "ec_map", "refine", "fill"];
+        let mut stages = String::new();
+        for (k, n) in names.iter().enumerate() {
+            let _ = write!(stages, "\"{n}\":{:.6},", s.seconds[k]);
+        }
+        let _ = writeln!(
+            stats,
+            "{{\"frame\":{f},\"time\":{t},\"seconds\":{{{stages}\"output\":{output_s:.6}}},\"total_seconds\":{:.6},\"samples\":{},\"rays\":{},\"refined_share\":{:.6},\"ec_max\":{},\"ec_mean\":{:.6},\"stop\":\"{}\"}}",
+            frame_start.elapsed().as_secs_f64(),
+            s.samples,
+            s.rays,
+            s.refined_share,
+            s.ec_max,
+            s.ec_mean,
+            match s.stop {
+                Stop::Budget => "budget",
+                Stop::Invisible => "invisible",
+            }
+        );
+        output::write_atomic(&job.out.join("stats.jsonl"), stats.as_bytes())?;
+        bar.set_message(format!("{} samples", s.samples));
+        bar.inc(1);
+    }
+    bar.finish_and_clear();
+    let wall = start.elapsed().as_secs_f64();
+    let mut summary = String::new();
+    let _ = writeln!(
+        summary,
+        "rendered frames {}..{} of {} to {} in {wall:.2} s: {samples} samples, {:.2} M rays/s",
+        job.frames.start,
+        job.frames.end,
+        shot.path.display(),
+        job.out.display(),
+        rays as f64 / wall / 1e6
+    );
+    let _ = writeln!(
+        summary,
+        "time per stage (all frames): object map {:.2} s, first-order samples {:.2} s, error map {:.2} s, EC map {:.2} s, refinement {:.2} s, filtering {:.2} s",
+        totals[0], totals[1], totals[2], totals[3], totals[4], totals[5]
+    );
+    Ok(summary)
+}
