@@ -118,7 +118,8 @@ fn write_maps(dir: &Path, f: u32, frame: &Frame, size: [u32; 2]) -> Result<()> {
         })
         .collect();
     let spp: Vec<f32> = frame.samples.count.iter().map(|&c| c as f32).collect();
-    let layers: [(&str, &[f32], Option<f32>); 7] = [
+    let ibr: Vec<f32> = frame.reused.iter().map(|&r| r as u8 as f32).collect();
+    let layers: [(&str, &[f32], Option<f32>); 8] = [
         ("task", &m.task, Some(3.0)),
         ("objects", &objects, Some(98.0)),
         ("depth", &depth, None),
@@ -126,6 +127,7 @@ fn write_maps(dir: &Path, f: u32, frame: &Frame, size: [u32; 2]) -> Result<()> {
         ("error", &error, Some(1.0)),
         ("ec", &frame.ec.ec, None),
         ("spp", &spp, None),
+        ("ibr", &ibr, Some(1.0)),
     ];
     for (name, values, scale) in layers {
         debug_assert_eq!(values.len(), n);
@@ -175,7 +177,8 @@ pub fn render(job: &RenderJob) -> Result<String> {
         .expect("the template is valid"),
     );
     let mut stats = String::new();
-    let mut totals = [0.0f64; 6];
+    let mut totals = [0.0f64; attend_framework::STAGES.len()];
+    let mut previous_frame: Option<Frame> = None;
     let (mut samples, mut rays) = (0u64, 0u64);
     let start = Instant::now();
     for f in job.frames.clone() {
@@ -207,7 +210,7 @@ pub fn render(job: &RenderJob) -> Result<String> {
             f,
         );
         let renderer = TracedFrame { tracer, previous };
-        let frame = render_frame(&renderer, &importance, &settings);
+        let frame = render_frame(&renderer, &importance, &settings, previous_frame.as_ref());
         let pixels: Vec<Vec3> = frame.pixels.iter().map(|&c| Vec3::from(c)).collect();
         let out_t = Instant::now();
         output::write_exr(
@@ -231,18 +234,18 @@ pub fn render(job: &RenderJob) -> Result<String> {
         }
         samples += s.samples;
         rays += s.rays;
-        let names = ["maps", "first_order", "error", "ec_map", "refine", "fill"];
         let mut stages = String::new();
-        for (k, n) in names.iter().enumerate() {
+        for (k, n) in attend_framework::STAGES.iter().enumerate() {
             let _ = write!(stages, "\"{n}\":{:.6},", s.seconds[k]);
         }
         let _ = writeln!(
             stats,
-            "{{\"frame\":{f},\"time\":{t},\"seconds\":{{{stages}\"output\":{output_s:.6}}},\"total_seconds\":{:.6},\"samples\":{},\"rays\":{},\"refined_share\":{:.6},\"ec_max\":{},\"ec_mean\":{:.6},\"stop\":\"{}\"}}",
+            "{{\"frame\":{f},\"time\":{t},\"seconds\":{{{stages}\"output\":{output_s:.6}}},\"total_seconds\":{:.6},\"samples\":{},\"rays\":{},\"refined_share\":{:.6},\"reused_share\":{:.6},\"ec_max\":{},\"ec_mean\":{:.6},\"stop\":\"{}\"}}",
             frame_start.elapsed().as_secs_f64(),
             s.samples,
             s.rays,
             s.refined_share,
+            s.reused_share,
             s.ec_max,
             s.ec_mean,
             match s.stop {
@@ -253,6 +256,7 @@ pub fn render(job: &RenderJob) -> Result<String> {
         output::write_atomic(&job.out.join("stats.jsonl"), stats.as_bytes())?;
         bar.set_message(format!("{} samples", s.samples));
         bar.inc(1);
+        previous_frame = Some(frame);
     }
     bar.finish_and_clear();
     let wall = start.elapsed().as_secs_f64();
@@ -268,8 +272,8 @@ pub fn render(job: &RenderJob) -> Result<String> {
     );
     let _ = writeln!(
         summary,
-        "time per stage (all frames): object map {:.2} s, first-order samples {:.2} s, error map {:.2} s, EC map {:.2} s, refinement {:.2} s, filtering {:.2} s",
-        totals[0], totals[1], totals[2], totals[3], totals[4], totals[5]
+        "time per stage (all frames): object map {:.2} s, first-order samples {:.2} s, IBR {:.2} s, error map {:.2} s, EC map {:.2} s, refinement {:.2} s, filtering {:.2} s",
+        totals[0], totals[1], totals[2], totals[3], totals[4], totals[5], totals[6]
     );
     Ok(summary)
 }

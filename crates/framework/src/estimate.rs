@@ -61,7 +61,10 @@ fn luminance(c: [f32; 3]) -> f64 {
 /// * n ≥ 2: standard error of the mean over mean luminance (largest channel variance);
 /// * n ≤ 1: relative standard deviation of up to [`NEIGHBOURS`] nearest sampled pixels on
 ///   the same object within the 7×7 window, divided by √max(n, 1); too few → unknown.
-pub fn relative_errors(s: &Samples, maps: &Maps, out: &mut Vec<Accuracy>) {
+///
+/// A pixel whose only sample was reused from the previous frame (`reused[i]`) keeps the
+/// degraded error IBR gave it.
+pub fn relative_errors(s: &Samples, maps: &Maps, reused: &[Option<f32>], out: &mut Vec<Accuracy>) {
     use rayon::prelude::*;
     let (w, h) = (maps.width, maps.height);
     out.clear();
@@ -71,7 +74,11 @@ pub fn relative_errors(s: &Samples, maps: &Maps, out: &mut Vec<Accuracy>) {
         .for_each(|(y, row)| {
             let mut near: Vec<(i32, usize)> = Vec::with_capacity(49);
             for (x, slot) in row.iter_mut().enumerate() {
-                *slot = pixel_error(s, maps, y * w + x, &mut near);
+                let i = y * w + x;
+                *slot = match reused.get(i).copied().flatten() {
+                    Some(e) if s.count[i] == 1 => Accuracy::Estimated(e),
+                    _ => pixel_error(s, maps, i, &mut near),
+                };
             }
         });
 }

@@ -3,9 +3,10 @@
 //! [`Renderer`] trait.
 //!
 //! [`render_frame`] reads as the figure: entity ranking → object, depth and motion maps →
-//! task map → sparse first-order render → error estimate → refine the most conspicuous
-//! pixels (error-conspicuity map from Daly's CSF) until the frame's budget is spent or no
-//! error is visible → fill unsampled pixels.
+//! task map → sparse first-order render → error estimate → reuse better pixels of the
+//! previous frame (IBR) → refine the most conspicuous pixels (error-conspicuity map from
+//! Daly's CSF) until the frame's budget is spent or no error is visible → fill unsampled
+//! pixels.
 //!
 //! ```
 //! use attend_framework::{FrameSettings, Primary, Quality, Renderer, Shaded, render_frame};
@@ -24,7 +25,7 @@
 //! }
 //!
 //! let settings = FrameSettings { samples: 32 * 24 * 2, ..FrameSettings::default() };
-//! let frame = render_frame(&Wall, &[1.0], &settings);
+//! let frame = render_frame(&Wall, &[1.0], &settings, None);
 //! assert_eq!(frame.stats.samples, 32 * 24 * 2);
 //! assert!((frame.pixels[0][0] - 0.5).abs() <= 0.1);
 //! ```
@@ -32,6 +33,7 @@
 
 pub mod estimate;
 pub mod fill;
+pub mod ibr;
 pub mod maps;
 mod renderer;
 pub mod schedule;
@@ -48,6 +50,24 @@ pub use schedule::{FirstOrderDensity, Priority};
 /// Share of the image re-sorted and refined per round after the first full pass
 /// (SPEC §6: re-sort after every W·H/8 samples and continue with the top 1/8).
 pub const REFINE_FRACTION: usize = 8;
+
+/// The stages a frame's time is reported in (SPEC §8), in the order of Figure 9.
+pub const STAGES: [&str; 7] = [
+    "maps",
+    "first_order",
+    "ibr",
+    "error_map",
+    "ec_map",
+    "refinement",
+    "filtering",
+];
+const STAGE_MAPS: usize = 0;
+const STAGE_FIRST_ORDER: usize = 1;
+const STAGE_IBR: usize = 2;
+const STAGE_ERROR: usize = 3;
+const STAGE_EC: usize = 4;
+const STAGE_REFINE: usize = 5;
+const STAGE_FILL: usize = 6;
 
 /// How refinement chooses pixels.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
@@ -114,8 +134,10 @@ pub struct FrameStats {
     pub ec_mean: f64,
     /// Why refinement stopped.
     pub stop: Stop,
-    /// Seconds per stage: maps, first order, error estimate, EC map, refinement, fill.
-    pub seconds: [f64; 6],
+    /// Share of pixels that took a sample from the previous frame (IBR).
+    pub reused_share: f64,
+    /// Seconds per stage, named by [`STAGES`].
+    pub seconds: [f64; STAGES.len()],
 }
 
 /// A finished frame.
@@ -131,6 +153,8 @@ pub struct Frame {
     pub accuracy: Vec<Accuracy>,
     /// The last EC map.
     pub ec: EcMap,
+    /// Which pixels took a sample from the previous frame (the IBR mask).
+    pub reused: Vec<bool>,
     /// Statistics.
     pub stats: FrameStats,
 }
@@ -148,7 +172,7 @@ impl Budget {
 }
 
 /// Adds the time since `clock` to stage `k` and restarts the clock.
-fn lap(seconds: &mut [f64; 6], k: usize, clock: &mut Instant) {
+fn lap(seconds: &mut [f64; STAGES.len()], k: usize, clock: &mut Instant) {
     seconds[k] += clock.elapsed().as_secs_f64();
     *clock = Instant::now();
 }
@@ -180,8 +204,9 @@ pub fn render_frame(
     renderer: &dyn Renderer,
     importance: &[f32],
     settings: &FrameSettings,
+    previous: Option<&Frame>,
 ) -> Frame {
-    let mut seconds = [0.0; 6];
+    let mut seconds = [0.0; STAGES.len()];
     let mut clock = Instant::now();
     // Entity ranking → object, depth and motion maps → task map.
     let ranking: Vec<f32> = match settings.mode {
@@ -191,7 +216,7 @@ pub fn render_frame(
     let maps = Maps::build(renderer, &ranking);
     let (w, h) = (maps.width, maps.height);
     let n = w * h;
-    lap(&mut seconds, 0, &mut clock);
+    lap(&mut seconds, STAGE_MAPS, &mut clock);
     // Sparse first-order render.
     let mut samples = Samples::new(n);
     let mut budget = Budget {
@@ -203,18 +228,20 @@ pub fn render_frame(
         .filter(|&i| settings.first_order.contains(i % w, i / w))
         .collect();
     shade_into(renderer, &mut samples, &mut budget, &first, Quality::First);
-    lap(&mut seconds, 1, &mut clock);
+    lap(&mut seconds, STAGE_FIRST_ORDER, &mut clock);
     // Error estimate and error conspicuity.
     let mut accuracy = Vec::new();
     let mut ec = EcMap::new();
     let mut refined = vec![false; n];
+    let mut reused: Vec<Option<f32>> = vec![None; n];
     let evaluate = |samples: &Samples,
+                    reused: &[Option<f32>],
                     accuracy: &mut Vec<Accuracy>,
                     ec: &mut EcMap,
-                    seconds: &mut [f64; 6]| {
+                    seconds: &mut [f64; STAGES.len()]| {
         let t = Instant::now();
-        estimate::relative_errors(samples, &maps, accuracy);
-        seconds[2] += t.elapsed().as_secs_f64();
+        estimate::relative_errors(samples, &maps, reused, accuracy);
+        seconds[STAGE_ERROR] += t.elapsed().as_secs_f64();
         let t = Instant::now();
         let buffers = FrameBuffers {
             width: w,
@@ -228,7 +255,7 @@ pub fn render_frame(
         };
         ec_map_into(&buffers, settings.viewing, &settings.ec, ec)
             .expect("the framework's buffers are consistent");
-        seconds[3] += t.elapsed().as_secs_f64();
+        seconds[STAGE_EC] += t.elapsed().as_secs_f64();
     };
     let order = |samples: &Samples,
                  accuracy: &[Accuracy],
@@ -252,7 +279,20 @@ pub fn render_frame(
         keys.sort_by(Priority::rank);
         keys.into_iter().map(|p| p.pixel as usize).collect()
     };
-    evaluate(&samples, &mut accuracy, &mut ec, &mut seconds);
+    // Image-based reuse: take better pixels from the previous frame.
+    let mut reused_pixels = 0;
+    if let Some(prev) = previous {
+        clock = Instant::now();
+        estimate::relative_errors(&samples, &maps, &reused, &mut accuracy);
+        let p = ibr::Previous {
+            maps: &prev.maps,
+            samples: &prev.samples,
+            accuracy: &prev.accuracy,
+        };
+        reused_pixels = ibr::reuse(&p, &maps, &mut samples, &accuracy, &mut reused);
+        lap(&mut seconds, STAGE_IBR, &mut clock);
+    }
+    evaluate(&samples, &reused, &mut accuracy, &mut ec, &mut seconds);
     clock = Instant::now();
     let mut stop = Stop::Budget;
     // The first full pass: every pixel sampled once if the budget allows.
@@ -264,11 +304,11 @@ pub fn render_frame(
             refined[i] = true;
         }
         shade_into(renderer, &mut samples, &mut budget, &list, Quality::Full);
-        lap(&mut seconds, 4, &mut clock);
+        lap(&mut seconds, STAGE_REFINE, &mut clock);
         // Refinement rounds: re-estimate, re-sort, refine the top 1/8.
         let batch = (n / REFINE_FRACTION).max(1);
         while budget.left() > 0 {
-            evaluate(&samples, &mut accuracy, &mut ec, &mut seconds);
+            evaluate(&samples, &reused, &mut accuracy, &mut ec, &mut seconds);
             clock = Instant::now();
             if settings.until_invisible && ec.is_zero() {
                 stop = Stop::Invisible;
@@ -283,18 +323,19 @@ pub fn render_frame(
                 refined[i] = true;
             }
             shade_into(renderer, &mut samples, &mut budget, top, Quality::Full);
-            lap(&mut seconds, 4, &mut clock);
+            lap(&mut seconds, STAGE_REFINE, &mut clock);
         }
     }
-    evaluate(&samples, &mut accuracy, &mut ec, &mut seconds);
+    evaluate(&samples, &reused, &mut accuracy, &mut ec, &mut seconds);
     clock = Instant::now();
     // Fill unsampled pixels.
     let pixels = fill::fill(&samples, &maps, settings.first_order.spacing());
-    lap(&mut seconds, 5, &mut clock);
+    lap(&mut seconds, STAGE_FILL, &mut clock);
     let stats = FrameStats {
         samples: budget.used,
         rays: budget.rays,
         refined_share: refined.iter().filter(|&&r| r).count() as f64 / n.max(1) as f64,
+        reused_share: reused_pixels as f64 / n.max(1) as f64,
         ec_max: ec.max(),
         ec_mean: ec.mean(),
         stop,
@@ -306,6 +347,7 @@ pub fn render_frame(
         samples,
         accuracy,
         ec,
+        reused: reused.iter().map(Option::is_some).collect(),
         stats,
     }
 }

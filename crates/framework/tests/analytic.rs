@@ -101,6 +101,7 @@ fn sample_budget_is_respected_exactly() {
                 samples: budget,
                 ..FrameSettings::default()
             },
+            None,
         );
         assert_eq!(f.stats.samples, budget);
         assert_eq!(
@@ -119,14 +120,14 @@ fn refinement_goes_where_importance_is_high() {
         samples: 96 * 64 * 4,
         ..FrameSettings::default()
     };
-    let f = render_frame(&r, &[3.0, 1.0], &settings);
+    let f = render_frame(&r, &[3.0, 1.0], &settings, None);
     let [a, b] = per_object_spp(&f, &r);
     assert!(
         a > 1.5 * b,
         "important object {a:.2} spp, ordinary {b:.2} spp"
     );
     // Swapping the task swaps where the samples go.
-    let g = render_frame(&r, &[1.0, 3.0], &settings);
+    let g = render_frame(&r, &[1.0, 3.0], &settings, None);
     let [c, d] = per_object_spp(&g, &r);
     assert!(d > 1.5 * c, "{c:.2} vs {d:.2}");
 }
@@ -139,8 +140,8 @@ fn uniform_mode_ignores_the_task() {
         mode: Mode::Uniform,
         ..FrameSettings::default()
     };
-    let a = render_frame(&r, &[3.0, 1.0], &base);
-    let b = render_frame(&r, &[0.0, 2.5], &base);
+    let a = render_frame(&r, &[3.0, 1.0], &base, None);
+    let b = render_frame(&r, &[0.0, 2.5], &base, None);
     assert_eq!(a.samples.count, b.samples.count);
     let [x, y] = per_object_spp(&a, &r);
     assert!(
@@ -157,7 +158,7 @@ fn until_invisible_stops_with_a_zero_map() {
         until_invisible: true,
         ..FrameSettings::default()
     };
-    let f = render_frame(&r, &[3.0, 1.0], &settings);
+    let f = render_frame(&r, &[3.0, 1.0], &settings, None);
     assert_eq!(f.stats.stop, Stop::Invisible);
     assert!(f.ec.is_zero());
     assert!(f.stats.samples < settings.samples);
@@ -173,6 +174,7 @@ fn background_is_exact_after_one_sample_and_never_refined() {
             samples: 96 * 64 * 3,
             ..FrameSettings::default()
         },
+        None,
     );
     for (i, &c) in f.samples.count.iter().enumerate() {
         if r.object((i % 96) as u32) == NO_OBJECT {
@@ -194,6 +196,7 @@ fn error_estimate_matches_the_known_noise() {
             mode: Mode::Uniform,
             ..FrameSettings::default()
         },
+        None,
     );
     let mut ratio = 0.0;
     let mut k = 0.0;
@@ -229,6 +232,7 @@ fn noiseless_objects_fill_exactly_from_the_first_order_pass() {
             samples: first_order,
             ..FrameSettings::default()
         },
+        None,
     );
     for (i, p) in f.pixels.iter().enumerate() {
         let expected = match r.object((i % 96) as u32) {
@@ -257,7 +261,7 @@ fn identical_frames_for_one_and_two_threads() {
             .num_threads(t)
             .build()
             .unwrap()
-            .install(|| render_frame(&r, &[2.0, 1.0], &settings))
+            .install(|| render_frame(&r, &[2.0, 1.0], &settings, None))
     };
     let (a, b) = (run(1), run(2));
     assert_eq!(a.samples, b.samples);

@@ -1,0 +1,148 @@
+//! Image-based reuse (SPEC §4) against scripted renderers: what may and may not be copied
+//! from the previous frame.
+
+use attend_framework::{FrameSettings, Primary, Quality, Renderer, Shaded, render_frame};
+
+fn hash(mut x: u64) -> f32 {
+    x ^= x >> 33;
+    x = x.wrapping_mul(0xff51_afd7_ed55_8ccd);
+    x ^= x >> 33;
+    (x >> 40) as f32 / (1u64 << 24) as f32
+}
+
+/// Two objects split at column `split`; constant depth and colour per object, uniform
+/// noise; a fixed reported motion.
+struct Scripted {
+    split: u32,
+    depth: [f32; 2],
+    mean: [f32; 2],
+    motion: Option<[f32; 2]>,
+    frame: u64,
+}
+
+const W: u32 = 64;
+const H: u32 = 48;
+
+impl Renderer for Scripted {
+    fn size(&self) -> [u32; 2] {
+        [W, H]
+    }
+    fn primary(&self, x: u32, _y: u32) -> Primary {
+        let o = (x >= self.split) as u32;
+        Primary {
+            object: o,
+            depth: self.depth[o as usize],
+            motion: self.motion,
+        }
+    }
+    fn shade(&self, x: u32, y: u32, k: u32, _q: Quality) -> Shaded {
+        let o = (x >= self.split) as usize;
+        let u = hash((self.frame << 50) ^ ((y as u64) << 32) ^ ((x as u64) << 16) ^ k as u64);
+        Shaded {
+            color: [self.mean[o] * (0.8 + 0.4 * u); 3],
+            rays: 1,
+        }
+    }
+}
+
+fn settings() -> FrameSettings {
+    FrameSettings {
+        samples: (W * H * 4) as u64,
+        ..FrameSettings::default()
+    }
+}
+
+fn still(frame: u64) -> Scripted {
+    Scripted {
+        split: 32,
+        depth: [2.0, 2.0],
+        mean: [0.5, 0.5],
+        motion: Some([0.0, 0.0]),
+        frame,
+    }
+}
+
+#[test]
+fn a_static_view_reuses_nearly_every_pixel() {
+    let first = render_frame(&still(0), &[1.0, 1.0], &settings(), None);
+    assert_eq!(first.stats.reused_share, 0.0);
+    let second = render_frame(&still(1), &[1.0, 1.0], &settings(), Some(&first));
+    // All but the two boundary columns are candidates.
+    assert!(
+        second.stats.reused_share > 0.9,
+        "reused {}",
+        second.stats.reused_share
+    );
+    // Reused samples are free: the budget still buys as many fresh samples.
+    assert_eq!(second.stats.samples, first.stats.samples);
+    let total: u64 = second.samples.count.iter().map(|&c| c as u64).sum();
+    assert!(total > second.stats.samples);
+}
+
+#[test]
+fn no_reuse_without_motion_on_the_first_frame_or_across_objects() {
+    let first = render_frame(&still(0), &[1.0, 1.0], &settings(), None);
+    let unknown = Scripted {
+        motion: None,
+        ..still(1)
+    };
+    let f = render_frame(&unknown, &[1.0, 1.0], &settings(), Some(&first));
+    assert_eq!(f.stats.reused_share, 0.0, "unknown motion must not reuse");
+    // Motion pointing 40 px to the right sends object-0 pixels (x < 24) onto object 1.
+    let across = Scripted {
+        motion: Some([40.0, 0.0]),
+        ..still(1)
+    };
+    let f = render_frame(&across, &[1.0, 1.0], &settings(), Some(&first));
+    assert_eq!(
+        f.stats.reused_share, 0.0,
+        "motion onto another object must not reuse"
+    );
+}
+
+#[test]
+fn no_reuse_across_a_depth_discontinuity() {
+    let first = render_frame(&still(0), &[1.0, 1.0], &settings(), None);
+    // Object 1 is now 10 % farther: beyond the 3 % tolerance; object 0 unchanged.
+    let moved = Scripted {
+        depth: [2.0, 2.2],
+        ..still(1)
+    };
+    let f = render_frame(&moved, &[1.0, 1.0], &settings(), Some(&first));
+    for (i, &r) in f.reused.iter().enumerate() {
+        if i % W as usize >= 32 {
+            assert!(!r, "pixel {i} on the moved object was reused");
+        }
+    }
+    assert!(
+        f.stats.reused_share > 0.3 && f.stats.reused_share < 0.55,
+        "only the left half reuses: {}",
+        f.stats.reused_share
+    );
+}
+
+#[test]
+fn no_reuse_of_a_moved_highlight() {
+    let first = render_frame(&still(0), &[1.0, 1.0], &settings(), None);
+    // Object 1 three times as bright (a highlight moved onto it): with ±20 % noise the
+    // old and new samples differ by at least (1.2 − 0.6) / 1.2 = 50 % > 32 %.
+    let lit = Scripted {
+        mean: [0.5, 1.5],
+        ..still(1)
+    };
+    let f = render_frame(&lit, &[1.0, 1.0], &settings(), Some(&first));
+    assert!(
+        f.stats.reused_share > 0.3 && f.stats.reused_share < 0.55,
+        "only the left half reuses: {}",
+        f.stats.reused_share
+    );
+    for (i, &r) in f.reused.iter().enumerate() {
+        if i % W as usize >= 32 {
+            assert!(!r, "pixel {i} under the moved highlight was reused");
+            if f.samples.count[i] > 0 {
+                let m = f.samples.sum[i][0] / f.samples.count[i] as f32;
+                assert!(m >= 1.5 * 0.8 - 1e-6, "pixel {i}: stale colour {m}");
+            }
+        }
+    }
+}
