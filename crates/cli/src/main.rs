@@ -84,10 +84,19 @@ enum Command {
         /// Frames A..B (A included, B not; default: all).
         #[arg(long, value_parser = parse_range)]
         frames: Option<std::ops::Range<u32>>,
-        /// Samples per frame, first order included (deterministic budget; default:
-        /// 4 per pixel).
+        /// Samples per frame, first order included (deterministic budget; default: the
+        /// shot's [budget], else 4 per pixel).
         #[arg(long)]
         samples_per_frame: Option<u64>,
+        /// Rays per frame (deterministic, never exceeded).
+        #[arg(long)]
+        rays_per_frame: Option<u64>,
+        /// Wall-clock seconds per frame (checked between refinement batches).
+        #[arg(long)]
+        seconds_per_frame: Option<f64>,
+        /// Shutter fraction for motion blur and its masking in the EC map (0 = none).
+        #[arg(long)]
+        shutter: Option<f32>,
         /// Stop a frame as soon as no error is conspicuous (within the budget).
         #[arg(long)]
         until_invisible: bool,
@@ -298,6 +307,9 @@ fn main() -> Result<()> {
             demo,
             frames,
             samples_per_frame,
+            rays_per_frame,
+            seconds_per_frame,
+            shutter,
             until_invisible,
             mode,
             maps,
@@ -316,18 +328,40 @@ fn main() -> Result<()> {
                 m => bail!("--mode {m}: expected task or uniform"),
             };
             let pixels = shot.resolution[0] as u64 * shot.resolution[1] as u64;
-            let samples = samples_per_frame.unwrap_or(4 * pixels);
-            if samples == 0 || samples > pixels * MAX_SPP as u64 {
-                bail!(
-                    "--samples-per-frame {samples}: expected 1 to {} ({MAX_SPP} per pixel)",
-                    pixels * MAX_SPP as u64
-                );
+            let b = &shot.budget;
+            let rays = rays_per_frame.or(b.rays_per_frame);
+            let seconds = seconds_per_frame.or(b.seconds_per_frame);
+            let cap = pixels * MAX_SPP as u64;
+            let default_samples = if rays.is_some() || seconds.is_some() {
+                cap
+            } else {
+                4 * pixels
+            };
+            let samples = samples_per_frame
+                .or(b.samples_per_frame)
+                .unwrap_or(default_samples);
+            if samples == 0 || samples > cap {
+                bail!("--samples-per-frame {samples}: expected 1 to {cap} ({MAX_SPP} per pixel)");
+            }
+            if rays == Some(0) {
+                bail!("--rays-per-frame must be at least 1");
+            }
+            if seconds.is_some_and(|s| !(s > 0.0 && s.is_finite())) {
+                bail!("--seconds-per-frame must be a positive number of seconds");
+            }
+            let shutter = shutter.unwrap_or(shot.frames.shutter);
+            if !(0.0..=1.0).contains(&shutter) {
+                bail!("--shutter {shutter}: expected a fraction in [0, 1]");
             }
             let job = render::RenderJob {
                 shot: &shot,
                 frames: frames.unwrap_or(0..shot.frames.count),
                 samples,
-                until_invisible,
+                rays,
+                seconds,
+                shutter,
+                jnd: b.jnd,
+                until_invisible: until_invisible || b.until_invisible,
                 mode,
                 maps,
                 out: &out,

@@ -66,6 +66,14 @@ pub struct RenderJob<'a> {
     pub frames: std::ops::Range<u32>,
     /// Samples per frame.
     pub samples: u64,
+    /// Rays per frame.
+    pub rays: Option<u64>,
+    /// Seconds per frame.
+    pub seconds: Option<f64>,
+    /// Shutter fraction.
+    pub shutter: f32,
+    /// Noticeable difference in JNDs (ND of the EC formula).
+    pub jnd: f64,
     /// Stop a frame early when no error is conspicuous.
     pub until_invisible: bool,
     /// Task or uniform.
@@ -159,11 +167,15 @@ pub fn render(job: &RenderJob) -> Result<String> {
     let meshes = MeshBvhs::build(&shot.scene);
     let settings = FrameSettings {
         samples: job.samples,
+        rays: job.rays,
+        seconds: job.seconds,
         until_invisible: job.until_invisible,
         mode: job.mode,
         viewing: viewing(shot),
         ec: attend_perception::EcParams {
             fps: shot.frames.fps as f64,
+            shutter: job.shutter as f64,
+            nd: job.jnd,
             ..attend_perception::EcParams::default()
         },
         ..FrameSettings::default()

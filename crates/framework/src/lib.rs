@@ -31,6 +31,7 @@
 //! ```
 #![deny(missing_docs)]
 
+pub mod blur;
 pub mod estimate;
 pub mod fill;
 pub mod ibr;
@@ -50,6 +51,10 @@ pub use schedule::{FirstOrderDensity, Priority};
 /// Share of the image re-sorted and refined per round after the first full pass
 /// (SPEC §6: re-sort after every W·H/8 samples and continue with the top 1/8).
 pub const REFINE_FRACTION: usize = 8;
+
+/// Average samples per pixel a frame never exceeds, whatever its budget says: the cap on
+/// "until invisible" without another limit.
+pub const MAX_SAMPLES_PER_PIXEL: u64 = 1 << 16;
 
 /// The stages a frame's time is reported in (SPEC §8), in the order of Figure 9.
 pub const STAGES: [&str; 7] = [
@@ -80,11 +85,16 @@ pub enum Mode {
     Uniform,
 }
 
-/// Per-frame settings.
+/// Per-frame settings. A frame stops refining at the first limit it reaches.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct FrameSettings {
-    /// Samples per frame, first order included (a deterministic budget).
+    /// Most samples per frame, first order included (deterministic).
     pub samples: u64,
+    /// Most rays per frame (deterministic: never exceeded).
+    pub rays: Option<u64>,
+    /// Wall-clock seconds per frame, checked between batches of at most W·H/8 samples,
+    /// so a frame overruns by at most one batch (for interactive use; not deterministic).
+    pub seconds: Option<f64>,
     /// Stop early once no error is conspicuous anywhere (EC map all zero).
     pub until_invisible: bool,
     /// Task or uniform refinement.
@@ -93,7 +103,7 @@ pub struct FrameSettings {
     pub first_order: FirstOrderDensity,
     /// Viewing conditions (pixels per degree).
     pub viewing: Viewing,
-    /// EC-map parameters (fps, shutter, CSF …).
+    /// EC-map parameters (fps, CSF …); its `shutter` also sets the motion blur.
     pub ec: EcParams,
 }
 
@@ -101,6 +111,8 @@ impl Default for FrameSettings {
     fn default() -> Self {
         Self {
             samples: 0,
+            rays: None,
+            seconds: None,
             until_invisible: false,
             mode: Mode::Task,
             first_order: FirstOrderDensity::default(),
@@ -113,7 +125,7 @@ impl Default for FrameSettings {
 /// Why a frame stopped refining.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Stop {
-    /// The sample budget was spent.
+    /// The sample, ray or time budget was spent.
     Budget,
     /// No error was conspicuous any more.
     Invisible,
@@ -162,12 +174,21 @@ pub struct Frame {
 struct Budget {
     limit: u64,
     used: u64,
+    ray_limit: Option<u64>,
     rays: u64,
+    deadline: Option<Instant>,
+    /// Set once a limit other than the sample count has been reached.
+    spent: bool,
 }
 
 impl Budget {
+    /// Samples that may still be taken (0 once any limit is reached).
     fn left(&self) -> u64 {
-        self.limit.saturating_sub(self.used)
+        if self.spent || self.deadline.is_some_and(|d| Instant::now() >= d) {
+            0
+        } else {
+            self.limit.saturating_sub(self.used)
+        }
     }
 }
 
@@ -191,11 +212,20 @@ fn shade_into(
         .par_iter()
         .map(|&i| r.shade((i % w) as u32, (i / w) as u32, s.count[i], q))
         .collect();
+    // Samples are kept in list order until the ray budget would be exceeded, so the
+    // result is the same whatever thread shaded what.
     for (&i, sh) in pixels[..take].iter().zip(shaded) {
+        if budget
+            .ray_limit
+            .is_some_and(|r| budget.rays + sh.rays as u64 > r)
+        {
+            budget.spent = true;
+            break;
+        }
         s.add(i, sh.color);
         budget.rays += sh.rays as u64;
+        budget.used += 1;
     }
-    budget.used += take as u64;
 }
 
 /// Renders one frame as Figure 9: `importance` is the entity ranking (task importance
@@ -220,9 +250,14 @@ pub fn render_frame(
     // Sparse first-order render.
     let mut samples = Samples::new(n);
     let mut budget = Budget {
-        limit: settings.samples,
+        limit: settings.samples.min(n as u64 * MAX_SAMPLES_PER_PIXEL),
         used: 0,
+        ray_limit: settings.rays,
         rays: 0,
+        deadline: settings
+            .seconds
+            .map(|s| Instant::now() + std::time::Duration::from_secs_f64(s)),
+        spent: false,
     };
     let first: Vec<usize> = (0..n)
         .filter(|&i| settings.first_order.contains(i % w, i / w))
@@ -330,6 +365,7 @@ pub fn render_frame(
     clock = Instant::now();
     // Fill unsampled pixels.
     let pixels = fill::fill(&samples, &maps, settings.first_order.spacing());
+    let pixels = blur::motion_blur(&pixels, &maps, settings.ec.shutter as f32);
     lap(&mut seconds, STAGE_FILL, &mut clock);
     let stats = FrameStats {
         samples: budget.used,

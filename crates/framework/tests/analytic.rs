@@ -267,3 +267,74 @@ fn identical_frames_for_one_and_two_threads() {
     assert_eq!(a.samples, b.samples);
     assert_eq!(a.pixels, b.pixels);
 }
+
+#[test]
+fn ray_budget_is_never_exceeded() {
+    // Object pixels cost 3 rays, background 1: a ray budget stops mid-batch, exactly.
+    let r = bands(0.2);
+    for rays in [1_000u64, 20_001, 50_000] {
+        let settings = FrameSettings {
+            samples: u64::MAX,
+            rays: Some(rays),
+            ..FrameSettings::default()
+        };
+        let f = render_frame(&r, &[1.0, 1.0], &settings, None);
+        assert!(
+            f.stats.rays <= rays && f.stats.rays + 3 > rays,
+            "{} rays for a budget of {rays}",
+            f.stats.rays
+        );
+        assert_eq!(f.stats.stop, Stop::Budget);
+    }
+}
+
+#[test]
+fn time_budget_stops_the_frame() {
+    let r = bands(0.2);
+    let settings = FrameSettings {
+        samples: u64::MAX,
+        seconds: Some(0.05),
+        ..FrameSettings::default()
+    };
+    let f = render_frame(&r, &[1.0, 1.0], &settings, None);
+    assert_eq!(f.stats.stop, Stop::Budget);
+    assert!(f.stats.samples > 0);
+}
+
+#[test]
+fn motion_blur_preserves_energy_and_leaves_still_images_alone() {
+    use attend_framework::Maps;
+    use attend_framework::blur::motion_blur;
+    let (w, h) = (40usize, 30usize);
+    let mut maps = Maps {
+        width: w,
+        height: h,
+        object: vec![0; w * h],
+        depth: vec![1.0; w * h],
+        motion: vec![[0.0; 2]; w * h],
+        motion_known: vec![true; w * h],
+        task: vec![1.0; w * h],
+        boundary: vec![false; w * h],
+    };
+    let mut px = vec![[0.1f32; 3]; w * h];
+    px[15 * w + 20] = [5.0, 4.0, 3.0];
+    assert_eq!(motion_blur(&px, &maps, 1.0), px, "no motion, no blur");
+    for m in &mut maps.motion {
+        *m = [-8.0, 2.0];
+    }
+    let out = motion_blur(&px, &maps, 0.5);
+    let sum = |p: &[[f32; 3]]| p.iter().map(|c| c[0] as f64).sum::<f64>();
+    assert!(
+        (sum(&out) - sum(&px)).abs() < 1e-3,
+        "{} vs {}",
+        sum(&out),
+        sum(&px)
+    );
+    // The bright pixel is spread over a 4-pixel streak: its peak drops.
+    assert!(out[15 * w + 20][0] < 2.5, "{}", out[15 * w + 20][0]);
+    assert_eq!(
+        motion_blur(&px, &maps, 0.01),
+        px,
+        "below the 0.02 shutter threshold"
+    );
+}

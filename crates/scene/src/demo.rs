@@ -526,6 +526,7 @@ pub fn demo_shot() -> Shot {
             fps: 24.0,
             start: 0.0,
             count: 48,
+            shutter: 0.0,
         },
         resolution: [320, 240],
         viewing: ViewingSpec::default(),
@@ -533,6 +534,7 @@ pub fn demo_shot() -> Shot {
             description: Some("Count the teapots".into()),
             importance,
         },
+        budget: crate::shot::BudgetSpec::default(),
     }
 }
 

@@ -92,6 +92,8 @@ pub struct Frames {
     pub start: f32,
     /// Number of frames.
     pub count: u32,
+    /// Shutter open fraction of the frame interval, for motion blur (0 = none).
+    pub shutter: f32,
 }
 
 impl Frames {
@@ -103,6 +105,37 @@ impl Frames {
     /// Seconds between frames.
     pub fn interval(&self) -> f32 {
         1.0 / self.fps
+    }
+}
+
+/// Default noticeable difference of the error-conspicuity formula, in JNDs (SPEC §5).
+pub const DEFAULT_JND: f64 = 2.0;
+
+/// The shot's `[budget]` section: per-frame limits of the progressive renderer (command
+/// line options override them).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct BudgetSpec {
+    /// Samples per frame.
+    pub samples_per_frame: Option<u64>,
+    /// Rays per frame.
+    pub rays_per_frame: Option<u64>,
+    /// Wall-clock seconds per frame.
+    pub seconds_per_frame: Option<f64>,
+    /// Stop a frame once no error is conspicuous.
+    pub until_invisible: bool,
+    /// Noticeable difference ND of EC = S·max(E·CSF/ND − 1, 0), in JNDs.
+    pub jnd: f64,
+}
+
+impl Default for BudgetSpec {
+    fn default() -> Self {
+        Self {
+            samples_per_frame: None,
+            rays_per_frame: None,
+            seconds_per_frame: None,
+            until_invisible: false,
+            jnd: DEFAULT_JND,
+        }
     }
 }
 
@@ -123,6 +156,8 @@ pub struct Shot {
     pub viewing: ViewingSpec,
     /// The task, resolved against the scene's object names.
     pub task: Task,
+    /// Per-frame budget of the progressive renderer.
+    pub budget: BudgetSpec,
 }
 
 impl Shot {
@@ -146,10 +181,12 @@ impl Shot {
                 fps: DEFAULT_FPS,
                 start: 0.0,
                 count,
+                shutter: 0.0,
             },
             resolution: DEFAULT_RESOLUTION,
             viewing: ViewingSpec::default(),
             task,
+            budget: BudgetSpec::default(),
         }
     }
 
@@ -215,6 +252,12 @@ impl Shot {
                 .map_err(|m| err(format!("task: {m}")))?,
             None => Task::uniform(scene.objects.len()),
         };
+        let budget = raw
+            .budget
+            .map(RawBudget::resolve)
+            .transpose()
+            .map_err(|m| err(format!("budget: {m}")))?
+            .unwrap_or_default();
         Ok(Self {
             path: path.to_path_buf(),
             scene,
@@ -223,6 +266,7 @@ impl Shot {
             resolution,
             viewing,
             task,
+            budget,
         })
     }
 
@@ -366,6 +410,42 @@ struct RawShot {
     lights: Vec<RawLight>,
     viewing: Option<RawViewing>,
     task: Option<TaskSpec>,
+    budget: Option<RawBudget>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawBudget {
+    samples_per_frame: Option<u64>,
+    rays_per_frame: Option<u64>,
+    seconds_per_frame: Option<f64>,
+    until_invisible: Option<bool>,
+    jnd: Option<f64>,
+}
+
+impl RawBudget {
+    fn resolve(self) -> std::result::Result<BudgetSpec, String> {
+        if self.samples_per_frame == Some(0) || self.rays_per_frame == Some(0) {
+            return Err("samples_per_frame and rays_per_frame must be at least 1".into());
+        }
+        if self
+            .seconds_per_frame
+            .is_some_and(|s| !(s > 0.0 && s.is_finite()))
+        {
+            return Err("seconds_per_frame must be a positive number of seconds".into());
+        }
+        let jnd = self.jnd.unwrap_or(DEFAULT_JND);
+        if !(jnd > 0.0 && jnd.is_finite()) {
+            return Err(format!("jnd = {jnd}: expected a positive number of JNDs"));
+        }
+        Ok(BudgetSpec {
+            samples_per_frame: self.samples_per_frame,
+            rays_per_frame: self.rays_per_frame,
+            seconds_per_frame: self.seconds_per_frame,
+            until_invisible: self.until_invisible.unwrap_or(false),
+            jnd,
+        })
+    }
 }
 
 #[derive(Deserialize, Default)]
@@ -376,6 +456,7 @@ struct RawFrames {
     end: Option<f32>,
     duration: Option<f32>,
     count: Option<u32>,
+    shutter: Option<f32>,
 }
 
 impl RawFrames {
@@ -440,10 +521,17 @@ impl RawFrames {
         if count > MAX_FRAMES {
             return Err(format!("count = {count}: at most {MAX_FRAMES}"));
         }
+        let shutter = self.shutter.unwrap_or(0.0);
+        if !(0.0..=1.0).contains(&shutter) {
+            return Err(format!(
+                "shutter = {shutter}: expected a fraction of the frame interval in [0, 1]"
+            ));
+        }
         Ok(Frames {
             fps,
             start,
             count: count.max(1),
+            shutter,
         })
     }
 }
