@@ -1,5 +1,6 @@
 //! The `attend` command line.
 
+mod checkpoint;
 mod info;
 mod output;
 mod render;
@@ -180,8 +181,18 @@ fn render_preview(shot: &Shot, time: f32, size: [u32; 2], out: &Path) -> Result<
     output::write_png(out, &img, size, 0.0)
 }
 
-fn main() -> Result<()> {
-    let cli = Cli::parse();
+fn main() -> std::process::ExitCode {
+    match run(Cli::parse()) {
+        Ok(()) => std::process::ExitCode::SUCCESS,
+        Err(e) => {
+            // The whole cause chain on one line, without a backtrace.
+            eprintln!("error: {e:#}");
+            std::process::ExitCode::FAILURE
+        }
+    }
+}
+
+fn run(cli: Cli) -> Result<()> {
     match cli.command {
         Command::Info { file } => {
             let shot = open(&file)?;

@@ -14,7 +14,7 @@ use attend_scene::{Shot, ViewingSpec};
 use attend_trace::{Camera, MeshBvhs, PathTracer, TraceSettings};
 use glam::{Mat4, Vec2, Vec3};
 
-use crate::output;
+use crate::{checkpoint, output};
 
 /// The path tracer seen through the framework's renderer seam for one frame, with the
 /// previous frame's camera and instance transforms for motion vectors.
@@ -181,19 +181,68 @@ pub fn render(job: &RenderJob) -> Result<String> {
         ..FrameSettings::default()
     };
     let dt = shot.frames.interval();
-    let bar = indicatif::ProgressBar::new(job.frames.len() as u64);
+    // Continue an interrupted run of the same job: the checkpoint holds the state after
+    // its last finished frame. The key holds everything a frame's pixels depend on (the
+    // first frame too: it starts without a previous frame to reuse), not the last frame,
+    // so a run can also be extended.
+    let key = format!(
+        "shot {} {}x{} from frame {} samples {} rays {:?} seconds {:?} mode {:?} seed {} shutter {} jnd {} until_invisible {}",
+        shot.path.display(),
+        shot.resolution[0],
+        shot.resolution[1],
+        job.frames.start,
+        job.samples,
+        job.rays,
+        job.seconds,
+        job.mode,
+        job.seed,
+        job.shutter,
+        job.jnd,
+        job.until_invisible
+    );
+    let mut previous_frame = None;
+    let mut first = job.frames.start;
+    if let Some((last, state)) = checkpoint::load(job.out, &key)? {
+        if last + 1 >= job.frames.end {
+            return Ok(format!(
+                "{}: frames {}..{} are already rendered (remove {} to render them again)\n",
+                job.out.display(),
+                job.frames.start,
+                job.frames.end,
+                job.out.join(checkpoint::FILE).display()
+            ));
+        }
+        if last >= job.frames.start {
+            first = last + 1;
+            previous_frame = Some(state);
+        }
+    }
+    let mut stats = String::new();
+    if first > job.frames.start {
+        if let Ok(old) = std::fs::read_to_string(job.out.join("stats.jsonl")) {
+            for line in old.lines() {
+                let frame = line
+                    .strip_prefix("{\"frame\":")
+                    .and_then(|r| r.split(',').next())
+                    .and_then(|n| n.parse::<u32>().ok());
+                if frame.is_some_and(|f| f < first) {
+                    stats.push_str(line);
+                    stats.push('\n');
+                }
+            }
+        }
+    }
+    let bar = indicatif::ProgressBar::new((job.frames.end - first) as u64);
     bar.set_style(
         indicatif::ProgressStyle::with_template(
             "frame {pos}/{len} {bar:30} [{elapsed_precise} < {eta_precise}] {msg}",
         )
         .expect("the template is valid"),
     );
-    let mut stats = String::new();
     let mut totals = [0.0f64; attend_framework::STAGES.len()];
-    let mut previous_frame: Option<Frame> = None;
     let (mut samples, mut rays) = (0u64, 0u64);
     let start = Instant::now();
-    for f in job.frames.clone() {
+    for f in first..job.frames.end {
         let t = shot.frames.time(f);
         let frame_start = Instant::now();
         let at = shot.scene.at(t, if f > 0 { dt } else { 0.0 });
@@ -240,7 +289,7 @@ pub fn render(job: &RenderJob) -> Result<String> {
             write_maps(&maps_dir, f, &frame, shot.resolution)?;
         }
         let output_s = out_t.elapsed().as_secs_f64();
-        let s = &frame.stats;
+        let s = frame.stats.clone();
         for (t, v) in totals.iter_mut().zip(s.seconds) {
             *t += v;
         }
@@ -266,9 +315,14 @@ pub fn render(job: &RenderJob) -> Result<String> {
             }
         );
         output::write_atomic(&job.out.join("stats.jsonl"), stats.as_bytes())?;
+        let state = frame.into_previous();
+        output::write_atomic(
+            &job.out.join(checkpoint::FILE),
+            &checkpoint::encode(&key, f, &state),
+        )?;
         bar.set_message(format!("{} samples", s.samples));
         bar.inc(1);
-        previous_frame = Some(frame);
+        previous_frame = Some(state);
     }
     bar.finish_and_clear();
     let wall = start.elapsed().as_secs_f64();
@@ -276,7 +330,7 @@ pub fn render(job: &RenderJob) -> Result<String> {
     let _ = writeln!(
         summary,
         "rendered frames {}..{} of {} to {} in {wall:.2} s: {samples} samples, {:.2} M rays/s",
-        job.frames.start,
+        first,
         job.frames.end,
         shot.path.display(),
         job.out.display(),

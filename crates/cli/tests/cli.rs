@@ -321,3 +321,79 @@ fn render_writes_frames_maps_and_stats_deterministically() {
         assert!(!ok && err.contains(needle), "{args:?}: {err}");
     }
 }
+
+#[test]
+fn a_killed_render_resumes_to_identical_frames() {
+    let d = temp("resume");
+    let (reference, resumed) = (d.join("reference"), d.join("resumed"));
+    let args = |dir: &std::path::Path| {
+        vec![
+            "render".to_string(),
+            "--demo".into(),
+            "--frames".into(),
+            "0..4".into(),
+            "--samples-per-frame".into(),
+            "150000".into(),
+            "--out".into(),
+            dir.to_str().unwrap().into(),
+        ]
+    };
+    let out = Command::new(env!("CARGO_BIN_EXE_attend"))
+        .args(args(&reference))
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    // Kill a second run (SIGKILL) while it renders frame 2, then run it again.
+    let mut child = Command::new(env!("CARGO_BIN_EXE_attend"))
+        .args(args(&resumed))
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    let deadline = std::time::Instant::now() + std::time::Duration::from_secs(120);
+    while !resumed.join("frame_0001.exr").exists() && std::time::Instant::now() < deadline {
+        std::thread::sleep(std::time::Duration::from_millis(5));
+    }
+    child.kill().unwrap();
+    child.wait().unwrap();
+    // Whatever the kill interrupted, no half-written frame is left under a final name.
+    for e in std::fs::read_dir(&resumed).unwrap().flatten() {
+        let name = e.file_name().to_string_lossy().into_owned();
+        if name.ends_with(".exr") {
+            assert!(exr_ok(&e.path()), "{name} is damaged");
+        }
+    }
+    let out = Command::new(env!("CARGO_BIN_EXE_attend"))
+        .args(args(&resumed))
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    for f in 0..4 {
+        let name = format!("frame_{f:04}.exr");
+        assert_eq!(
+            std::fs::read(reference.join(&name)).unwrap(),
+            std::fs::read(resumed.join(&name)).unwrap(),
+            "{name} differs after resuming"
+        );
+    }
+    let stats = std::fs::read_to_string(resumed.join("stats.jsonl")).unwrap();
+    assert_eq!(stats.lines().count(), 4);
+}
+
+/// Whether an EXR file decodes completely (a truncated file does not).
+fn exr_ok(path: &std::path::Path) -> bool {
+    exr::prelude::read_first_rgba_layer_from_file(
+        path,
+        |_, _| (),
+        |_: &mut (), _, _: (f32, f32, f32, f32)| {},
+    )
+    .is_ok()
+}

@@ -18,14 +18,15 @@ pub const COLOUR_TOLERANCE: f32 = 0.32;
 /// How far (pixels) the colour check looks for a current same-object sample.
 pub const COLOUR_CHECK_RADIUS: i32 = 3;
 
-/// The previous frame as IBR reads it.
-pub struct Previous<'a> {
-    /// Its maps (object ids and depths).
-    pub maps: &'a Maps,
+/// What image-based reuse keeps of the previous frame (and what a checkpoint stores).
+#[derive(Clone, Debug, PartialEq)]
+pub struct Previous {
+    /// Its maps (object ids and depths are read).
+    pub maps: Maps,
     /// Its sample sums (a pixel without samples cannot be reused).
-    pub samples: &'a Samples,
+    pub samples: Samples,
     /// Its final relative errors.
-    pub accuracy: &'a [Accuracy],
+    pub accuracy: Vec<Accuracy>,
 }
 
 fn error_of(a: Accuracy) -> Option<f32> {

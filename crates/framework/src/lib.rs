@@ -44,6 +44,7 @@ use std::time::Instant;
 use attend_perception::{Accuracy, EcMap, EcParams, FrameBuffers, Viewing, ec_map_into};
 
 pub use estimate::Samples;
+pub use ibr::Previous;
 pub use maps::Maps;
 pub use renderer::{NO_OBJECT, Primary, Quality, Renderer, Shaded};
 pub use schedule::{FirstOrderDensity, Priority};
@@ -228,13 +229,24 @@ fn shade_into(
     }
 }
 
+impl Frame {
+    /// What the next frame's image-based reuse needs of this one.
+    pub fn into_previous(self) -> ibr::Previous {
+        ibr::Previous {
+            maps: self.maps,
+            samples: self.samples,
+            accuracy: self.accuracy,
+        }
+    }
+}
+
 /// Renders one frame as Figure 9: `importance` is the entity ranking (task importance
 /// per object id, ids beyond it count as 1).
 pub fn render_frame(
     renderer: &dyn Renderer,
     importance: &[f32],
     settings: &FrameSettings,
-    previous: Option<&Frame>,
+    previous: Option<&ibr::Previous>,
 ) -> Frame {
     let mut seconds = [0.0; STAGES.len()];
     let mut clock = Instant::now();
@@ -319,12 +331,7 @@ pub fn render_frame(
     if let Some(prev) = previous {
         clock = Instant::now();
         estimate::relative_errors(&samples, &maps, &reused, &mut accuracy);
-        let p = ibr::Previous {
-            maps: &prev.maps,
-            samples: &prev.samples,
-            accuracy: &prev.accuracy,
-        };
-        reused_pixels = ibr::reuse(&p, &maps, &mut samples, &accuracy, &mut reused);
+        reused_pixels = ibr::reuse(prev, &maps, &mut samples, &accuracy, &mut reused);
         lap(&mut seconds, STAGE_IBR, &mut clock);
     }
     evaluate(&samples, &reused, &mut accuracy, &mut ec, &mut seconds);

@@ -66,7 +66,12 @@ fn still(frame: u64) -> Scripted {
 fn a_static_view_reuses_nearly_every_pixel() {
     let first = render_frame(&still(0), &[1.0, 1.0], &settings(), None);
     assert_eq!(first.stats.reused_share, 0.0);
-    let second = render_frame(&still(1), &[1.0, 1.0], &settings(), Some(&first));
+    let second = render_frame(
+        &still(1),
+        &[1.0, 1.0],
+        &settings(),
+        Some(&first.clone().into_previous()),
+    );
     // All but the two boundary columns are candidates.
     assert!(
         second.stats.reused_share > 0.9,
@@ -86,14 +91,24 @@ fn no_reuse_without_motion_on_the_first_frame_or_across_objects() {
         motion: None,
         ..still(1)
     };
-    let f = render_frame(&unknown, &[1.0, 1.0], &settings(), Some(&first));
+    let f = render_frame(
+        &unknown,
+        &[1.0, 1.0],
+        &settings(),
+        Some(&first.clone().into_previous()),
+    );
     assert_eq!(f.stats.reused_share, 0.0, "unknown motion must not reuse");
     // Motion pointing 40 px to the right sends object-0 pixels (x < 24) onto object 1.
     let across = Scripted {
         motion: Some([40.0, 0.0]),
         ..still(1)
     };
-    let f = render_frame(&across, &[1.0, 1.0], &settings(), Some(&first));
+    let f = render_frame(
+        &across,
+        &[1.0, 1.0],
+        &settings(),
+        Some(&first.clone().into_previous()),
+    );
     assert_eq!(
         f.stats.reused_share, 0.0,
         "motion onto another object must not reuse"
@@ -108,7 +123,12 @@ fn no_reuse_across_a_depth_discontinuity() {
         depth: [2.0, 2.2],
         ..still(1)
     };
-    let f = render_frame(&moved, &[1.0, 1.0], &settings(), Some(&first));
+    let f = render_frame(
+        &moved,
+        &[1.0, 1.0],
+        &settings(),
+        Some(&first.clone().into_previous()),
+    );
     for (i, &r) in f.reused.iter().enumerate() {
         if i % W as usize >= 32 {
             assert!(!r, "pixel {i} on the moved object was reused");
@@ -130,7 +150,12 @@ fn no_reuse_of_a_moved_highlight() {
         mean: [0.5, 1.5],
         ..still(1)
     };
-    let f = render_frame(&lit, &[1.0, 1.0], &settings(), Some(&first));
+    let f = render_frame(
+        &lit,
+        &[1.0, 1.0],
+        &settings(),
+        Some(&first.clone().into_previous()),
+    );
     assert!(
         f.stats.reused_share > 0.3 && f.stats.reused_share < 0.55,
         "only the left half reuses: {}",

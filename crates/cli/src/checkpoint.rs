@@ -1,0 +1,148 @@
+//! The state `attend render` needs to continue a run: the last finished frame's maps,
+//! sample sums and error estimates (what image-based reuse reads), plus the parameters
+//! of the run, so a resumed run gives the same frames as an uninterrupted one.
+//!
+//! Format (little-endian): magic `ATTENDCK`, version u32, the run key (length-prefixed
+//! UTF-8), frame u32, width u32, height u32, then per pixel: object u32, depth f32,
+//! sum 3×f32, sum of squares 3×f32, count u32, accuracy (tag u8, value f32).
+
+use std::path::Path;
+
+use anyhow::{Context, Result, bail};
+use attend_framework::{Maps, Previous, Samples};
+use attend_perception::Accuracy;
+
+const MAGIC: &[u8; 8] = b"ATTENDCK";
+const VERSION: u32 = 1;
+/// File name of the checkpoint inside the output folder.
+pub const FILE: &str = "checkpoint.bin";
+
+/// Encodes the state after `frame`.
+pub fn encode(key: &str, frame: u32, f: &Previous) -> Vec<u8> {
+    let m = &f.maps;
+    let n = m.width * m.height;
+    let mut b = Vec::with_capacity(32 + key.len() + n * 45);
+    b.extend(MAGIC);
+    b.extend(VERSION.to_le_bytes());
+    b.extend((key.len() as u32).to_le_bytes());
+    b.extend(key.as_bytes());
+    b.extend(frame.to_le_bytes());
+    b.extend((m.width as u32).to_le_bytes());
+    b.extend((m.height as u32).to_le_bytes());
+    for i in 0..n {
+        b.extend(m.object[i].to_le_bytes());
+        b.extend(m.depth[i].to_le_bytes());
+        for v in f.samples.sum[i].iter().chain(&f.samples.sum_sq[i]) {
+            b.extend(v.to_le_bytes());
+        }
+        b.extend(f.samples.count[i].to_le_bytes());
+        let (tag, v) = match f.accuracy[i] {
+            Accuracy::Unknown => (0u8, 0.0f32),
+            Accuracy::Estimated(e) => (1, e),
+            Accuracy::Exact => (2, 0.0),
+        };
+        b.push(tag);
+        b.extend(v.to_le_bytes());
+    }
+    b
+}
+
+struct Reader<'a> {
+    b: &'a [u8],
+    at: usize,
+}
+
+impl Reader<'_> {
+    fn take(&mut self, n: usize) -> Result<&[u8]> {
+        let s = self
+            .b
+            .get(self.at..self.at + n)
+            .context("the checkpoint is truncated")?;
+        self.at += n;
+        Ok(s)
+    }
+    fn u32(&mut self) -> Result<u32> {
+        Ok(u32::from_le_bytes(
+            self.take(4)?.try_into().expect("4 bytes"),
+        ))
+    }
+    fn f32(&mut self) -> Result<f32> {
+        Ok(f32::from_le_bytes(
+            self.take(4)?.try_into().expect("4 bytes"),
+        ))
+    }
+}
+
+/// Reads a checkpoint; `None` when the folder has none. Errors name the file and say
+/// what is wrong (another run's state, a damaged file).
+pub fn load(dir: &Path, key: &str) -> Result<Option<(u32, Previous)>> {
+    let path = dir.join(FILE);
+    let bytes = match std::fs::read(&path) {
+        Ok(b) => b,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(None),
+        Err(e) => return Err(e).with_context(|| format!("cannot read {}", path.display())),
+    };
+    let ctx = |m: &str| format!("{}: {m}", path.display());
+    let mut r = Reader { b: &bytes, at: 0 };
+    if r.take(8).with_context(|| ctx("not a checkpoint"))? != MAGIC {
+        bail!(ctx("not an attend checkpoint"));
+    }
+    let version = r.u32().with_context(|| ctx("truncated"))?;
+    if version != VERSION {
+        bail!(ctx(&format!(
+            "checkpoint version {version}, this attend reads {VERSION}"
+        )));
+    }
+    let klen = r.u32().with_context(|| ctx("truncated"))? as usize;
+    let stored =
+        String::from_utf8_lossy(r.take(klen).with_context(|| ctx("truncated"))?).into_owned();
+    if stored != key {
+        bail!(
+            "{} belongs to a different render ({stored}); this run is ({key}). Use another --out folder or remove it.",
+            path.display()
+        );
+    }
+    let frame = r.u32().with_context(|| ctx("truncated"))?;
+    let (w, h) = (r.u32()? as usize, r.u32()? as usize);
+    let n = w
+        .checked_mul(h)
+        .filter(|&n| n <= 1 << 28)
+        .with_context(|| ctx("absurd size"))?;
+    let mut maps = Maps {
+        width: w,
+        height: h,
+        ..Maps::default()
+    };
+    let mut samples = Samples::new(n);
+    let mut accuracy = Vec::with_capacity(n);
+    for i in 0..n {
+        maps.object.push(r.u32().with_context(|| ctx("truncated"))?);
+        maps.depth.push(r.f32()?);
+        for k in 0..3 {
+            samples.sum[i][k] = r.f32()?;
+        }
+        for k in 0..3 {
+            samples.sum_sq[i][k] = r.f32()?;
+        }
+        samples.count[i] = r.u32()?;
+        let tag = r.take(1)?[0];
+        let v = r.f32()?;
+        accuracy.push(match tag {
+            0 => Accuracy::Unknown,
+            1 => Accuracy::Estimated(v),
+            2 => Accuracy::Exact,
+            t => bail!(ctx(&format!("bad accuracy tag {t}"))),
+        });
+    }
+    if r.at != bytes.len() {
+        bail!(ctx("trailing bytes"));
+    }
+    Ok(Some((
+        frame,
+        Previous {
+            maps,
+            samples,
+            accuracy,
+        },
+    )))
+}
