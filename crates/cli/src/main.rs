@@ -26,15 +26,19 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Command {
-    /// Render the built-in demo (an office with five teapots): its first, middle and last
-    /// frames, path traced, plus eye-light previews; says where the output is.
+    /// Render the built-in demo (an office with five teapots, "count the teapots") with the
+    /// perceptual framework: 2 s at 24 fps, 320×240, frames, maps and statistics.
     Demo {
         /// Output folder.
         #[arg(long, default_value = "out/demo")]
         out: PathBuf,
-        /// Samples per pixel of the path-traced frames.
-        #[arg(long, default_value_t = 16, value_parser = clap::value_parser!(u32).range(1..=MAX_SPP as i64))]
+        /// Samples per frame, as an average per pixel (the framework puts them where the
+        /// teapot-counting viewer looks).
+        #[arg(long, default_value_t = 4, value_parser = clap::value_parser!(u32).range(1..=MAX_SPP as i64))]
         spp: u32,
+        /// Frames A..B (default: all 48).
+        #[arg(long, value_parser = parse_range)]
+        frames: Option<std::ops::Range<u32>>,
     },
     /// Print what a scene or shot file holds: objects (the names a task refers to),
     /// triangles, materials, lights, cameras, animation clips and warnings.
@@ -380,7 +384,7 @@ fn run(cli: Cli) -> Result<()> {
             };
             print!("{}", render::render(&job)?);
         }
-        Command::Demo { out, spp } => {
+        Command::Demo { out, spp, frames } => {
             let start = Instant::now();
             let shot = demo_shot();
             std::fs::create_dir_all(&out)
@@ -388,46 +392,31 @@ fn run(cli: Cli) -> Result<()> {
             let summary = info::describe(&shot);
             output::write_atomic(&out.join("scene.txt"), summary.as_bytes())?;
             print!("{summary}");
-            let meshes = MeshBvhs::build(&shot.scene);
-            let n = shot.frames.count;
-            let mut samples = 0;
-            for (label, frame) in [("first", 0), ("middle", n / 2), ("last", n - 1)] {
-                let t = shot.frames.time(frame);
-                render_preview(
-                    &shot,
-                    t,
-                    shot.resolution,
-                    &out.join(format!("preview_{label}.png")),
-                )?;
-                let camera = Camera::new(shot.camera_at(t)?, shot.resolution);
-                let tracer = PathTracer::new(
-                    &shot.scene,
-                    &meshes,
-                    shot.scene.at(t, 0.0),
-                    camera,
-                    TraceSettings::default(),
-                    frame,
-                );
-                let img = tracer.render(spp, &|_| {});
-                samples += img.samples;
-                output::write_exr(
-                    &out.join(format!("frame_{frame:04}.exr")),
-                    &img.pixels,
-                    shot.resolution,
-                )?;
-                output::write_png(
-                    &out.join(format!("frame_{frame:04}.png")),
-                    &img.pixels,
-                    shot.resolution,
-                    0.0,
-                )?;
-            }
+            render_preview(
+                &shot,
+                shot.frames.start,
+                shot.resolution,
+                &out.join("preview.png"),
+            )?;
+            let pixels = shot.resolution[0] as u64 * shot.resolution[1] as u64;
+            let job = render::RenderJob {
+                shot: &shot,
+                frames: frames.unwrap_or(0..shot.frames.count),
+                samples: spp as u64 * pixels,
+                rays: None,
+                seconds: None,
+                shutter: shot.frames.shutter,
+                jnd: shot.budget.jnd,
+                until_invisible: false,
+                mode: attend_framework::Mode::Task,
+                maps: true,
+                out: &out,
+                seed: 0,
+            };
+            print!("\n{}", render::render(&job)?);
             println!(
-                "\nwrote to {}: scene.txt, preview_{{first,middle,last}}.png (eye-light previews) and \
-                 frame_{{0000,{:04},{:04}}}.exr/.png (path traced, {spp} spp, {samples} samples) in {:.2} s",
+                "frames: {0}/frame_NNNN.exr (linear) and .png; maps (task, objects, depth, motion, error, EC, spp, IBR): {0}/maps/; statistics: {0}/stats.jsonl; scene summary: {0}/scene.txt ({1:.1} s in all)",
                 out.display(),
-                n / 2,
-                n - 1,
                 start.elapsed().as_secs_f64()
             );
         }

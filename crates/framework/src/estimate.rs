@@ -83,6 +83,20 @@ pub fn relative_errors(s: &Samples, maps: &Maps, reused: &[Option<f32>], out: &m
         });
 }
 
+/// The offsets of the 7×7 window (centre included), as (d², dx, dy), nearest first; ties
+/// by row, then column.
+fn window_offsets() -> &'static [(i32, i32, i32)] {
+    static OFFSETS: std::sync::OnceLock<Vec<(i32, i32, i32)>> = std::sync::OnceLock::new();
+    OFFSETS.get_or_init(|| {
+        let r = NEIGHBOUR_RADIUS;
+        let mut v: Vec<(i32, i32, i32)> = (-r..=r)
+            .flat_map(|dy| (-r..=r).map(move |dx| (dx * dx + dy * dy, dx, dy)))
+            .collect();
+        v.sort_by_key(|&(d2, dx, dy)| (d2, dy, dx));
+        v
+    })
+}
+
 /// The relative error of pixel `i` (see [`relative_errors`]); `near` is scratch space.
 fn pixel_error(s: &Samples, maps: &Maps, i: usize, near: &mut Vec<(i32, usize)>) -> Accuracy {
     let (w, h) = (maps.width, maps.height);
@@ -110,23 +124,23 @@ fn pixel_error(s: &Samples, maps: &Maps, i: usize, near: &mut Vec<(i32, usize)>)
             ((max_var / nf).sqrt() / lum) as f32
         });
     }
-    // Nearest sampled same-object neighbours in the 7×7 window.
+    // Nearest sampled same-object neighbours in the 7×7 window, scanning offsets by
+    // increasing distance (ties: row, then column) and stopping at the fifth.
     let (x, y) = ((i % w) as i32, (i / w) as i32);
     near.clear();
-    for dy in -NEIGHBOUR_RADIUS..=NEIGHBOUR_RADIUS {
-        for dx in -NEIGHBOUR_RADIUS..=NEIGHBOUR_RADIUS {
-            let (nx, ny) = (x + dx, y + dy);
-            if nx < 0 || ny < 0 || nx >= w as i32 || ny >= h as i32 {
-                continue;
-            }
-            let j = ny as usize * w + nx as usize;
-            if s.count[j] > 0 && maps.object[j] == maps.object[i] {
-                near.push((dx * dx + dy * dy, j));
+    for &(d2, dx, dy) in window_offsets() {
+        let (nx, ny) = (x + dx, y + dy);
+        if nx < 0 || ny < 0 || nx >= w as i32 || ny >= h as i32 {
+            continue;
+        }
+        let j = ny as usize * w + nx as usize;
+        if s.count[j] > 0 && maps.object[j] == maps.object[i] {
+            near.push((d2, j));
+            if near.len() == NEIGHBOURS {
+                break;
             }
         }
     }
-    near.sort_unstable();
-    near.truncate(NEIGHBOURS);
     if near.len() < 2 {
         return Accuracy::Unknown;
     }
