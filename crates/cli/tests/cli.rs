@@ -80,14 +80,27 @@ fn preview_and_demo_write_pngs() {
     let bytes = std::fs::read(&png).unwrap();
     assert_eq!(&bytes[1..4], b"PNG");
     let demo = d.join("demo");
-    let (ok, out, err) = attend(&["demo", "--out", demo.to_str().unwrap()]);
+    let (ok, out, err) = attend(&[
+        "demo",
+        "--spp",
+        "1",
+        "--frames",
+        "0..2",
+        "--out",
+        demo.to_str().unwrap(),
+    ]);
     assert!(ok, "{err}");
-    assert!(out.contains("preview_"));
+    assert!(
+        out.contains("frames:") && out.contains("time per stage"),
+        "{out}"
+    );
     for f in [
         "scene.txt",
-        "preview_first.png",
-        "preview_middle.png",
-        "preview_last.png",
+        "preview.png",
+        "frame_0000.exr",
+        "frame_0001.png",
+        "stats.jsonl",
+        "maps/frame_0001_ec.png",
     ] {
         assert!(demo.join(f).is_file(), "{f} missing");
     }
