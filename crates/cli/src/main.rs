@@ -1,5 +1,6 @@
 //! The `attend` command line.
 
+mod bench;
 mod checkpoint;
 mod info;
 mod output;
@@ -117,6 +118,24 @@ enum Command {
         /// Seed of the sample streams.
         #[arg(long, default_value_t = 0)]
         seed: u64,
+    },
+    /// Benchmarks. `speedup`: samples and seconds uniform refinement needs to match the
+    /// task objects' error that task-driven refinement reaches with a budget.
+    Bench {
+        /// Which benchmark: speedup.
+        which: String,
+        /// A shot .toml with a [task] (default: the built-in demo).
+        #[arg(long)]
+        shot: Option<String>,
+        /// Frame to measure (default: the middle one).
+        #[arg(long)]
+        frame: Option<u32>,
+        /// Task-mode budget, average samples per pixel.
+        #[arg(long, default_value_t = 4.0)]
+        spp: f64,
+        /// Samples per pixel of the converged reference.
+        #[arg(long, default_value_t = 256)]
+        reference_spp: u32,
     },
     /// A quick eye-light preview of one frame (no shadows, no indirect light).
     Preview {
@@ -383,6 +402,32 @@ fn run(cli: Cli) -> Result<()> {
                 seed,
             };
             print!("{}", render::render(&job)?);
+        }
+        Command::Bench {
+            which,
+            shot,
+            frame,
+            spp,
+            reference_spp,
+        } => {
+            if which != "speedup" {
+                bail!("unknown benchmark \"{which}\" (expected: speedup)");
+            }
+            if !(spp > 0.0 && spp <= MAX_SPP as f64) || reference_spp == 0 {
+                bail!("--spp and --reference-spp must be positive");
+            }
+            let shot = match shot {
+                Some(f) => open(&f)?,
+                None => demo_shot(),
+            };
+            let frame = frame.unwrap_or(shot.frames.count / 2);
+            let job = bench::SpeedupJob {
+                shot: &shot,
+                frame,
+                spp,
+                reference_spp,
+            };
+            print!("{}", bench::speedup(&job)?);
         }
         Command::Demo { out, spp, frames } => {
             let start = Instant::now();

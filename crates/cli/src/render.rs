@@ -18,7 +18,7 @@ use crate::{checkpoint, output};
 
 /// The path tracer seen through the framework's renderer seam for one frame, with the
 /// previous frame's camera and instance transforms for motion vectors.
-struct TracedFrame<'a> {
+pub struct TracedFrame<'a> {
     tracer: PathTracer<'a>,
     /// Previous camera and each instance's object → previous-world transform composed
     /// with its current world → object transform, `None` on the first frame.
@@ -58,6 +58,42 @@ impl Renderer for TracedFrame<'_> {
     }
 }
 
+/// The path tracer for frame `f` of `shot`, with motion vectors from frame f − 1.
+pub fn traced_frame<'a>(
+    shot: &'a Shot,
+    meshes: &'a MeshBvhs,
+    f: u32,
+    seed: u64,
+) -> Result<TracedFrame<'a>> {
+    let dt = shot.frames.interval();
+    let t = shot.frames.time(f);
+    let at = shot.scene.at(t, if f > 0 { dt } else { 0.0 });
+    let camera = Camera::new(shot.camera_at(t)?, shot.resolution);
+    let previous = if f > 0 {
+        let cam = Camera::new(shot.camera_at(t - dt)?, shot.resolution);
+        let to_prev = at
+            .instances
+            .iter()
+            .map(|i| i.prev_transform * i.transform.inverse())
+            .collect();
+        Some((cam, to_prev))
+    } else {
+        None
+    };
+    let tracer = PathTracer::new(
+        &shot.scene,
+        meshes,
+        at,
+        camera,
+        TraceSettings {
+            seed,
+            ..TraceSettings::default()
+        },
+        f,
+    );
+    Ok(TracedFrame { tracer, previous })
+}
+
 /// What `attend render` was asked to do.
 pub struct RenderJob<'a> {
     /// The shot.
@@ -86,7 +122,8 @@ pub struct RenderJob<'a> {
     pub seed: u64,
 }
 
-fn viewing(shot: &Shot) -> Viewing {
+/// Pixels per degree of the shot's viewing conditions.
+pub fn viewing(shot: &Shot) -> Viewing {
     match shot.viewing {
         ViewingSpec::Screen {
             width_m,
@@ -180,7 +217,6 @@ pub fn render(job: &RenderJob) -> Result<String> {
         },
         ..FrameSettings::default()
     };
-    let dt = shot.frames.interval();
     // Continue an interrupted run of the same job: the checkpoint holds the state after
     // its last finished frame. The key holds everything a frame's pixels depend on (the
     // first frame too: it starts without a previous frame to reuse), not the last frame,
@@ -245,32 +281,8 @@ pub fn render(job: &RenderJob) -> Result<String> {
     for f in first..job.frames.end {
         let t = shot.frames.time(f);
         let frame_start = Instant::now();
-        let at = shot.scene.at(t, if f > 0 { dt } else { 0.0 });
-        let camera = Camera::new(shot.camera_at(t)?, shot.resolution);
-        let previous = if f > 0 {
-            let cam = Camera::new(shot.camera_at(t - dt)?, shot.resolution);
-            let to_prev = at
-                .instances
-                .iter()
-                .map(|i| i.prev_transform * i.transform.inverse())
-                .collect();
-            Some((cam, to_prev))
-        } else {
-            None
-        };
         let importance = shot.task.at_frame(f);
-        let tracer = PathTracer::new(
-            &shot.scene,
-            &meshes,
-            at,
-            camera,
-            TraceSettings {
-                seed: job.seed,
-                ..TraceSettings::default()
-            },
-            f,
-        );
-        let renderer = TracedFrame { tracer, previous };
+        let renderer = traced_frame(shot, &meshes, f, job.seed)?;
         let frame = render_frame(&renderer, &importance, &settings, previous_frame.as_ref());
         let pixels: Vec<Vec3> = frame.pixels.iter().map(|&c| Vec3::from(c)).collect();
         let out_t = Instant::now();
