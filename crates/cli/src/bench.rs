@@ -40,9 +40,9 @@ fn relmse(img: &[[f32; 3]], reference: &[[f32; 3]], mask: &[bool]) -> f64 {
         if !m {
             continue;
         }
-        for c in 0..3 {
-            let d = (x[c] - r[c]) as f64;
-            sum += d * d / ((r[c] * r[c] + RELMSE_EPSILON) as f64);
+        for (&xc, &rc) in x.iter().zip(r) {
+            let d = (xc - rc) as f64;
+            sum += d * d / ((rc * rc + RELMSE_EPSILON) as f64);
         }
         n += 3;
     }
@@ -80,8 +80,8 @@ pub fn speedup(job: &SpeedupJob) -> Result<String> {
                 let mut acc = [0.0f32; 3];
                 for k in 0..job.reference_spp {
                     let s = reference_tracer.shade(x, y, k, attend_framework::Quality::Full);
-                    for c in 0..3 {
-                        acc[c] += s.color[c];
+                    for (a, v) in acc.iter_mut().zip(s.color) {
+                        *a += v;
                     }
                 }
                 acc.map(|a| a / job.reference_spp as f32)
