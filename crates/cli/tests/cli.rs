@@ -4,15 +4,7 @@ use std::path::PathBuf;
 use std::process::Command;
 
 fn attend(args: &[&str]) -> (bool, String, String) {
-    let out = Command::new(env!("CARGO_BIN_EXE_attend"))
-        .args(args)
-        .output()
-        .expect("the binary runs");
-    (
-        out.status.success(),
-        String::from_utf8_lossy(&out.stdout).into_owned(),
-        String::from_utf8_lossy(&out.stderr).into_owned(),
-    )
+    attend_env(args, &[])
 }
 
 fn temp(tag: &str) -> PathBuf {
