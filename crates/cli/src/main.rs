@@ -91,7 +91,7 @@ enum Command {
         #[arg(long, value_parser = parse_range)]
         frames: Option<std::ops::Range<u32>>,
         /// Samples per frame, first order included (deterministic budget; default: the
-        /// shot's [budget], else 4 per pixel).
+        /// shot's `[budget]`, else 4 per pixel).
         #[arg(long)]
         samples_per_frame: Option<u64>,
         /// Rays per frame (deterministic, never exceeded).
@@ -124,7 +124,7 @@ enum Command {
     Bench {
         /// Which benchmark: speedup.
         which: String,
-        /// A shot .toml with a [task] (default: the built-in demo).
+        /// A shot .toml with a `[task]` section (default: the built-in demo).
         #[arg(long)]
         shot: Option<String>,
         /// Frame to measure (default: the middle one).
