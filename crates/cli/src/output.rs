@@ -100,3 +100,39 @@ pub fn write_exr(path: &Path, pixels: &[Vec3], [w, h]: [u32; 2]) -> Result<()> {
         .with_context(|| format!("cannot encode {}", path.display()))?;
     write_atomic(path, &bytes.into_inner())
 }
+
+/// Writes diagnostic maps as the layers of one OpenEXR file (one float channel `Y` per
+/// layer, named after the map, like a renderer's AOVs), atomically.
+pub fn write_exr_layers(path: &Path, [w, h]: [u32; 2], layers: &[(&str, &[f32])]) -> Result<()> {
+    use exr::prelude::*;
+    let size = (w as usize, h as usize);
+    let encoding = Encoding {
+        compression: Compression::ZIP16,
+        blocks: Blocks::ScanLines,
+        line_order: LineOrder::Increasing,
+    };
+    let layers: Vec<Layer<AnyChannels<FlatSamples>>> = layers
+        .iter()
+        .map(|(name, values)| {
+            let mut channels = SmallVec::new();
+            channels.push(AnyChannel::new("Y", FlatSamples::F32(values.to_vec())));
+            Layer::new(
+                size,
+                LayerAttributes::named(*name),
+                encoding,
+                AnyChannels::sort(channels),
+            )
+        })
+        .collect();
+    let image = Image::from_layers(
+        ImageAttributes::new(IntegerBounds::from_dimensions(size)),
+        layers,
+    );
+    let mut bytes = std::io::Cursor::new(Vec::new());
+    image
+        .write()
+        .non_parallel()
+        .to_buffered(&mut bytes)
+        .with_context(|| format!("cannot encode {}", path.display()))?;
+    write_atomic(path, &bytes.into_inner())
+}

@@ -174,6 +174,39 @@ fn write_maps(dir: &Path, f: u32, frame: &Frame, size: [u32; 2]) -> Result<()> {
         ("spp", &spp, None),
         ("ibr", &ibr, Some(1.0)),
     ];
+    // Unknown errors are stored as −1 in the EXR (∞ would break viewers' auto-exposure).
+    let error_exr: Vec<f32> = error
+        .iter()
+        .map(|&e| if e.is_finite() { e } else { -1.0 })
+        .collect();
+    let raw_objects: Vec<f32> = m
+        .object
+        .iter()
+        .map(|&o| {
+            if o == attend_framework::NO_OBJECT {
+                -1.0
+            } else {
+                o as f32
+            }
+        })
+        .collect();
+    let motion_x: Vec<f32> = m.motion.iter().map(|v| v[0]).collect();
+    let motion_y: Vec<f32> = m.motion.iter().map(|v| v[1]).collect();
+    output::write_exr_layers(
+        &dir.join(format!("frame_{f:04}.exr")),
+        size,
+        &[
+            ("task", &m.task),
+            ("object", &raw_objects),
+            ("depth", &depth),
+            ("motion.x", &motion_x),
+            ("motion.y", &motion_y),
+            ("error", &error_exr),
+            ("ec", &frame.ec.ec),
+            ("spp", &spp),
+            ("ibr", &ibr),
+        ],
+    )?;
     for (name, values, scale) in layers {
         debug_assert_eq!(values.len(), n);
         let png = false_colour_png(values, size[0], size[1], scale)

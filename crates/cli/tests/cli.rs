@@ -301,6 +301,28 @@ fn render_writes_frames_maps_and_stats_deterministically() {
             "{m} map missing"
         );
     }
+    // The same maps as layers of one EXR per frame.
+    let layered =
+        exr::prelude::read_all_flat_layers_from_file(a.join("maps/frame_0003.exr")).unwrap();
+    let names: Vec<String> = layered
+        .layer_data
+        .iter()
+        .map(|l| {
+            l.attributes
+                .layer_name
+                .as_ref()
+                .map(|n| n.to_string())
+                .unwrap_or_default()
+        })
+        .collect();
+    for m in [
+        "task", "object", "depth", "motion.x", "motion.y", "error", "ec", "spp", "ibr",
+    ] {
+        assert!(
+            names.iter().any(|n| n == m),
+            "layer {m} missing from {names:?}"
+        );
+    }
     let stats = std::fs::read_to_string(a.join("stats.jsonl")).unwrap();
     let lines: Vec<&str> = stats.lines().collect();
     assert_eq!(lines.len(), 2);
