@@ -18,6 +18,15 @@ struct Frame {
 }
 
 fn frame(w: usize, h: usize) -> Frame {
+    frame_with(w, h, false)
+}
+
+/// The same scene later in a frame: every pixel refined to 4 samples.
+fn refined(w: usize, h: usize) -> Frame {
+    frame_with(w, h, true)
+}
+
+fn frame_with(w: usize, h: usize, all_sampled: bool) -> Frame {
     let n = w * h;
     let mut f = Frame {
         w,
@@ -39,9 +48,9 @@ fn frame(w: usize, h: usize) -> Frame {
                 f.importance[i] = 3.0;
                 f.motion[i] = [3.0, 0.5];
             }
-            let sampled = (y % 4 == 0 && x % 4 == 0) || (y % 4 == 2 && x % 4 == 2);
+            let sampled = all_sampled || (y % 4 == 0 && x % 4 == 0) || (y % 4 == 2 && x % 4 == 2);
             if sampled {
-                let k = 2;
+                let k = if all_sampled { 4 } else { 2 };
                 for _ in 0..k {
                     state ^= state << 13;
                     state ^= state >> 17;
@@ -61,8 +70,16 @@ fn frame(w: usize, h: usize) -> Frame {
 
 fn bench(c: &mut Criterion) {
     let mut g = c.benchmark_group("ec_map");
-    for (w, h) in [(640usize, 480usize), (1920, 1080)] {
-        let f = frame(w, h);
+    for (w, h, label) in [
+        (640usize, 480usize, "first-order"),
+        (1920, 1080, "first-order"),
+        (640, 480, "refined"),
+    ] {
+        let f = if label == "refined" {
+            refined(w, h)
+        } else {
+            frame(w, h)
+        };
         let b = FrameBuffers {
             width: f.w,
             height: f.h,
@@ -80,7 +97,7 @@ fn bench(c: &mut Criterion) {
                 .num_threads(threads)
                 .build()
                 .unwrap();
-            let label = if threads == 1 {
+            let threads_label = if threads == 1 {
                 "1 thread".to_string()
             } else {
                 format!("{} threads", pool.current_num_threads())
@@ -88,7 +105,7 @@ fn bench(c: &mut Criterion) {
             // As the progressive renderer calls it: into a reused map.
             let mut map = EcMap::new();
             g.bench_with_input(
-                BenchmarkId::new(format!("{w}x{h}"), label),
+                BenchmarkId::new(format!("{w}x{h} {label}"), threads_label),
                 &b,
                 |bench, b| {
                     bench.iter(|| {

@@ -479,16 +479,21 @@ impl Ctx<'_> {
             Accuracy::Estimated(e) => e,
             Accuracy::Unknown => UNKNOWN_RELATIVE_ERROR as f32,
         };
+        for (a, v) in a.misc.iter_mut().zip([m[0], m[1], 1.0, 1.0]) {
+            *a += v;
+        }
+        a.sum_sq[3] += err;
+        let count = self.b.count[i];
+        if count == 0 {
+            // Most pixels of a first-order frame: nothing to pool but the estimate.
+            return;
+        }
         let (s, q) = (self.b.sum[i], self.b.sum_sq[i]);
-        let n = self.b.count[i] as f32;
-        for (acc, v) in [
-            (&mut a.sum, [s[0], s[1], s[2], n]),
-            (&mut a.sum_sq, [q[0], q[1], q[2], err]),
-            (&mut a.misc, [m[0], m[1], 1.0, 1.0]),
-        ] {
-            for (a, v) in acc.iter_mut().zip(v) {
-                *a += v;
-            }
+        for (a, v) in a.sum.iter_mut().zip([s[0], s[1], s[2], count as f32]) {
+            *a += v;
+        }
+        for (a, v) in a.sum_sq[..3].iter_mut().zip(q) {
+            *a += v;
         }
     }
 
