@@ -5,6 +5,7 @@ mod checkpoint;
 mod info;
 mod output;
 mod render;
+mod stills;
 
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -60,9 +61,26 @@ enum Command {
         /// Image size as WIDTHxHEIGHT (default: the shot's resolution).
         #[arg(long, value_parser = parse_size)]
         size: Option<[u32; 2]>,
-        /// Samples per pixel.
-        #[arg(long, value_parser = clap::value_parser!(u32).range(1..=MAX_SPP as i64))]
-        spp: u32,
+        /// Samples per pixel (required unless --quality is given).
+        #[arg(long, value_parser = clap::value_parser!(u32).range(1..=MAX_SPP as i64), required_unless_present = "quality")]
+        spp: Option<u32>,
+        /// The experiment's stills: hq (--hq-spp everywhere), lq (--lq-spp everywhere) or
+        /// sq (lq, but hq within a --foveal-deg circle around each task object).
+        #[arg(long, conflicts_with = "spp")]
+        quality: Option<String>,
+        /// HQ sampling rate, samples per display pixel (the paper's 3072² on 1024² = 9).
+        #[arg(long, default_value_t = 9.0)]
+        hq_spp: f64,
+        /// LQ sampling rate (1024² = 1; 768² = 0.5625 and 512² = 0.25 render a coarser
+        /// image and reconstruct it).
+        #[arg(long, default_value_t = 1.0)]
+        lq_spp: f64,
+        /// Diameter of the SQ circles, degrees of visual angle (the fovea).
+        #[arg(long, default_value_t = 2.0)]
+        foveal_deg: f64,
+        /// With --quality sq: also write the SQ mask as OUT_sq_mask.png.
+        #[arg(long)]
+        maps: bool,
         /// Seed of the sample streams (same seed, same image, whatever the thread count).
         #[arg(long, default_value_t = 0)]
         seed: u64,
@@ -249,6 +267,11 @@ fn run(cli: Cli) -> Result<()> {
             time,
             size,
             spp,
+            quality,
+            hq_spp,
+            lq_spp,
+            foveal_deg,
+            maps,
             seed,
             out,
             exposure,
@@ -311,6 +334,61 @@ fn run(cli: Cli) -> Result<()> {
                 )
                 .expect("the template is valid"),
             );
+            if let Some(q) = &quality {
+                let render_start = Instant::now();
+                let still = match q.as_str() {
+                    "hq" => stills::uniform(&tracer, hq_spp)?,
+                    "lq" => stills::uniform(&tracer, lq_spp)?,
+                    "sq" => {
+                        if !(foveal_deg > 0.0 && foveal_deg.is_finite()) {
+                            bail!("--foveal-deg must be a positive angle");
+                        }
+                        let radius =
+                            (foveal_deg * 0.5 * render::viewing(&shot).ppd * size[0] as f64
+                                / shot.resolution[0] as f64) as f32;
+                        let mask = stills::sq_mask(&tracer, &shot.task.at_frame(0), radius);
+                        if maps {
+                            let stem = out.with_extension("");
+                            let png = attend_perception::colormap::false_colour_png(
+                                &mask,
+                                size[0],
+                                size[1],
+                                Some(1.0),
+                            )?;
+                            output::write_atomic(
+                                &std::path::PathBuf::from(format!(
+                                    "{}_sq_mask.png",
+                                    stem.display()
+                                )),
+                                &png,
+                            )?;
+                        }
+                        let lq = stills::uniform(&tracer, lq_spp)?;
+                        stills::selective(&tracer, &lq, hq_spp, &mask)?
+                    }
+                    other => bail!("--quality {other}: expected hq, lq or sq"),
+                };
+                let render_s = render_start.elapsed().as_secs_f64();
+                bar.finish_and_clear();
+                match format {
+                    output::ImageFormat::Exr => output::write_exr(&out, &still.pixels, size)?,
+                    output::ImageFormat::Png => {
+                        output::write_png(&out, &still.pixels, size, exposure)?
+                    }
+                }
+                println!(
+                    "wrote {}: {} still, {}×{}, {} samples ({:.3} per pixel), {:.2} s",
+                    out.display(),
+                    q.to_uppercase(),
+                    size[0],
+                    size[1],
+                    still.samples,
+                    still.samples as f64 / (size[0] as f64 * size[1] as f64),
+                    render_s
+                );
+                return Ok(());
+            }
+            let spp = spp.expect("clap requires --spp without --quality");
             let render_start = Instant::now();
             let img = tracer.render(spp, &|n| bar.inc(n as u64));
             let render_s = render_start.elapsed().as_secs_f64();

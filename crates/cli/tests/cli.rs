@@ -424,3 +424,51 @@ fn exr_ok(path: &std::path::Path) -> bool {
     )
     .is_ok()
 }
+
+#[test]
+fn experiment_stills_hq_lq_sq() {
+    let d = temp("stills");
+    let mut samples = Vec::new();
+    for q in ["hq", "lq", "sq"] {
+        let out = d.join(format!("{q}.exr"));
+        let (ok, stdout, err) = attend(&[
+            "still",
+            "builtin:demo",
+            "--quality",
+            q,
+            "--size",
+            "64x48",
+            "--lq-spp",
+            "0.5625",
+            "--maps",
+            "--out",
+            out.to_str().unwrap(),
+        ]);
+        assert!(ok, "{err}");
+        // "… HQ still, 64×48, 27648 samples (9.000 per pixel), … s"
+        let words: Vec<&str> = stdout.split_whitespace().collect();
+        let k = words
+            .iter()
+            .position(|w| *w == "samples")
+            .expect("a sample count");
+        let n: u64 = words[k - 1].parse().unwrap();
+        samples.push(n);
+    }
+    // HQ: 9 spp on 64×48; LQ: one sample per pixel of a 48×36 image (rate 0.5625).
+    assert_eq!(samples[0], 9 * 64 * 48);
+    assert_eq!(samples[1], 48 * 36);
+    assert!(
+        samples[2] > samples[1] && samples[2] < samples[0],
+        "{samples:?}"
+    );
+    assert!(d.join("sq_sq_mask.png").is_file());
+    let (ok, _, err) = attend(&[
+        "still",
+        "builtin:demo",
+        "--quality",
+        "mq",
+        "--out",
+        d.join("x.png").to_str().unwrap(),
+    ]);
+    assert!(!ok && err.contains("hq, lq or sq"), "{err}");
+}

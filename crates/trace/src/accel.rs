@@ -131,12 +131,14 @@ impl MeshBvhs {
     }
 }
 
+#[derive(Clone)]
 struct PlacedInstance {
     mesh: usize,
     world_to_object: Affine3A,
 }
 
 /// The scene's instances at one time over shared mesh BVHs: answers ray queries.
+#[derive(Clone)]
 pub struct SceneBvh<'a> {
     meshes: &'a MeshBvhs,
     tlas: CwBvh,

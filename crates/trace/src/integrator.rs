@@ -149,6 +149,21 @@ impl<'a> PathTracer<'a> {
         &self.camera
     }
 
+    /// The same frame seen through another camera (e.g. a coarser image size); the
+    /// sample streams are those of the new image's pixels.
+    pub fn with_camera(&self, camera: Camera) -> Self {
+        Self {
+            scene: self.scene,
+            at: self.at.clone(),
+            bvh: self.bvh.clone(),
+            lights: self.lights.clone(),
+            camera,
+            normal_matrices: self.normal_matrices.clone(),
+            settings: self.settings,
+            frame: self.frame,
+        }
+    }
+
     /// The scene at this frame's time.
     pub fn scene_at(&self) -> &SceneAt {
         &self.at

@@ -268,6 +268,7 @@ impl EnvLight {
 }
 
 /// All lights of a scene at one time.
+#[derive(Clone)]
 pub struct Lights {
     /// Emissive triangles.
     pub area: Vec<AreaLight>,

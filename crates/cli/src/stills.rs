@@ -1,0 +1,142 @@
+//! The experiment's stills (paper §3, SPEC §10): high quality (HQ), low quality (LQ) and
+//! selective quality (SQ: LQ everywhere but HQ within a foveal circle around each task
+//! object).
+//!
+//! A *sampling rate* is samples per display pixel: the paper's 3072² samples on a 1024²
+//! display is 9 spp; 768² is 0.5625. Rates of at least one take that many samples per
+//! pixel (rounded); fractional rates render one sample per pixel of a coarser image
+//! (side × √rate) and reconstruct the display image by bilinear interpolation.
+
+use anyhow::{Result, bail};
+use attend_framework::NO_OBJECT;
+use attend_trace::PathTracer;
+use glam::{Vec2, Vec3};
+
+/// Width of the blend at the rim of an SQ circle, as a share of its radius.
+pub const SQ_RIM_SHARE: f32 = 0.1;
+
+/// A rendered still with its cost.
+pub struct Still {
+    /// Linear RGB, row-major.
+    pub pixels: Vec<Vec3>,
+    /// Samples taken.
+    pub samples: u64,
+}
+
+/// Renders `tracer`'s full image at `rate` samples per display pixel.
+pub fn uniform(tracer: &PathTracer, rate: f64) -> Result<Still> {
+    if !(rate > 0.0 && rate.is_finite()) {
+        bail!("sampling rate {rate}: expected a positive number of samples per pixel");
+    }
+    let [w, h] = tracer.camera().size;
+    if rate >= 1.0 {
+        let spp = rate.round() as u32;
+        let img = tracer.render(spp, &|_| {});
+        return Ok(Still {
+            pixels: img.pixels,
+            samples: img.samples,
+        });
+    }
+    // A coarser image, one sample per coarse pixel, upsampled bilinearly.
+    let s = rate.sqrt();
+    let (cw, ch) = (
+        ((w as f64 * s).round() as u32).max(1),
+        ((h as f64 * s).round() as u32).max(1),
+    );
+    let coarse_camera = attend_trace::Camera::new(tracer.camera().view, [cw, ch]);
+    let coarse = tracer.with_camera(coarse_camera).render(1, &|_| {});
+    let at = |x: i64, y: i64| {
+        coarse.pixels[(y.clamp(0, ch as i64 - 1) * cw as i64 + x.clamp(0, cw as i64 - 1)) as usize]
+    };
+    let mut pixels = Vec::with_capacity((w * h) as usize);
+    for y in 0..h {
+        for x in 0..w {
+            // Centre of the display pixel in coarse-pixel coordinates.
+            let u = (x as f32 + 0.5) * cw as f32 / w as f32 - 0.5;
+            let v = (y as f32 + 0.5) * ch as f32 / h as f32 - 0.5;
+            let (x0, y0) = (u.floor(), v.floor());
+            let (fx, fy) = (u - x0, v - y0);
+            let (xi, yi) = (x0 as i64, y0 as i64);
+            let top = at(xi, yi).lerp(at(xi + 1, yi), fx);
+            let bottom = at(xi, yi + 1).lerp(at(xi + 1, yi + 1), fx);
+            pixels.push(top.lerp(bottom, fy));
+        }
+    }
+    Ok(Still {
+        pixels,
+        samples: coarse.samples,
+    })
+}
+
+/// The SQ mask: 1 inside a circle of `radius_px` around the centre of each visible
+/// object of importance > 1, a smooth fall to 0 over the rim, 0 elsewhere.
+pub fn sq_mask(tracer: &PathTracer, importance: &[f32], radius_px: f32) -> Vec<f32> {
+    let [w, h] = tracer.camera().size;
+    let n = (w * h) as usize;
+    // Centroid of each task object's visible pixels.
+    let mut sums: std::collections::BTreeMap<u32, (Vec2, u32)> = std::collections::BTreeMap::new();
+    for i in 0..n {
+        let (x, y) = ((i % w as usize) as u32, (i / w as usize) as u32);
+        let object = tracer
+            .primary(Vec2::new(x as f32 + 0.5, y as f32 + 0.5))
+            .map_or(NO_OBJECT, |p| p.object);
+        if object != NO_OBJECT && importance.get(object as usize).is_some_and(|&s| s > 1.0) {
+            let e = sums.entry(object).or_insert((Vec2::ZERO, 0));
+            e.0 += Vec2::new(x as f32 + 0.5, y as f32 + 0.5);
+            e.1 += 1;
+        }
+    }
+    let centres: Vec<Vec2> = sums.values().map(|(s, k)| *s / *k as f32).collect();
+    let rim = (radius_px * SQ_RIM_SHARE).max(1.0);
+    (0..n)
+        .map(|i| {
+            let p = Vec2::new((i % w as usize) as f32 + 0.5, (i / w as usize) as f32 + 0.5);
+            centres
+                .iter()
+                .map(|c| {
+                    let d = (p - *c).length();
+                    let t = ((radius_px - d) / rim + 0.5).clamp(0.0, 1.0);
+                    t * t * (3.0 - 2.0 * t)
+                })
+                .fold(0.0, f32::max)
+        })
+        .collect()
+}
+
+/// SQ: the LQ image with HQ samples blended in where `mask` > 0.
+pub fn selective(tracer: &PathTracer, lq: &Still, hq_rate: f64, mask: &[f32]) -> Result<Still> {
+    if !(hq_rate >= 1.0 && hq_rate.is_finite()) {
+        bail!("HQ rate {hq_rate}: SQ needs at least one sample per pixel inside the circles");
+    }
+    let spp = hq_rate.round() as u32;
+    let [w, _] = tracer.camera().size;
+    use rayon::prelude::*;
+    let hq: Vec<Option<Vec3>> = mask
+        .par_iter()
+        .enumerate()
+        .map(|(i, &m)| {
+            (m > 0.0).then(|| {
+                let (x, y) = ((i % w as usize) as u32, (i / w as usize) as u32);
+                (0..spp)
+                    .map(|k| tracer.sample(x, y, k).radiance)
+                    .sum::<Vec3>()
+                    / spp as f32
+            })
+        })
+        .collect();
+    let extra = hq.iter().filter(|h| h.is_some()).count() as u64 * spp as u64;
+    let pixels = lq
+        .pixels
+        .iter()
+        .zip(&hq)
+        .zip(mask)
+        .map(|((l, h), &m)| match h {
+            Some(h) => l.lerp(*h, m),
+            None => *l,
+        })
+        .collect();
+    Ok(Still {
+        pixels,
+        samples: lq.samples + extra,
+    })
+}
