@@ -83,6 +83,55 @@ pub fn relative_errors(s: &Samples, maps: &Maps, reused: &[Option<f32>], out: &m
         });
 }
 
+/// Recomputes the relative error of the pixels marked in `dirty` only (see
+/// [`mark_changed`]); the others keep their value in `out`, which must hold an earlier
+/// result of [`relative_errors`] for the same frame.
+pub fn update_errors(
+    s: &Samples,
+    maps: &Maps,
+    reused: &[Option<f32>],
+    out: &mut [Accuracy],
+    dirty: &[bool],
+) {
+    use rayon::prelude::*;
+    let w = maps.width;
+    out.par_chunks_mut(w.max(1))
+        .enumerate()
+        .for_each(|(y, row)| {
+            let mut near: Vec<(i32, usize)> = Vec::with_capacity(49);
+            for (x, slot) in row.iter_mut().enumerate() {
+                let i = y * w + x;
+                if !dirty[i] {
+                    continue;
+                }
+                *slot = match reused.get(i).copied().flatten() {
+                    Some(e) if s.count[i] == 1 => Accuracy::Estimated(e),
+                    _ => pixel_error(s, maps, i, &mut near),
+                };
+            }
+        });
+}
+
+/// Marks what a change of the samples of `changed` pixels can affect: the pixels
+/// themselves, and every pixel within the 7×7 window of one that still has at most one
+/// sample (its estimate pools its neighbours).
+pub fn mark_changed(s: &Samples, maps: &Maps, changed: &[usize], dirty: &mut [bool]) {
+    let (w, h) = (maps.width as i32, maps.height as i32);
+    for &j in changed {
+        dirty[j] = true;
+        let (x, y) = ((j % maps.width) as i32, (j / maps.width) as i32);
+        for &(_, dx, dy) in window_offsets() {
+            let (nx, ny) = (x + dx, y + dy);
+            if nx >= 0 && ny >= 0 && nx < w && ny < h {
+                let q = (ny * w + nx) as usize;
+                if s.count[q] <= 1 {
+                    dirty[q] = true;
+                }
+            }
+        }
+    }
+}
+
 /// The offsets of the 7×7 window (centre included), as (d², dx, dy), nearest first; ties
 /// by row, then column.
 fn window_offsets() -> &'static [(i32, i32, i32)] {
@@ -154,4 +203,62 @@ fn pixel_error(s: &Samples, maps: &Maps, i: usize, near: &mut Vec<(i32, usize)>)
     } else {
         (var.sqrt() / m / (n.max(1) as f64).sqrt()) as f32
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn incremental_update_equals_a_full_recompute() {
+        let (w, h) = (40usize, 30usize);
+        let n = w * h;
+        let maps = Maps {
+            width: w,
+            height: h,
+            object: (0..n)
+                .map(|i| {
+                    if i % w < 25 {
+                        0
+                    } else if i % w < 35 {
+                        1
+                    } else {
+                        NO_OBJECT
+                    }
+                })
+                .collect(),
+            depth: vec![1.0; n],
+            motion: vec![[0.0; 2]; n],
+            motion_known: vec![true; n],
+            task: vec![1.0; n],
+            boundary: vec![false; n],
+        };
+        let mut s = Samples::new(n);
+        let mut state = 7u64;
+        let mut rnd = || {
+            state = state
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (state >> 33) as usize
+        };
+        for _ in 0..200 {
+            let i = rnd() % n;
+            s.add(i, [(rnd() % 100) as f32 / 100.0; 3]);
+        }
+        let reused = vec![None; n];
+        let mut acc = Vec::new();
+        relative_errors(&s, &maps, &reused, &mut acc);
+        for round in 0..6 {
+            let changed: Vec<usize> = (0..150 + round * 40).map(|_| rnd() % n).collect();
+            for &i in &changed {
+                s.add(i, [(rnd() % 100) as f32 / 100.0; 3]);
+            }
+            let mut dirty = vec![false; n];
+            mark_changed(&s, &maps, &changed, &mut dirty);
+            update_errors(&s, &maps, &reused, &mut acc, &dirty);
+            let mut full = Vec::new();
+            relative_errors(&s, &maps, &reused, &mut full);
+            assert_eq!(acc, full, "round {round}");
+        }
+    }
 }

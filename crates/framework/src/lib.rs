@@ -205,7 +205,7 @@ fn shade_into(
     budget: &mut Budget,
     pixels: &[usize],
     q: Quality,
-) {
+) -> usize {
     use rayon::prelude::*;
     let w = r.size()[0] as usize;
     let take = pixels.len().min(budget.left() as usize);
@@ -215,6 +215,7 @@ fn shade_into(
         .collect();
     // Samples are kept in list order until the ray budget would be exceeded, so the
     // result is the same whatever thread shaded what.
+    let mut added = 0;
     for (&i, sh) in pixels[..take].iter().zip(shaded) {
         if budget
             .ray_limit
@@ -226,7 +227,9 @@ fn shade_into(
         s.add(i, sh.color);
         budget.rays += sh.rays as u64;
         budget.used += 1;
+        added += 1;
     }
+    added
 }
 
 impl Frame {
@@ -274,20 +277,28 @@ pub fn render_frame(
     let first: Vec<usize> = (0..n)
         .filter(|&i| settings.first_order.contains(i % w, i / w))
         .collect();
-    shade_into(renderer, &mut samples, &mut budget, &first, Quality::First);
+    let _ = shade_into(renderer, &mut samples, &mut budget, &first, Quality::First);
     lap(&mut seconds, STAGE_FIRST_ORDER, &mut clock);
     // Error estimate and error conspicuity.
     let mut accuracy = Vec::new();
     let mut ec = EcMap::new();
     let mut refined = vec![false; n];
     let mut reused: Vec<Option<f32>> = vec![None; n];
+    // Which pixels' error estimates changed since the last evaluation (None: all).
     let evaluate = |samples: &Samples,
                     reused: &[Option<f32>],
                     accuracy: &mut Vec<Accuracy>,
                     ec: &mut EcMap,
-                    seconds: &mut [f64; STAGES.len()]| {
+                    seconds: &mut [f64; STAGES.len()],
+                    dirty: Option<&mut Vec<bool>>| {
         let t = Instant::now();
-        estimate::relative_errors(samples, &maps, reused, accuracy);
+        match dirty {
+            Some(d) => {
+                estimate::update_errors(samples, &maps, reused, accuracy, d);
+                d.iter_mut().for_each(|x| *x = false);
+            }
+            None => estimate::relative_errors(samples, &maps, reused, accuracy),
+        }
         seconds[STAGE_ERROR] += t.elapsed().as_secs_f64();
         let t = Instant::now();
         let buffers = FrameBuffers {
@@ -334,23 +345,39 @@ pub fn render_frame(
         reused_pixels = ibr::reuse(prev, &maps, &mut samples, &accuracy, &mut reused);
         lap(&mut seconds, STAGE_IBR, &mut clock);
     }
-    evaluate(&samples, &reused, &mut accuracy, &mut ec, &mut seconds);
+    evaluate(
+        &samples,
+        &reused,
+        &mut accuracy,
+        &mut ec,
+        &mut seconds,
+        None,
+    );
     clock = Instant::now();
+    let mut dirty = vec![false; n];
     let mut stop = Stop::Budget;
     // The first full pass: every pixel sampled once if the budget allows.
     if settings.until_invisible && ec.is_zero() {
         stop = Stop::Invisible;
     } else {
         let list = order(&samples, &accuracy, &ec, true);
-        for &i in list.iter().take(budget.left() as usize) {
+        let added = shade_into(renderer, &mut samples, &mut budget, &list, Quality::Full);
+        for &i in &list[..added] {
             refined[i] = true;
         }
-        shade_into(renderer, &mut samples, &mut budget, &list, Quality::Full);
+        estimate::mark_changed(&samples, &maps, &list[..added], &mut dirty);
         lap(&mut seconds, STAGE_REFINE, &mut clock);
         // Refinement rounds: re-estimate, re-sort, refine the top 1/8.
         let batch = (n / REFINE_FRACTION).max(1);
         while budget.left() > 0 {
-            evaluate(&samples, &reused, &mut accuracy, &mut ec, &mut seconds);
+            evaluate(
+                &samples,
+                &reused,
+                &mut accuracy,
+                &mut ec,
+                &mut seconds,
+                Some(&mut dirty),
+            );
             clock = Instant::now();
             if settings.until_invisible && ec.is_zero() {
                 stop = Stop::Invisible;
@@ -361,14 +388,22 @@ pub fn render_frame(
                 break;
             }
             let top = &list[..list.len().min(batch)];
-            for &i in top.iter().take(budget.left() as usize) {
+            let added = shade_into(renderer, &mut samples, &mut budget, top, Quality::Full);
+            for &i in &top[..added] {
                 refined[i] = true;
             }
-            shade_into(renderer, &mut samples, &mut budget, top, Quality::Full);
+            estimate::mark_changed(&samples, &maps, &top[..added], &mut dirty);
             lap(&mut seconds, STAGE_REFINE, &mut clock);
         }
     }
-    evaluate(&samples, &reused, &mut accuracy, &mut ec, &mut seconds);
+    evaluate(
+        &samples,
+        &reused,
+        &mut accuracy,
+        &mut ec,
+        &mut seconds,
+        Some(&mut dirty),
+    );
     clock = Instant::now();
     // Fill unsampled pixels.
     let pixels = fill::fill(&samples, &maps, settings.first_order.spacing());
