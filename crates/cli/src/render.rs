@@ -383,8 +383,17 @@ pub fn render(job: &RenderJob) -> Result<String> {
     );
     let _ = writeln!(
         summary,
-        "time per stage (all frames): object map {:.2} s, first-order samples {:.2} s, IBR {:.2} s, error map {:.2} s, EC map {:.2} s, refinement {:.2} s, filtering {:.2} s",
-        totals[0], totals[1], totals[2], totals[3], totals[4], totals[5], totals[6]
+        "time per stage (all frames): object map {:.2} s, first-order samples {:.2} s, IBR {:.2} s, error map {:.2} s, EC map {:.2} s, ordering {:.2} s, refinement {:.2} s, filtering {:.2} s; outside shading: {:.1} %",
+        totals[0],
+        totals[1],
+        totals[2],
+        totals[3],
+        totals[4],
+        totals[5],
+        totals[6],
+        totals[7],
+        100.0 * (totals[0] + totals[2] + totals[3] + totals[4] + totals[5] + totals[7])
+            / totals.iter().sum::<f64>().max(1e-9)
     );
     Ok(summary)
 }

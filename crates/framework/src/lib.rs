@@ -41,7 +41,9 @@ pub mod schedule;
 
 use std::time::Instant;
 
-use attend_perception::{Accuracy, EcMap, EcParams, FrameBuffers, Viewing, ec_map_into};
+use attend_perception::{
+    Accuracy, EcMap, EcParams, FrameBuffers, Viewing, ec_map_into, ec_map_update,
+};
 
 pub use estimate::Samples;
 pub use ibr::Previous;
@@ -58,12 +60,13 @@ pub const REFINE_FRACTION: usize = 8;
 pub const MAX_SAMPLES_PER_PIXEL: u64 = 1 << 16;
 
 /// The stages a frame's time is reported in (SPEC §8), in the order of Figure 9.
-pub const STAGES: [&str; 7] = [
+pub const STAGES: [&str; 8] = [
     "maps",
     "first_order",
     "ibr",
     "error_map",
     "ec_map",
+    "ordering",
     "refinement",
     "filtering",
 ];
@@ -72,8 +75,9 @@ const STAGE_FIRST_ORDER: usize = 1;
 const STAGE_IBR: usize = 2;
 const STAGE_ERROR: usize = 3;
 const STAGE_EC: usize = 4;
-const STAGE_REFINE: usize = 5;
-const STAGE_FILL: usize = 6;
+const STAGE_ORDER: usize = 5;
+const STAGE_REFINE: usize = 6;
+const STAGE_FILL: usize = 7;
 
 /// How refinement chooses pixels.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
@@ -284,7 +288,9 @@ pub fn render_frame(
     let mut ec = EcMap::new();
     let mut refined = vec![false; n];
     let mut reused: Vec<Option<f32>> = vec![None; n];
-    // Which pixels' error estimates changed since the last evaluation (None: all).
+    // `dirty`: the pixels whose samples or error estimates may have changed since the
+    // last evaluation (None: evaluate everything). Both the error estimate and the EC
+    // map are then updated only there, with results equal to a full recomputation.
     let evaluate = |samples: &Samples,
                     reused: &[Option<f32>],
                     accuracy: &mut Vec<Accuracy>,
@@ -292,11 +298,8 @@ pub fn render_frame(
                     seconds: &mut [f64; STAGES.len()],
                     dirty: Option<&mut Vec<bool>>| {
         let t = Instant::now();
-        match dirty {
-            Some(d) => {
-                estimate::update_errors(samples, &maps, reused, accuracy, d);
-                d.iter_mut().for_each(|x| *x = false);
-            }
+        match &dirty {
+            Some(d) => estimate::update_errors(samples, &maps, reused, accuracy, d),
             None => estimate::relative_errors(samples, &maps, reused, accuracy),
         }
         seconds[STAGE_ERROR] += t.elapsed().as_secs_f64();
@@ -311,19 +314,28 @@ pub fn render_frame(
             motion: &maps.motion,
             importance: &maps.task,
         };
-        ec_map_into(&buffers, settings.viewing, &settings.ec, ec)
-            .expect("the framework's buffers are consistent");
+        let result = match dirty {
+            Some(d) => {
+                let r = ec_map_update(&buffers, settings.viewing, &settings.ec, ec, d);
+                d.iter_mut().for_each(|x| *x = false);
+                r
+            }
+            None => ec_map_into(&buffers, settings.viewing, &settings.ec, ec),
+        };
+        result.expect("the framework's buffers are consistent");
         seconds[STAGE_EC] += t.elapsed().as_secs_f64();
     };
+    // The refinement order (SPEC §6); with `top`, only the first `top` pixels, selected
+    // in linear time and then sorted (the same pixels in the same order as a full sort).
     let order = |samples: &Samples,
                  accuracy: &[Accuracy],
                  ec: &EcMap,
-                 only_unsampled: bool|
+                 only_unsampled: bool,
+                 top: Option<usize>|
      -> Vec<usize> {
         let mut keys: Vec<Priority> = (0..n)
             .filter(|&i| {
-                let exact = accuracy[i] == Accuracy::Exact;
-                !exact && (!only_unsampled || samples.count[i] == 0)
+                accuracy[i] != Accuracy::Exact && (!only_unsampled || samples.count[i] == 0)
             })
             .map(|i| {
                 let c = if settings.mode == Mode::Task {
@@ -334,6 +346,10 @@ pub fn render_frame(
                 Priority::new(i, c, accuracy[i], samples.count[i])
             })
             .collect();
+        if let Some(k) = top.filter(|&k| k < keys.len()) {
+            keys.select_nth_unstable_by(k, Priority::rank);
+            keys.truncate(k);
+        }
         keys.sort_by(Priority::rank);
         keys.into_iter().map(|p| p.pixel as usize).collect()
     };
@@ -360,7 +376,8 @@ pub fn render_frame(
     if settings.until_invisible && ec.is_zero() {
         stop = Stop::Invisible;
     } else {
-        let list = order(&samples, &accuracy, &ec, true);
+        let list = order(&samples, &accuracy, &ec, true, None);
+        lap(&mut seconds, STAGE_ORDER, &mut clock);
         let added = shade_into(renderer, &mut samples, &mut budget, &list, Quality::Full);
         for &i in &list[..added] {
             refined[i] = true;
@@ -383,11 +400,12 @@ pub fn render_frame(
                 stop = Stop::Invisible;
                 break;
             }
-            let list = order(&samples, &accuracy, &ec, false);
+            let list = order(&samples, &accuracy, &ec, false, Some(batch));
+            lap(&mut seconds, STAGE_ORDER, &mut clock);
             if list.is_empty() {
                 break;
             }
-            let top = &list[..list.len().min(batch)];
+            let top = &list[..];
             let added = shade_into(renderer, &mut samples, &mut budget, top, Quality::Full);
             for &i in &top[..added] {
                 refined[i] = true;

@@ -703,6 +703,34 @@ pub fn ec_map_into(
     params: &EcParams,
     map: &mut EcMap,
 ) -> Result<(), PerceptionError> {
+    compute(buffers, viewing, params, map, None)
+}
+
+/// Updates `map` — an earlier result of [`ec_map_into`] for the same frame, with the
+/// same importance, motion, viewing and parameters — after the samples or error
+/// estimates of the pixels marked in `changed` changed: only the cells holding a changed
+/// pixel are recomputed, and the result equals a full recomputation.
+pub fn ec_map_update(
+    buffers: &FrameBuffers,
+    viewing: Viewing,
+    params: &EcParams,
+    map: &mut EcMap,
+    changed: &[bool],
+) -> Result<(), PerceptionError> {
+    let same_frame = map.width == buffers.width
+        && map.height == buffers.height
+        && map.ec.len() == buffers.width * buffers.height
+        && changed.len() == map.ec.len();
+    compute(buffers, viewing, params, map, same_frame.then_some(changed))
+}
+
+fn compute(
+    buffers: &FrameBuffers,
+    viewing: Viewing,
+    params: &EcParams,
+    map: &mut EcMap,
+    changed: Option<&[bool]>,
+) -> Result<(), PerceptionError> {
     buffers.check()?;
     params.check(&viewing)?;
     let (w, h) = (buffers.width, buffers.height);
@@ -715,7 +743,10 @@ pub fn ec_map_into(
     }
     let ppd = viewing.ppd;
     let half_cell = ((params.cell_deg * 0.5 * ppd).round() as usize).max(1);
-    saliency_into(buffers.importance, w, h, half_cell, &mut map.saliency);
+    if changed.is_none() {
+        // An update keeps the saliency: importance does not change within a frame.
+        saliency_into(buffers.importance, w, h, half_cell, &mut map.saliency);
+    }
     let cell = ((params.cell_deg * ppd).round() as usize).max(1);
     let sal = &map.saliency;
     let highest = buffers.importance.iter().copied().fold(0.0f32, f32::max) as f64;
@@ -756,10 +787,17 @@ pub fn ec_map_into(
             let ch = cell.min(h - y0);
             // Pool the band's pixels into the base level (nodes of ≤ 2×2 pixels) of
             // every cell, reading the input row by row; cells' nodes lie contiguously.
+            // In an update, only cells holding a changed pixel are recomputed.
+            let active = |x0: usize, cw: usize| {
+                changed.is_none_or(|c| {
+                    (y0..y0 + ch).any(|y| c[y * w + x0..y * w + x0 + cw].iter().any(|&d| d))
+                })
+            };
             let cells: Vec<(usize, &CellShape, usize)> = {
                 let mut off = 0;
                 (0..w)
                     .step_by(cell)
+                    .filter(|&x0| active(x0, cell.min(w - x0)))
                     .map(|x0| {
                         let cw = cell.min(w - x0);
                         let shape = &shapes[&(cw, ch)];
@@ -769,6 +807,9 @@ pub fn ec_map_into(
                     })
                     .collect()
             };
+            if cells.is_empty() {
+                return;
+            }
             let total = cells.last().map_or(0, |c| c.2 + c.1.base_nodes());
             let mut base = std::mem::take(&mut sc.base);
             base.clear();

@@ -37,7 +37,8 @@ pub mod viewing;
 
 pub use csf::{Csf, CsfVariant};
 pub use ec::{
-    Accuracy, EcMap, EcParams, FrameBuffers, PerceptionError, ec_map, ec_map_into, saliency,
+    Accuracy, EcMap, EcParams, FrameBuffers, PerceptionError, ec_map, ec_map_into, ec_map_update,
+    saliency,
 };
 pub use tracking::Tracking;
 pub use viewing::Viewing;

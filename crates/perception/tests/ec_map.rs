@@ -254,3 +254,33 @@ fn low_ppd_map_is_repeatable_on_many_threads() {
         assert_eq!(first, again);
     }
 }
+
+#[test]
+fn updating_changed_cells_equals_a_full_recompute() {
+    use attend_perception::{ec_map_into, ec_map_update};
+    for ppd in [7.6, 15.3] {
+        let mut s = Synthetic::uniform(200, 150, 3, 0.4, 0.3, 1.0);
+        s.set_rect(50, 20, 120, 90, |s, i| {
+            s.importance[i] = 2.5;
+            s.motion[i] = [2.0, -1.0];
+        });
+        let (v, p) = (Viewing::from_ppd(ppd), EcParams::default());
+        let mut map = attend_perception::EcMap::new();
+        ec_map_into(&s.buffers(), v, &p, &mut map).unwrap();
+        // Refine a scattered handful of pixels, then update only their cells.
+        let mut changed = vec![false; 200 * 150];
+        for k in 0..40usize {
+            let i = (k * 7919) % (200 * 150);
+            for c in 0..3 {
+                s.sum[i][c] += 0.9;
+                s.sum_sq[i][c] += 0.81;
+            }
+            s.count[i] += 1;
+            s.accuracy[i] = Accuracy::Estimated(0.01);
+            changed[i] = true;
+        }
+        ec_map_update(&s.buffers(), v, &p, &mut map, &changed).unwrap();
+        let full = ec_map(&s.buffers(), v, &p).unwrap();
+        assert_eq!(map, full, "ppd {ppd}");
+    }
+}
