@@ -75,6 +75,18 @@ pub fn write_png(path: &Path, pixels: &[Vec3], [w, h]: [u32; 2], exposure_ev: f3
     write_atomic(path, &png)
 }
 
+/// How attend writes EXR: ZIP-compressed scan lines in increasing order, compressed on
+/// this thread — parallel compression would store the blocks in completion order and
+/// make the bytes of identical images differ between runs.
+fn exr_encoding() -> exr::prelude::Encoding {
+    use exr::prelude::*;
+    Encoding {
+        compression: Compression::ZIP16,
+        blocks: Blocks::ScanLines,
+        line_order: LineOrder::Increasing,
+    }
+}
+
 /// Encodes linear RGB as a 32-bit float OpenEXR file (scene-referred), written atomically.
 pub fn write_exr(path: &Path, pixels: &[Vec3], [w, h]: [u32; 2]) -> Result<()> {
     use exr::prelude::*;
@@ -83,15 +95,7 @@ pub fn write_exr(path: &Path, pixels: &[Vec3], [w, h]: [u32; 2]) -> Result<()> {
         let c = pixels[p.y() * w + p.x()];
         (c.x, c.y, c.z)
     });
-    // Scan lines in increasing order, compressed on this thread: parallel compression
-    // would store the blocks in completion order and make the bytes of identical images
-    // differ between runs.
-    let encoding = Encoding {
-        compression: Compression::ZIP16,
-        blocks: Blocks::ScanLines,
-        line_order: LineOrder::Increasing,
-    };
-    let image = Image::from_encoded_channels((w, h), encoding, channels);
+    let image = Image::from_encoded_channels((w, h), exr_encoding(), channels);
     let mut bytes = std::io::Cursor::new(Vec::new());
     image
         .write()
@@ -106,11 +110,7 @@ pub fn write_exr(path: &Path, pixels: &[Vec3], [w, h]: [u32; 2]) -> Result<()> {
 pub fn write_exr_layers(path: &Path, [w, h]: [u32; 2], layers: &[(&str, &[f32])]) -> Result<()> {
     use exr::prelude::*;
     let size = (w as usize, h as usize);
-    let encoding = Encoding {
-        compression: Compression::ZIP16,
-        blocks: Blocks::ScanLines,
-        line_order: LineOrder::Increasing,
-    };
+    let encoding = exr_encoding();
     let layers: Vec<Layer<AnyChannels<FlatSamples>>> = layers
         .iter()
         .map(|(name, values)| {

@@ -65,22 +65,9 @@ fn luminance(c: [f32; 3]) -> f64 {
 /// A pixel whose only sample was reused from the previous frame (`reused[i]`) keeps the
 /// degraded error IBR gave it.
 pub fn relative_errors(s: &Samples, maps: &Maps, reused: &[Option<f32>], out: &mut Vec<Accuracy>) {
-    use rayon::prelude::*;
-    let (w, h) = (maps.width, maps.height);
     out.clear();
-    out.resize(w * h, Accuracy::Unknown);
-    out.par_chunks_mut(w.max(1))
-        .enumerate()
-        .for_each(|(y, row)| {
-            let mut near: Vec<(i32, usize)> = Vec::with_capacity(49);
-            for (x, slot) in row.iter_mut().enumerate() {
-                let i = y * w + x;
-                *slot = match reused.get(i).copied().flatten() {
-                    Some(e) if s.count[i] == 1 => Accuracy::Estimated(e),
-                    _ => pixel_error(s, maps, i, &mut near),
-                };
-            }
-        });
+    out.resize(maps.width * maps.height, Accuracy::Unknown);
+    estimate_rows(s, maps, reused, out, None);
 }
 
 /// Recomputes the relative error of the pixels marked in `dirty` only (see
@@ -93,6 +80,17 @@ pub fn update_errors(
     out: &mut [Accuracy],
     dirty: &[bool],
 ) {
+    estimate_rows(s, maps, reused, out, Some(dirty));
+}
+
+/// Estimates every pixel (or only those marked in `dirty`), rows in parallel.
+fn estimate_rows(
+    s: &Samples,
+    maps: &Maps,
+    reused: &[Option<f32>],
+    out: &mut [Accuracy],
+    dirty: Option<&[bool]>,
+) {
     use rayon::prelude::*;
     let w = maps.width;
     out.par_chunks_mut(w.max(1))
@@ -101,7 +99,7 @@ pub fn update_errors(
             let mut near: Vec<(i32, usize)> = Vec::with_capacity(49);
             for (x, slot) in row.iter_mut().enumerate() {
                 let i = y * w + x;
-                if !dirty[i] {
+                if dirty.is_some_and(|d| !d[i]) {
                     continue;
                 }
                 *slot = match reused.get(i).copied().flatten() {

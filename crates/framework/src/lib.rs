@@ -371,6 +371,19 @@ pub fn render_frame(
     );
     clock = Instant::now();
     let mut dirty = vec![false; n];
+    // One full-quality sample for each pixel of `list` the budget allows, remembering
+    // which pixels were refined and whose estimates the new samples may change.
+    let refine = |samples: &mut Samples,
+                  budget: &mut Budget,
+                  refined: &mut [bool],
+                  dirty: &mut [bool],
+                  list: &[usize]| {
+        let added = shade_into(renderer, samples, budget, list, Quality::Full);
+        for &i in &list[..added] {
+            refined[i] = true;
+        }
+        estimate::mark_changed(samples, &maps, &list[..added], dirty);
+    };
     let mut stop = Stop::Budget;
     // The first full pass: every pixel sampled once if the budget allows.
     if settings.until_invisible && ec.is_zero() {
@@ -378,11 +391,7 @@ pub fn render_frame(
     } else {
         let list = order(&samples, &accuracy, &ec, true, None);
         lap(&mut seconds, STAGE_ORDER, &mut clock);
-        let added = shade_into(renderer, &mut samples, &mut budget, &list, Quality::Full);
-        for &i in &list[..added] {
-            refined[i] = true;
-        }
-        estimate::mark_changed(&samples, &maps, &list[..added], &mut dirty);
+        refine(&mut samples, &mut budget, &mut refined, &mut dirty, &list);
         lap(&mut seconds, STAGE_REFINE, &mut clock);
         // Refinement rounds: re-estimate, re-sort, refine the top 1/8.
         let batch = (n / REFINE_FRACTION).max(1);
@@ -405,12 +414,7 @@ pub fn render_frame(
             if list.is_empty() {
                 break;
             }
-            let top = &list[..];
-            let added = shade_into(renderer, &mut samples, &mut budget, top, Quality::Full);
-            for &i in &top[..added] {
-                refined[i] = true;
-            }
-            estimate::mark_changed(&samples, &maps, &top[..added], &mut dirty);
+            refine(&mut samples, &mut budget, &mut refined, &mut dirty, &list);
             lap(&mut seconds, STAGE_REFINE, &mut clock);
         }
     }
