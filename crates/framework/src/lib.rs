@@ -393,9 +393,10 @@ pub fn render_frame(
         lap(&mut seconds, STAGE_ORDER, &mut clock);
         refine(&mut samples, &mut budget, &mut refined, &mut dirty, &list);
         lap(&mut seconds, STAGE_REFINE, &mut clock);
-        // Refinement rounds: re-estimate, re-sort, refine the top 1/8.
+        // Refinement rounds: re-estimate, re-sort, refine the top 1/8 — until the budget
+        // is spent (the last estimate then describes the finished frame).
         let batch = (n / REFINE_FRACTION).max(1);
-        while budget.left() > 0 {
+        loop {
             evaluate(
                 &samples,
                 &reused,
@@ -405,6 +406,9 @@ pub fn render_frame(
                 Some(&mut dirty),
             );
             clock = Instant::now();
+            if budget.left() == 0 {
+                break;
+            }
             if settings.until_invisible && ec.is_zero() {
                 stop = Stop::Invisible;
                 break;
@@ -418,14 +422,6 @@ pub fn render_frame(
             lap(&mut seconds, STAGE_REFINE, &mut clock);
         }
     }
-    evaluate(
-        &samples,
-        &reused,
-        &mut accuracy,
-        &mut ec,
-        &mut seconds,
-        Some(&mut dirty),
-    );
     clock = Instant::now();
     // Fill unsampled pixels.
     let pixels = fill::fill(&samples, &maps, settings.first_order.spacing());

@@ -245,3 +245,24 @@ fn shot_beside_a_real_scene_file() {
     let g = load_shot(&root.join("gltf/CornellBox_with_camera.glb")).unwrap();
     assert!(g.camera_at(0.0).is_ok());
 }
+
+#[test]
+fn repository_shots_load() {
+    // The shot files the repository ships (benchmarks refer to them) stay valid.
+    let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../shots");
+    let mut n = 0;
+    for e in std::fs::read_dir(&dir).unwrap() {
+        let p = e.unwrap().path();
+        if p.extension().is_some_and(|x| x == "toml") {
+            let s = load_shot(&p).unwrap_or_else(|e| panic!("{e}"));
+            assert!(s.camera_at(0.0).is_ok(), "{}", p.display());
+            assert!(
+                s.task.at_frame(0).iter().any(|&i| i > 1.0),
+                "{} has no task",
+                p.display()
+            );
+            n += 1;
+        }
+    }
+    assert!(n >= 1);
+}
