@@ -2,6 +2,7 @@
 
 mod bench;
 mod checkpoint;
+mod experiment;
 mod info;
 mod output;
 mod render;
@@ -12,6 +13,7 @@ use std::time::Instant;
 
 use anyhow::{Context, Result, bail};
 use attend_scene::{Shot, demo::demo_shot, load_shot, shot::check_resolution};
+use attend_study::config::Level;
 use attend_trace::{Camera, MeshBvhs, PathTracer, SceneBvh, TraceSettings, preview};
 use clap::{Parser, Subcommand};
 
@@ -155,6 +157,12 @@ enum Command {
         #[arg(long, default_value_t = 256)]
         reference_spp: u32,
     },
+    /// The paper's inattentional-blindness study, run in a browser: prepare its images,
+    /// serve it to participants, analyse their answers.
+    Experiment {
+        #[command(subcommand)]
+        action: ExperimentAction,
+    },
     /// A quick eye-light preview of one frame (no shadows, no indirect light).
     Preview {
         /// A .gltf, .glb, .obj or shot .toml file (or `builtin:demo`).
@@ -203,6 +211,40 @@ fn parse_size(s: &str) -> Result<[u32; 2], String> {
         .map_err(|e| format!("height \"{h}\": {e}"))?;
     check_resolution([w, h])?;
     Ok([w, h])
+}
+
+#[derive(Subcommand)]
+enum ExperimentAction {
+    /// Render every image a study file needs (HQ, LQ, SQ, ... of each scene) into a
+    /// study folder with its manifest.
+    Prepare {
+        /// The study file (.toml).
+        study: PathBuf,
+        /// The study folder to write.
+        #[arg(long, default_value = "study")]
+        out: PathBuf,
+    },
+    /// Serve a prepared study to participants' browsers; answers go to
+    /// DIR/responses.sqlite as they are given.
+    Serve {
+        /// The study folder.
+        dir: PathBuf,
+        /// Address to listen on (loopback by default; port 0 picks a free one).
+        #[arg(long, default_value = "127.0.0.1:8080")]
+        bind: std::net::SocketAddr,
+    },
+    /// The study's statistics: per condition N, noticed, counts, forced choice, t-tests
+    /// against HQ/HQ; writes the bar chart.
+    Analyze {
+        /// The study folder.
+        dir: PathBuf,
+        /// md, csv or json.
+        #[arg(long, default_value = "md")]
+        format: experiment::Format,
+        /// Where to write the bar chart (default DIR/results.png).
+        #[arg(long)]
+        chart: Option<PathBuf>,
+    },
 }
 
 fn open(file: &str) -> Result<Shot> {
@@ -336,38 +378,31 @@ fn run(cli: Cli) -> Result<()> {
             );
             if let Some(q) = &quality {
                 let render_start = Instant::now();
-                let still = match q.as_str() {
-                    "hq" => stills::uniform(&tracer, hq_spp)?,
-                    "lq" => stills::uniform(&tracer, lq_spp)?,
-                    "sq" => {
-                        if !(foveal_deg > 0.0 && foveal_deg.is_finite()) {
-                            bail!("--foveal-deg must be a positive angle");
-                        }
-                        let radius =
-                            (foveal_deg * 0.5 * render::viewing(&shot).ppd * size[0] as f64
-                                / shot.resolution[0] as f64) as f32;
-                        let mask = stills::sq_mask(&tracer, &shot.task.at_frame(0), radius);
-                        if maps {
-                            let stem = out.with_extension("");
-                            let png = attend_perception::colormap::false_colour_png(
-                                &mask,
-                                size[0],
-                                size[1],
-                                Some(1.0),
-                            )?;
-                            output::write_atomic(
-                                &std::path::PathBuf::from(format!(
-                                    "{}_sq_mask.png",
-                                    stem.display()
-                                )),
-                                &png,
-                            )?;
-                        }
-                        let lq = stills::uniform(&tracer, lq_spp)?;
-                        stills::selective(&tracer, &lq, hq_spp, &mask)?
-                    }
+                let level = match q.as_str() {
+                    "hq" => Level::Uniform { spp: hq_spp },
+                    "lq" => Level::Uniform { spp: lq_spp },
+                    "sq" => Level::Selective {
+                        spp: lq_spp,
+                        foveal_spp: hq_spp,
+                        foveal_deg,
+                    },
                     other => bail!("--quality {other}: expected hq, lq or sq"),
                 };
+                let rendered = stills::render_level(&tracer, &shot, &level)?;
+                if let (true, Some(mask)) = (maps, &rendered.mask) {
+                    let stem = out.with_extension("");
+                    let png = attend_perception::colormap::false_colour_png(
+                        mask,
+                        size[0],
+                        size[1],
+                        Some(1.0),
+                    )?;
+                    output::write_atomic(
+                        &PathBuf::from(format!("{}_sq_mask.png", stem.display())),
+                        &png,
+                    )?;
+                }
+                let still = rendered.still;
                 let render_s = render_start.elapsed().as_secs_f64();
                 bar.finish_and_clear();
                 match format {
@@ -481,6 +516,15 @@ fn run(cli: Cli) -> Result<()> {
             };
             print!("{}", render::render(&job)?);
         }
+        Command::Experiment { action } => match action {
+            ExperimentAction::Prepare { study, out } => {
+                print!("{}", experiment::prepare(&study, &out)?)
+            }
+            ExperimentAction::Serve { dir, bind } => experiment::serve(&dir, bind)?,
+            ExperimentAction::Analyze { dir, format, chart } => {
+                print!("{}", experiment::analyze(&dir, format, chart)?)
+            }
+        },
         Command::Bench {
             which,
             shot,

@@ -9,6 +9,8 @@
 
 use anyhow::{Result, bail};
 use attend_framework::NO_OBJECT;
+use attend_scene::Shot;
+use attend_study::config::Level;
 use attend_trace::PathTracer;
 use glam::{Vec2, Vec3};
 
@@ -68,9 +70,9 @@ pub fn uniform(tracer: &PathTracer, rate: f64) -> Result<Still> {
     })
 }
 
-/// The SQ mask: 1 inside a circle of `radius_px` around the centre of each visible
-/// object of importance > 1, a smooth fall to 0 over the rim, 0 elsewhere.
-pub fn sq_mask(tracer: &PathTracer, importance: &[f32], radius_px: f32) -> Vec<f32> {
+/// The projected centre (centroid of the visible pixels) of each visible object of
+/// importance > 1: the task objects a viewer would count.
+pub fn task_centres(tracer: &PathTracer, importance: &[f32]) -> Vec<Vec2> {
     let [w, h] = tracer.camera().size;
     let n = (w * h) as usize;
     // Centroid of each task object's visible pixels.
@@ -86,7 +88,14 @@ pub fn sq_mask(tracer: &PathTracer, importance: &[f32], radius_px: f32) -> Vec<f
             e.1 += 1;
         }
     }
-    let centres: Vec<Vec2> = sums.values().map(|(s, k)| *s / *k as f32).collect();
+    sums.values().map(|(s, k)| *s / *k as f32).collect()
+}
+
+/// The SQ mask: 1 inside a circle of `radius_px` around each of `centres`, a smooth fall
+/// to 0 over the rim, 0 elsewhere.
+pub fn sq_mask(size: [u32; 2], centres: &[Vec2], radius_px: f32) -> Vec<f32> {
+    let [w, h] = size;
+    let n = (w * h) as usize;
     let rim = (radius_px * SQ_RIM_SHARE).max(1.0);
     (0..n)
         .map(|i| {
@@ -139,4 +148,44 @@ pub fn selective(tracer: &PathTracer, lq: &Still, hq_rate: f64, mask: &[f32]) ->
         pixels,
         samples: lq.samples + extra,
     })
+}
+
+/// A still at one quality level, with the SQ mask for selective levels.
+pub struct LevelStill {
+    /// The image and its cost.
+    pub still: Still,
+    /// Where the foveal rate applies (selective levels only).
+    pub mask: Option<Vec<f32>>,
+}
+
+/// Renders the shot's frame in `tracer` at `level`. A selective level's circles have the
+/// foveal angle's diameter under the shot's viewing conditions, scaled to the tracer's
+/// image size.
+pub fn render_level(tracer: &PathTracer, shot: &Shot, level: &Level) -> Result<LevelStill> {
+    match *level {
+        Level::Uniform { spp } => Ok(LevelStill {
+            still: uniform(tracer, spp)?,
+            mask: None,
+        }),
+        Level::Selective {
+            spp,
+            foveal_spp,
+            foveal_deg,
+        } => {
+            if !(foveal_deg > 0.0 && foveal_deg.is_finite()) {
+                bail!("foveal angle {foveal_deg}: expected a positive number of degrees");
+            }
+            let size = tracer.camera().size;
+            let radius = (foveal_deg * 0.5 * crate::render::viewing(shot).ppd * size[0] as f64
+                / shot.resolution[0] as f64) as f32;
+            let centres = task_centres(tracer, &shot.task.at_frame(0));
+            let mask = sq_mask(size, &centres, radius);
+            let lq = uniform(tracer, spp)?;
+            let still = selective(tracer, &lq, foveal_spp, &mask)?;
+            Ok(LevelStill {
+                still,
+                mask: Some(mask),
+            })
+        }
+    }
 }

@@ -1,0 +1,417 @@
+//! The study server over real HTTP: the API in order, bad input, path traversal, sizes,
+//! and resume — across a server restart, nothing answered is lost.
+
+use std::io::{Read, Write};
+use std::net::{SocketAddr, TcpStream};
+use std::path::{Path, PathBuf};
+
+use attend_study::config::Study;
+use attend_study::manifest::{Image, MANIFEST_VERSION, Manifest, image_file_name};
+use attend_study::server::{self, MAX_BODY_BYTES};
+use serde_json::{Value, json};
+
+fn fixture(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("attend-server-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(dir.join("images")).unwrap();
+    let study = Study::parse(
+        "title = \"t\"\ndisplay_seconds = 0.5\n[[scenes]]\nname = \"a\"\nshot = \"a.toml\"\n[[scenes]]\nname = \"b\"\nshot = \"b.toml\"\n",
+    )
+    .unwrap();
+    let mut images = Vec::new();
+    for (scene, level) in study.images_needed() {
+        let file = image_file_name(&scene, &level);
+        let img = image::RgbImage::from_pixel(4, 3, image::Rgb([10, 20, 30]));
+        img.save(dir.join("images").join(&file)).unwrap();
+        images.push(Image {
+            scene,
+            level,
+            file,
+            size: [4, 3],
+            samples: 12,
+            seconds: 0.0,
+        });
+    }
+    // A file next to the study folder that must never be served.
+    std::fs::write(dir.join("secret.txt"), "do not serve").unwrap();
+    Manifest {
+        version: MANIFEST_VERSION,
+        study,
+        answers: vec![Some(5), Some(3)],
+        images,
+    }
+    .save(&dir)
+    .unwrap();
+    dir
+}
+
+fn start(dir: &Path) -> server::Running {
+    server::serve(dir, "127.0.0.1:0".parse().unwrap()).unwrap()
+}
+
+struct Client {
+    base: String,
+}
+
+impl Client {
+    fn new(addr: SocketAddr) -> Client {
+        Client {
+            base: format!("http://{addr}"),
+        }
+    }
+
+    fn get(&self, path: &str) -> (u16, Value) {
+        let mut r = ureq::get(&format!("{}{path}", self.base))
+            .config()
+            .http_status_as_error(false)
+            .build()
+            .call()
+            .unwrap();
+        let status = r.status().as_u16();
+        (status, r.body_mut().read_json().unwrap_or(Value::Null))
+    }
+
+    fn post(&self, path: &str, body: Value) -> (u16, Value) {
+        let mut r = ureq::post(&format!("{}{path}", self.base))
+            .config()
+            .http_status_as_error(false)
+            .build()
+            .send_json(&body)
+            .unwrap();
+        let status = r.status().as_u16();
+        (status, r.body_mut().read_json().unwrap_or(Value::Null))
+    }
+
+    fn participant(&self) -> String {
+        let (s, v) = self.post("/api/participants", json!({ "consent": true }));
+        assert_eq!(s, 201, "{v}");
+        v["id"].as_str().unwrap().to_string()
+    }
+}
+
+/// Sends raw bytes (so no client library normalises the path) and returns the status
+/// line and the body.
+fn raw(addr: SocketAddr, request: &[u8]) -> (String, Vec<u8>) {
+    let mut s = TcpStream::connect(addr).unwrap();
+    s.write_all(request).unwrap();
+    let mut out = Vec::new();
+    s.read_to_end(&mut out).unwrap();
+    let text = String::from_utf8_lossy(&out).to_string();
+    let status = text.lines().next().unwrap_or("").to_string();
+    let body = match out.windows(4).position(|w| w == b"\r\n\r\n") {
+        Some(i) => out[i + 4..].to_vec(),
+        None => Vec::new(),
+    };
+    (status, body)
+}
+
+fn trial(count: u32) -> Value {
+    json!({ "count": count, "display_ms": 500.0, "frames": 30, "decode_ms": 1.0 })
+}
+
+fn questionnaire() -> Value {
+    json!({ "age": 30, "sex": "male", "cg_experience": "none", "noticed": "yes",
+            "better": "first", "quality_first": 5, "quality_second": 2, "remarks": "" })
+}
+
+#[test]
+fn a_participant_goes_through_in_order_and_answers_are_final() {
+    let dir = fixture("order");
+    let running = start(&dir);
+    let c = Client::new(running.addr());
+    let (s, info) = c.get("/api/study");
+    assert_eq!(s, 200);
+    assert_eq!(info["display_ms"], json!(500.0));
+    let id = c.participant();
+    let (s, state) = c.get(&format!("/api/participants/{id}"));
+    assert_eq!(s, 200);
+    assert_eq!(
+        (state["stage"].as_str(), state["position"].as_u64()),
+        (Some("trial"), Some(1))
+    );
+    // Image URLs are numbers, so they do not give the quality level away; they load.
+    for url in state["images"].as_array().unwrap() {
+        let url = url.as_str().unwrap();
+        assert!(
+            url.starts_with("/images/") && url[8..].trim_end_matches(".png").parse::<u32>().is_ok()
+        );
+        let r = ureq::get(&format!("{}{url}", c.base)).call().unwrap();
+        assert_eq!(r.headers()["content-type"], "image/png");
+    }
+    // Out of order: the questionnaire before the images.
+    let (s, _) = c.post(
+        &format!("/api/participants/{id}/questionnaire"),
+        questionnaire(),
+    );
+    assert_eq!(s, 409);
+    assert_eq!(
+        c.post(&format!("/api/participants/{id}/exposures/1"), json!({}))
+            .1["exposures"],
+        json!(1)
+    );
+    assert_eq!(
+        c.post(&format!("/api/participants/{id}/trials/1"), trial(5))
+            .0,
+        200
+    );
+    // Answers are final: the same trial again is refused and the first answer stays.
+    assert_eq!(
+        c.post(&format!("/api/participants/{id}/trials/1"), trial(9))
+            .0,
+        409
+    );
+    assert_eq!(
+        c.post(&format!("/api/participants/{id}/trials/2"), trial(3))
+            .0,
+        200
+    );
+    assert_eq!(
+        c.post(
+            &format!("/api/participants/{id}/questionnaire"),
+            questionnaire()
+        )
+        .0,
+        200
+    );
+    let (s, state) = c.post(
+        &format!("/api/participants/{id}/forced/1"),
+        json!({ "side": "left" }),
+    );
+    assert_eq!((s, state["stage"].as_str()), (200, Some("forced")));
+    let (_, state) = c.post(
+        &format!("/api/participants/{id}/forced/2"),
+        json!({ "side": "right" }),
+    );
+    assert_eq!(state["stage"], json!("done"));
+    running.shutdown();
+
+    let db = attend_study::db::Responses::open(&dir.join("responses.sqlite")).unwrap();
+    let r = db.record(&id).unwrap().unwrap();
+    assert_eq!(
+        r.trials.iter().map(|t| t.count).collect::<Vec<_>>(),
+        [Some(5), Some(3)]
+    );
+    assert_eq!(
+        (r.trials[0].scene.as_str(), r.trials[1].scene.as_str()),
+        ("a", "b")
+    );
+    assert_eq!(r.trials[0].exposures, 1);
+    assert!(r.participant.completed_at.is_some());
+}
+
+#[test]
+fn bad_input_is_refused_with_a_reason() {
+    let dir = fixture("bad");
+    let running = start(&dir);
+    let c = Client::new(running.addr());
+    assert_eq!(
+        c.post("/api/participants", json!({ "consent": false })).0,
+        400
+    );
+    assert_eq!(
+        c.post("/api/participants", json!({ "consent": true, "name": "x" }))
+            .0,
+        400
+    );
+    let id = c.participant();
+    let p = |rest: &str| format!("/api/participants/{id}/{rest}");
+    let cases = [
+        (
+            p("trials/1"),
+            json!({ "display_ms": 500.0, "frames": 30, "decode_ms": 1.0 }),
+            "count",
+        ),
+        (
+            p("trials/1"),
+            json!({ "count": 5, "display_ms": -1.0, "frames": 30, "decode_ms": 1.0 }),
+            "display_ms",
+        ),
+        (
+            p("trials/1"),
+            json!({ "count": 99999, "display_ms": 5.0, "frames": 30, "decode_ms": 1.0 }),
+            "count",
+        ),
+        (
+            p("trials/1"),
+            json!({ "count": "five", "display_ms": 5.0, "frames": 30, "decode_ms": 1.0 }),
+            "invalid type",
+        ),
+        (
+            p("trials/1"),
+            json!({ "count": 5, "display_ms": 5.0, "frames": 30, "decode_ms": 1.0, "extra": 1 }),
+            "extra",
+        ),
+    ];
+    for (path, body, needle) in cases {
+        let (s, v) = c.post(&path, body);
+        assert_eq!(s, 400, "{path}: {v}");
+        assert!(
+            v["error"].as_str().unwrap().contains(needle),
+            "{v} should name {needle}"
+        );
+    }
+    assert_eq!(c.post(&p("trials/3"), trial(1)).0, 404);
+    assert_eq!(c.post(&p("trials/1"), trial(5)).0, 200);
+    assert_eq!(c.post(&p("trials/2"), trial(5)).0, 200);
+    let mut q = questionnaire();
+    q["sex"] = json!("robot");
+    let (s, v) = c.post(&p("questionnaire"), q);
+    assert_eq!(s, 400);
+    assert!(v["error"].as_str().unwrap().contains("sex"));
+    let mut q = questionnaire();
+    q["quality_first"] = json!(7);
+    assert_eq!(c.post(&p("questionnaire"), q).0, 400);
+    let mut q = questionnaire();
+    q["remarks"] = json!("x".repeat(3000));
+    assert_eq!(c.post(&p("questionnaire"), q).0, 400);
+    assert_eq!(c.post(&p("questionnaire"), questionnaire()).0, 200);
+    assert_eq!(c.post(&p("forced/1"), json!({ "side": "middle" })).0, 400);
+    // Unknown participants and malformed ids.
+    assert_eq!(
+        c.get("/api/participants/0123456789abcdef0123456789abcdef")
+            .0,
+        404
+    );
+    assert_eq!(c.get("/api/participants/..%2F..%2Fetc").0, 404);
+    assert_eq!(
+        c.post(
+            "/api/participants/0123456789abcdef0123456789abcdef/trials/1",
+            trial(1)
+        )
+        .0,
+        404
+    );
+
+    let addr = running.addr();
+    // Malformed JSON, a wrong content type and an oversized body.
+    let body = b"{\"consent\": tru";
+    let req = format!(
+        "POST /api/participants HTTP/1.1\r\nHost: x\r\nContent-Type: application/json\r\nContent-Length: {}\r\nConnection: close\r\n\r\n",
+        body.len()
+    );
+    let (status, _) = raw(addr, &[req.as_bytes(), body].concat());
+    assert!(status.contains(" 400 "), "{status}");
+    let req = "POST /api/participants HTTP/1.1\r\nHost: x\r\nContent-Type: text/plain\r\nContent-Length: 2\r\nConnection: close\r\n\r\n{}";
+    assert!(raw(addr, req.as_bytes()).0.contains(" 415 "));
+    let big = vec![b' '; MAX_BODY_BYTES + 10];
+    let req = format!(
+        "POST /api/participants HTTP/1.1\r\nHost: x\r\nContent-Type: application/json\r\nContent-Length: {}\r\nConnection: close\r\n\r\n",
+        big.len()
+    );
+    assert!(
+        raw(addr, &[req.as_bytes(), &big].concat())
+            .0
+            .contains(" 413 ")
+    );
+    // Methods.
+    let req = "DELETE /api/study HTTP/1.1\r\nHost: x\r\nConnection: close\r\n\r\n";
+    assert!(raw(addr, req.as_bytes()).0.contains(" 405 "));
+    running.shutdown();
+}
+
+#[test]
+fn no_file_outside_the_served_set_can_be_read() {
+    let dir = fixture("traversal");
+    let running = start(&dir);
+    let addr = running.addr();
+    let attempts = [
+        "/images/../secret.txt",
+        "/images/..%2Fsecret.txt",
+        "/images/%2e%2e/secret.txt",
+        "/images/..%5csecret.txt",
+        "/images/a_HQ.png",
+        "/images/0.png/../../secret.txt",
+        "/images/-1.png",
+        "/images/999.png",
+        "/images/0000001.png",
+        "/../secret.txt",
+        "/secret.txt",
+        "/manifest.json",
+        "/responses.sqlite",
+        "/images/",
+        "//etc/passwd",
+        "/app.js/../../secret.txt",
+        "/%2e%2e/%2e%2e/etc/passwd",
+    ];
+    for path in attempts {
+        let req = format!("GET {path} HTTP/1.1\r\nHost: x\r\nConnection: close\r\n\r\n");
+        let (status, body) = raw(addr, req.as_bytes());
+        assert!(status.contains(" 404 "), "{path}: {status}");
+        let body = String::from_utf8_lossy(&body);
+        assert!(
+            !body.contains("do not serve") && !body.contains("root:"),
+            "{path}: {body}"
+        );
+    }
+    // What is served: the pages and the listed images.
+    for path in ["/", "/app.js", "/style.css", "/images/0.png"] {
+        let req = format!("GET {path} HTTP/1.1\r\nHost: x\r\nConnection: close\r\n\r\n");
+        assert!(raw(addr, req.as_bytes()).0.contains(" 200 "), "{path}");
+    }
+    running.shutdown();
+}
+
+#[test]
+fn a_participant_resumes_after_a_server_restart() {
+    let dir = fixture("resume");
+    let running = start(&dir);
+    let c = Client::new(running.addr());
+    let id = c.participant();
+    c.post(&format!("/api/participants/{id}/exposures/1"), json!({}));
+    assert_eq!(
+        c.post(&format!("/api/participants/{id}/trials/1"), trial(4))
+            .0,
+        200
+    );
+    // Image 2 went up, then the tab was closed and the server stopped.
+    c.post(&format!("/api/participants/{id}/exposures/2"), json!({}));
+    running.shutdown();
+
+    let running = start(&dir);
+    let c = Client::new(running.addr());
+    let (s, state) = c.get(&format!("/api/participants/{id}"));
+    assert_eq!(s, 200);
+    assert_eq!(
+        (state["stage"].as_str(), state["position"].as_u64()),
+        (Some("trial"), Some(2))
+    );
+    // The page learns that image 2 has been shown once already; showing it again counts.
+    assert_eq!(state["exposures"], json!([1, 1]));
+    assert_eq!(
+        c.post(&format!("/api/participants/{id}/exposures/2"), json!({}))
+            .1["exposures"],
+        json!(2)
+    );
+    assert_eq!(
+        c.post(&format!("/api/participants/{id}/trials/2"), trial(5))
+            .0,
+        200
+    );
+    running.shutdown();
+    let db = attend_study::db::Responses::open(&dir.join("responses.sqlite")).unwrap();
+    let r = db.record(&id).unwrap().unwrap();
+    assert_eq!(r.trials.len(), 2);
+    assert_eq!(r.trials[0].count, Some(4));
+    assert_eq!(r.trials[1].exposures, 2);
+}
+
+#[test]
+fn conditions_are_balanced_across_participants() {
+    let dir = fixture("balance");
+    let running = start(&dir);
+    let c = Client::new(running.addr());
+    for _ in 0..12 {
+        c.participant();
+    }
+    running.shutdown();
+    let db = attend_study::db::Responses::open(&dir.join("responses.sqlite")).unwrap();
+    let mut counts = std::collections::BTreeMap::new();
+    for r in db.records().unwrap() {
+        *counts.entry(r.participant.condition).or_insert(0) += 1;
+    }
+    // Weights 2:1:1:1:1 over 12 participants: 4, 2, 2, 2, 2.
+    assert_eq!(counts["HQ/HQ"], 4, "{counts:?}");
+    for c in ["HQ/LQ", "LQ/HQ", "HQ/SQ", "SQ/HQ"] {
+        assert_eq!(counts[c], 2, "{counts:?}");
+    }
+}
