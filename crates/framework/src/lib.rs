@@ -325,33 +325,30 @@ pub fn render_frame(
         result.expect("the framework's buffers are consistent");
         seconds[STAGE_EC] += t.elapsed().as_secs_f64();
     };
-    // The refinement order (SPEC §6); with `top`, only the first `top` pixels, selected
-    // in linear time and then sorted (the same pixels in the same order as a full sort).
+    // The refinement order (SPEC §6); with `top`, only the first `top` pixels. With
+    // `exact`, in that order; else (a batch the budget lets be shaded in full, where the
+    // order cannot change the frame) in pixel order.
     let order = |samples: &Samples,
                  accuracy: &[Accuracy],
                  ec: &EcMap,
                  only_unsampled: bool,
-                 top: Option<usize>|
+                 top: Option<usize>,
+                 exact: bool|
      -> Vec<usize> {
-        let mut keys: Vec<Priority> = (0..n)
-            .filter(|&i| {
-                accuracy[i] != Accuracy::Exact && (!only_unsampled || samples.count[i] == 0)
-            })
-            .map(|i| {
-                let c = if settings.mode == Mode::Task {
-                    ec.ec[i]
-                } else {
-                    0.0
-                };
-                Priority::new(i, c, accuracy[i], samples.count[i])
-            })
-            .collect();
-        if let Some(k) = top.filter(|&k| k < keys.len()) {
-            keys.select_nth_unstable_by(k, Priority::rank);
-            keys.truncate(k);
+        let task = settings.mode == Mode::Task;
+        let keys = schedule::top_keys(n, top, |i| {
+            let count = samples.count[i];
+            if accuracy[i] == Accuracy::Exact || (only_unsampled && count > 0) {
+                return None;
+            }
+            let c = if task { ec.ec[i] } else { 0.0 };
+            Some(Priority::new(i, c, accuracy[i], count).packed())
+        });
+        if exact {
+            schedule::in_rank_order(keys)
+        } else {
+            schedule::in_pixel_order(&keys, n)
         }
-        keys.sort_by(Priority::rank);
-        keys.into_iter().map(|p| p.pixel as usize).collect()
     };
     // Image-based reuse: take better pixels from the previous frame.
     let mut reused_pixels = 0;
@@ -389,7 +386,9 @@ pub fn render_frame(
     if settings.until_invisible && ec.is_zero() {
         stop = Stop::Invisible;
     } else {
-        let list = order(&samples, &accuracy, &ec, true, None);
+        // A budget that can end inside the list needs the list in rank order.
+        let exact = budget.ray_limit.is_some() || (budget.left() as usize) < n;
+        let list = order(&samples, &accuracy, &ec, true, None, exact);
         lap(&mut seconds, STAGE_ORDER, &mut clock);
         refine(&mut samples, &mut budget, &mut refined, &mut dirty, &list);
         lap(&mut seconds, STAGE_REFINE, &mut clock);
@@ -413,7 +412,8 @@ pub fn render_frame(
                 stop = Stop::Invisible;
                 break;
             }
-            let list = order(&samples, &accuracy, &ec, false, Some(batch));
+            let exact = budget.ray_limit.is_some() || (budget.left() as usize) < batch;
+            let list = order(&samples, &accuracy, &ec, false, Some(batch), exact);
             lap(&mut seconds, STAGE_ORDER, &mut clock);
             if list.is_empty() {
                 break;

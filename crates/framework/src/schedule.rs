@@ -66,6 +66,106 @@ impl Priority {
             .then(self.count.cmp(&o.count))
             .then(self.pixel.cmp(&o.pixel))
     }
+
+    /// The key as one integer whose ascending order is [`Priority::rank`]'s: integer
+    /// comparisons make selecting and sorting several times faster than comparing the
+    /// fields.
+    pub fn packed(&self) -> u128 {
+        // f32::total_cmp's order as unsigned integers, inverted for descending order.
+        let descending = |x: f32| {
+            let b = x.to_bits();
+            let ascending = if b >> 31 == 1 { !b } else { b ^ 0x8000_0000 };
+            !ascending as u128
+        };
+        descending(self.ec) << 96
+            | descending(self.error) << 64
+            | (self.count as u128) << 32
+            | self.pixel as u128
+    }
+
+    /// The pixel of a packed key.
+    pub fn pixel_of(packed: u128) -> usize {
+        packed as u32 as usize
+    }
+}
+
+/// Keys of a strided sample taken to estimate the selection threshold: one in this many.
+const THRESHOLD_SAMPLE_STRIDE: usize = 32;
+
+/// Pixels per parallel task when collecting keys.
+const KEY_BAND: usize = 16384;
+
+/// The `k` smallest keys (all of them with `None`) of the pixels `0..n`, in no
+/// particular order; `key(i)` is pixel i's packed key, or None when it takes no part.
+/// Keys are distinct (each holds its pixel).
+///
+/// Writing a key for every pixel would cost more than choosing among them, so a strided
+/// sample first estimates the k-th key, with a safety margin; only keys up to that
+/// estimate — a few more than `k` — are collected, in parallel, and the `k` smallest of
+/// them selected. If the estimate falls short, every key is collected. Either way the
+/// result is exactly the `k` smallest keys.
+pub fn top_keys<F>(n: usize, k: Option<usize>, key: F) -> Vec<u128>
+where
+    F: Fn(usize) -> Option<u128> + Sync,
+{
+    use rayon::prelude::*;
+    let collect = |threshold: u128| -> Vec<u128> {
+        let bands: Vec<Vec<u128>> = (0..n.div_ceil(KEY_BAND))
+            .into_par_iter()
+            .map(|b| {
+                (b * KEY_BAND..((b + 1) * KEY_BAND).min(n))
+                    .filter_map(&key)
+                    .filter(|&x| x <= threshold)
+                    .collect()
+            })
+            .collect();
+        bands.concat()
+    };
+    let Some(k) = k else {
+        return collect(u128::MAX);
+    };
+    let mut threshold = u128::MAX;
+    let mut sample: Vec<u128> = (0..n)
+        .step_by(THRESHOLD_SAMPLE_STRIDE)
+        .filter_map(&key)
+        .collect();
+    if sample.len() >= 16 {
+        sample.sort_unstable();
+        // The sample stands for about `stride` times as many keys.
+        let expected = (k as f64 / THRESHOLD_SAMPLE_STRIDE as f64).ceil();
+        let margin = 4.0 * expected.sqrt() + 4.0;
+        let index = (expected + margin) as usize;
+        if index < sample.len() {
+            threshold = sample[index];
+        }
+    }
+    let mut pool = collect(threshold);
+    if pool.len() < k && threshold != u128::MAX {
+        pool = collect(u128::MAX);
+    }
+    if k < pool.len() {
+        pool.select_nth_unstable(k);
+        pool.truncate(k);
+    }
+    pool
+}
+
+/// The pixels of `keys` in refinement order (SPEC §6).
+pub fn in_rank_order(mut keys: Vec<u128>) -> Vec<usize> {
+    use rayon::prelude::*;
+    keys.par_sort_unstable();
+    keys.into_iter().map(Priority::pixel_of).collect()
+}
+
+/// The pixels of `keys` in pixel order (row by row): for a batch that is shaded in full,
+/// where the order cannot change the result, and neighbouring pixels shade faster
+/// together.
+pub fn in_pixel_order(keys: &[u128], pixels: usize) -> Vec<usize> {
+    let mut marked = vec![false; pixels];
+    for &k in keys {
+        marked[Priority::pixel_of(k)] = true;
+    }
+    (0..pixels).filter(|&i| marked[i]).collect()
 }
 
 #[cfg(test)]
@@ -83,6 +183,72 @@ mod tests {
                 .filter(|&(x, y)| d.contains(x, y))
                 .count();
             assert_eq!(n, 64 * 64 / per);
+        }
+    }
+
+    use proptest::prelude::*;
+
+    fn float() -> impl Strategy<Value = f32> {
+        prop_oneof![
+            Just(0.0f32),
+            Just(-0.0f32),
+            Just(f32::INFINITY),
+            0.0f32..10.0,
+            any::<f32>().prop_filter("not NaN", |x| !x.is_nan()),
+        ]
+    }
+
+    proptest! {
+        /// The packed key orders exactly as the field comparison.
+        #[test]
+        fn packed_order_is_rank(a in (float(), float(), 0u32..4, 0u32..4),
+                                b in (float(), float(), 0u32..4, 0u32..4)) {
+            let p = Priority { ec: a.0, error: a.1, count: a.2, pixel: a.3 };
+            let q = Priority { ec: b.0, error: b.1, count: b.2, pixel: b.3 };
+            prop_assert_eq!(p.packed().cmp(&q.packed()), p.rank(&q));
+            prop_assert_eq!(Priority::pixel_of(p.packed()), p.pixel as usize);
+        }
+
+        /// Selecting the top k then sorting gives the first k of a full sort.
+        #[test]
+        fn top_selection_is_a_prefix_of_the_full_order(
+            keys in proptest::collection::vec((0u32..5, 0u32..5, 0u32..3), 1..200),
+            k in 1usize..50,
+        ) {
+            let ps: Vec<Priority> = keys.iter().enumerate().map(|(i, &(e, r, c))| Priority {
+                ec: e as f32 * 0.5, error: r as f32, count: c, pixel: i as u32,
+            }).collect();
+            let mut sorted = ps.clone();
+            sorted.sort_by(Priority::rank);
+            let full: Vec<usize> = sorted.iter().map(|p| p.pixel as usize).collect();
+            let key = |i: usize| Some(ps[i].packed());
+            let top = in_rank_order(top_keys(ps.len(), Some(k), key));
+            prop_assert_eq!(&top[..], &full[..k.min(full.len())]);
+            let mut by_pixel = full[..k.min(full.len())].to_vec();
+            by_pixel.sort_unstable();
+            let keys = top_keys(ps.len(), Some(k), key);
+            prop_assert_eq!(in_pixel_order(&keys, ps.len()), by_pixel);
+        }
+
+        /// The sampled threshold never changes which keys are selected.
+        #[test]
+        fn sampled_threshold_selects_exactly(
+            seed in any::<u64>(), n in 600usize..40000, k in 1usize..5000, zeros in 0usize..100,
+        ) {
+            // Many equal EC values (as in a converged region) and a few distinct ones.
+            let ps: Vec<u128> = (0..n).map(|i| {
+                let h = (i as u64 ^ seed).wrapping_mul(0x9E37_79B9_7F4A_7C15);
+                let ec = if (h % 100) < zeros as u64 { 0.0 } else { (h >> 40) as f32 };
+                Priority { ec, error: (h >> 20 & 0xff) as f32, count: (h & 3) as u32, pixel: i as u32 }.packed()
+            }).collect();
+            // Every third pixel takes no part.
+            let key = |i: usize| (i % 3 != 1).then_some(ps[i]);
+            let mut all: Vec<u128> = (0..n).filter_map(key).collect();
+            all.sort_unstable();
+            let mut top = top_keys(n, Some(k), key);
+            top.sort_unstable();
+            prop_assert_eq!(&top[..], &all[..k.min(all.len())]);
+            prop_assert_eq!(top_keys(n, None, key).len(), all.len());
         }
     }
 
