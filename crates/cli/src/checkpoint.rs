@@ -3,8 +3,10 @@
 //! of the run, so a resumed run gives the same frames as an uninterrupted one.
 //!
 //! Format (little-endian): magic `ATTENDCK`, version u32, the run key (length-prefixed
-//! UTF-8), frame u32, width u32, height u32, then per pixel: object u32, depth f32,
-//! sum 3×f32, sum of squares 3×f32, count u32, accuracy (tag u8, value f32).
+//! UTF-8), frame u32, (version 2:) the budget carried to the next frame — samples u64,
+//! rays u64, seconds f64 —, width u32, height u32, then per pixel: object u32, depth f32,
+//! sum 3×f32, sum of squares 3×f32, count u32, accuracy (tag u8, value f32). Version 1
+//! (no carried budget) is still read.
 
 use std::path::Path;
 
@@ -13,12 +15,23 @@ use attend_framework::{Maps, Previous, Samples};
 use attend_perception::Accuracy;
 
 const MAGIC: &[u8; 8] = b"ATTENDCK";
-const VERSION: u32 = 1;
+const VERSION: u32 = 2;
+
+/// Budget a frame left unspent, carried to the next one (`carry_over`).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Carry {
+    /// Samples.
+    pub samples: u64,
+    /// Rays.
+    pub rays: u64,
+    /// Seconds.
+    pub seconds: f64,
+}
 /// File name of the checkpoint inside the output folder.
 pub const FILE: &str = "checkpoint.bin";
 
 /// Encodes the state after `frame`.
-pub fn encode(key: &str, frame: u32, f: &Previous) -> Vec<u8> {
+pub fn encode(key: &str, frame: u32, carry: Carry, f: &Previous) -> Vec<u8> {
     let m = &f.maps;
     let n = m.width * m.height;
     let mut b = Vec::with_capacity(32 + key.len() + n * 45);
@@ -27,6 +40,9 @@ pub fn encode(key: &str, frame: u32, f: &Previous) -> Vec<u8> {
     b.extend((key.len() as u32).to_le_bytes());
     b.extend(key.as_bytes());
     b.extend(frame.to_le_bytes());
+    b.extend(carry.samples.to_le_bytes());
+    b.extend(carry.rays.to_le_bytes());
+    b.extend(carry.seconds.to_le_bytes());
     b.extend((m.width as u32).to_le_bytes());
     b.extend((m.height as u32).to_le_bytes());
     for i in 0..n {
@@ -75,7 +91,7 @@ impl Reader<'_> {
 
 /// Reads a checkpoint; `None` when the folder has none. Errors name the file and say
 /// what is wrong (another run's state, a damaged file).
-pub fn load(dir: &Path, key: &str) -> Result<Option<(u32, Previous)>> {
+pub fn load(dir: &Path, key: &str) -> Result<Option<(u32, Carry, Previous)>> {
     let path = dir.join(FILE);
     let bytes = match std::fs::read(&path) {
         Ok(b) => b,
@@ -88,7 +104,7 @@ pub fn load(dir: &Path, key: &str) -> Result<Option<(u32, Previous)>> {
         bail!(ctx("not an attend checkpoint"));
     }
     let version = r.u32().with_context(|| ctx("truncated"))?;
-    if version != VERSION {
+    if version != VERSION && version != 1 {
         bail!(ctx(&format!(
             "checkpoint version {version}, this attend reads {VERSION}"
         )));
@@ -103,6 +119,24 @@ pub fn load(dir: &Path, key: &str) -> Result<Option<(u32, Previous)>> {
         );
     }
     let frame = r.u32().with_context(|| ctx("truncated"))?;
+    let carry = if version >= 2 {
+        let mut u64s = [0u64; 3];
+        for v in &mut u64s {
+            *v = u64::from_le_bytes(
+                r.take(8)
+                    .with_context(|| ctx("truncated"))?
+                    .try_into()
+                    .expect("8 bytes"),
+            );
+        }
+        Carry {
+            samples: u64s[0],
+            rays: u64s[1],
+            seconds: f64::from_bits(u64s[2]),
+        }
+    } else {
+        Carry::default()
+    };
     let (w, h) = (r.u32()? as usize, r.u32()? as usize);
     let n = w
         .checked_mul(h)
@@ -139,6 +173,7 @@ pub fn load(dir: &Path, key: &str) -> Result<Option<(u32, Previous)>> {
     }
     Ok(Some((
         frame,
+        carry,
         Previous {
             maps,
             samples,

@@ -126,6 +126,10 @@ enum Command {
         /// Stop a frame as soon as no error is conspicuous (within the budget).
         #[arg(long)]
         until_invisible: bool,
+        /// Carry each frame's unspent budget (samples, rays or seconds) to the next frame,
+        /// up to 4 frames' worth.
+        #[arg(long)]
+        carry_over: bool,
         /// task (the paper's framework) or uniform (the baseline).
         #[arg(long, default_value = "task")]
         mode: String,
@@ -458,6 +462,7 @@ fn run(cli: Cli) -> Result<()> {
             seconds_per_frame,
             shutter,
             until_invisible,
+            carry_over,
             mode,
             maps,
             out,
@@ -509,6 +514,7 @@ fn run(cli: Cli) -> Result<()> {
                 shutter,
                 jnd: b.jnd,
                 until_invisible: until_invisible || b.until_invisible,
+                carry_over: carry_over || b.carry_over,
                 mode,
                 maps,
                 out: &out,
@@ -575,6 +581,7 @@ fn run(cli: Cli) -> Result<()> {
                 shutter: shot.frames.shutter,
                 jnd: shot.budget.jnd,
                 until_invisible: false,
+                carry_over: false,
                 mode: attend_framework::Mode::Task,
                 maps: true,
                 out: &out,

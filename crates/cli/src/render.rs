@@ -14,7 +14,8 @@ use attend_scene::{Shot, ViewingSpec};
 use attend_trace::{Camera, MeshBvhs, PathTracer, TraceSettings};
 use glam::{Mat4, Vec2, Vec3};
 
-use crate::{checkpoint, output};
+use crate::checkpoint::{self, Carry};
+use crate::output;
 
 /// The path tracer seen through the framework's renderer seam for one frame, with the
 /// previous frame's camera and instance transforms for motion vectors.
@@ -35,17 +36,18 @@ impl Renderer for TracedFrame<'_> {
         let Some(h) = self.tracer.primary(pos) else {
             return Primary::BACKGROUND;
         };
-        let motion = self.previous.as_ref().and_then(|(cam, to_prev)| {
+        let before = self.previous.as_ref().and_then(|(cam, to_prev)| {
             let before: Vec3 = to_prev[h.instance as usize].transform_point3(h.position);
             let q = cam.project(before)?;
             let [w, hh] = cam.size;
             (q.x >= 0.0 && q.y >= 0.0 && q.x < w as f32 && q.y < hh as f32)
-                .then_some([q.x - pos.x, q.y - pos.y])
+                .then(|| ([q.x - pos.x, q.y - pos.y], cam.depth_of(before)))
         });
         Primary {
             object: h.object,
             depth: h.depth,
-            motion,
+            motion: before.map(|b| b.0),
+            previous_depth: before.and_then(|b| b.1),
         }
     }
 
@@ -112,6 +114,9 @@ pub struct RenderJob<'a> {
     pub jnd: f64,
     /// Stop a frame early when no error is conspicuous.
     pub until_invisible: bool,
+    /// Carry each frame's unspent budget to the next (at most [`MAX_CARRY_FRAMES`]
+    /// frames' worth).
+    pub carry_over: bool,
     /// Task or uniform.
     pub mode: Mode,
     /// Write diagnostic maps.
@@ -120,6 +125,41 @@ pub struct RenderJob<'a> {
     pub out: &'a Path,
     /// Seed.
     pub seed: u64,
+}
+
+/// Most budget carried over, in frames' worth of the per-frame budget: enough to absorb
+/// a run of frames that stopped early, bounded so one expensive frame after a long still
+/// stretch cannot take many seconds (our choice: SPEC §6 and ranimove name no limit).
+pub const MAX_CARRY_FRAMES: f64 = 4.0;
+
+/// The budget of the next frame given what the last one left: (samples, rays, seconds).
+fn with_carry(job: &RenderJob, carry: Carry, cap: u64) -> (u64, Option<u64>, Option<f64>) {
+    (
+        (job.samples + carry.samples).min(cap),
+        job.rays.map(|r| r + carry.rays),
+        job.seconds.map(|s| s + carry.seconds),
+    )
+}
+
+/// What a frame with `budget` (samples, rays, seconds) leaves to the next after spending
+/// `used` (samples, rays) in `spent` seconds, capped at [`MAX_CARRY_FRAMES`] frames'
+/// worth of the job's per-frame budget.
+fn next_carry(
+    job: &RenderJob,
+    budget: (u64, Option<u64>, Option<f64>),
+    used: (u64, u64),
+    spent: f64,
+) -> Carry {
+    let cap = |per_frame: f64| per_frame * MAX_CARRY_FRAMES;
+    Carry {
+        samples: (budget.0.saturating_sub(used.0) as f64).min(cap(job.samples as f64)) as u64,
+        rays: budget.1.map_or(0, |r| {
+            (r.saturating_sub(used.1) as f64).min(cap(job.rays.unwrap_or(0) as f64)) as u64
+        }),
+        seconds: budget.2.map_or(0.0, |s| {
+            (s - spent).max(0.0).min(cap(job.seconds.unwrap_or(0.0)))
+        }),
+    }
 }
 
 /// Pixels per degree of the shot's viewing conditions.
@@ -255,7 +295,7 @@ pub fn render(job: &RenderJob) -> Result<String> {
     // first frame too: it starts without a previous frame to reuse), not the last frame,
     // so a run can also be extended.
     let key = format!(
-        "shot {} {}x{} from frame {} samples {} rays {:?} seconds {:?} mode {:?} seed {} shutter {} jnd {} until_invisible {}",
+        "shot {} {}x{} from frame {} samples {} rays {:?} seconds {:?} mode {:?} seed {} shutter {} jnd {} until_invisible {} carry_over {}",
         shot.path.display(),
         shot.resolution[0],
         shot.resolution[1],
@@ -267,11 +307,13 @@ pub fn render(job: &RenderJob) -> Result<String> {
         job.seed,
         job.shutter,
         job.jnd,
-        job.until_invisible
+        job.until_invisible,
+        job.carry_over
     );
     let mut previous_frame = None;
+    let mut carry = Carry::default();
     let mut first = job.frames.start;
-    if let Some((last, state)) = checkpoint::load(job.out, &key)? {
+    if let Some((last, carried, state)) = checkpoint::load(job.out, &key)? {
         if last + 1 >= job.frames.end {
             return Ok(format!(
                 "{}: frames {}..{} are already rendered (remove {} to render them again)\n",
@@ -284,6 +326,7 @@ pub fn render(job: &RenderJob) -> Result<String> {
         if last >= job.frames.start {
             first = last + 1;
             previous_frame = Some(state);
+            carry = carried;
         }
     }
     let mut stats = String::new();
@@ -316,7 +359,29 @@ pub fn render(job: &RenderJob) -> Result<String> {
         let frame_start = Instant::now();
         let importance = shot.task.at_frame(f);
         let renderer = traced_frame(shot, &meshes, f, job.seed)?;
-        let frame = render_frame(&renderer, &importance, &settings, previous_frame.as_ref());
+        let pixels = shot.resolution[0] as u64 * shot.resolution[1] as u64;
+        let (samples_budget, rays_budget, seconds_budget) =
+            with_carry(job, carry, pixels * attend_framework::MAX_SAMPLES_PER_PIXEL);
+        let frame_settings = FrameSettings {
+            samples: samples_budget,
+            rays: rays_budget,
+            seconds: seconds_budget,
+            ..settings
+        };
+        let frame = render_frame(
+            &renderer,
+            &importance,
+            &frame_settings,
+            previous_frame.as_ref(),
+        );
+        if job.carry_over {
+            carry = next_carry(
+                job,
+                (samples_budget, rays_budget, seconds_budget),
+                (frame.stats.samples, frame.stats.rays),
+                frame_start.elapsed().as_secs_f64(),
+            );
+        }
         let pixels: Vec<Vec3> = frame.pixels.iter().map(|&c| Vec3::from(c)).collect();
         let out_t = Instant::now();
         output::write_exr(
@@ -346,7 +411,9 @@ pub fn render(job: &RenderJob) -> Result<String> {
         }
         let _ = writeln!(
             stats,
-            "{{\"frame\":{f},\"time\":{t},\"seconds\":{{{stages}\"output\":{output_s:.6}}},\"total_seconds\":{:.6},\"samples\":{},\"rays\":{},\"refined_share\":{:.6},\"reused_share\":{:.6},\"ec_max\":{},\"ec_mean\":{:.6},\"stop\":\"{}\"}}",
+            "{{\"frame\":{f},\"time\":{t},\"budget\":{{\"samples\":{samples_budget},\"rays\":{},\"seconds\":{}}},\"seconds\":{{{stages}\"output\":{output_s:.6}}},\"total_seconds\":{:.6},\"samples\":{},\"rays\":{},\"refined_share\":{:.6},\"reused_share\":{:.6},\"ec_max\":{},\"ec_mean\":{:.6},\"stop\":\"{}\"}}",
+            rays_budget.map_or("null".to_string(), |r| r.to_string()),
+            seconds_budget.map_or("null".to_string(), |s| format!("{s:.6}")),
             frame_start.elapsed().as_secs_f64(),
             s.samples,
             s.rays,
@@ -363,7 +430,7 @@ pub fn render(job: &RenderJob) -> Result<String> {
         let state = frame.into_previous();
         output::write_atomic(
             &job.out.join(checkpoint::FILE),
-            &checkpoint::encode(&key, f, &state),
+            &checkpoint::encode(&key, f, carry, &state),
         )?;
         bar.set_message(format!("{} samples", s.samples));
         bar.inc(1);
@@ -396,4 +463,43 @@ pub fn render(job: &RenderJob) -> Result<String> {
             / totals.iter().sum::<f64>().max(1e-9)
     );
     Ok(summary)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn unspent_budget_carries_over_up_to_the_cap() {
+        let shot = attend_scene::demo::demo_shot();
+        let job = RenderJob {
+            shot: &shot,
+            frames: 0..2,
+            samples: 1000,
+            rays: Some(5000),
+            seconds: Some(2.0),
+            shutter: 0.0,
+            jnd: 2.0,
+            until_invisible: true,
+            carry_over: true,
+            mode: Mode::Task,
+            maps: false,
+            out: Path::new("unused"),
+            seed: 0,
+        };
+        // A frame that stopped early, at 300 samples, 1200 rays and 0.5 s of its budget.
+        let c = next_carry(&job, (1000, Some(5000), Some(2.0)), (300, 1200), 0.5);
+        assert_eq!((c.samples, c.rays), (700, 3800));
+        assert!((c.seconds - 1.5).abs() < 1e-12);
+        assert_eq!(with_carry(&job, c, u64::MAX), (1700, Some(8800), Some(3.5)));
+        // The next frame's budget includes the carry; never more than 4 frames' worth.
+        let c = next_carry(&job, (100_000, Some(100_000), Some(60.0)), (0, 0), 0.0);
+        assert_eq!((c.samples, c.rays), (4000, 20_000));
+        assert_eq!(c.seconds, 8.0);
+        // An overrun carries nothing (no debt either).
+        let c = next_carry(&job, (1000, Some(5000), Some(2.0)), (1000, 5000), 2.5);
+        assert_eq!(c, Carry::default());
+        // The total stays below the pixel cap.
+        assert_eq!(with_carry(&job, Carry { samples: 10, ..c }, 1005).0, 1005);
+    }
 }

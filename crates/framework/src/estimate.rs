@@ -228,6 +228,7 @@ mod tests {
             depth: vec![1.0; n],
             motion: vec![[0.0; 2]; n],
             motion_known: vec![true; n],
+            previous_depth: vec![Some(1.0); n],
             task: vec![1.0; n],
             boundary: vec![false; n],
         };

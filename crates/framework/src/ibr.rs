@@ -67,7 +67,9 @@ pub fn reuse(
         if prev.maps.object[q] != o || prev.samples.count[q] == 0 {
             continue;
         }
-        let (d, dq) = (maps.depth[i], prev.maps.depth[q]);
+        // The point's depth as the previous camera saw it (else the current depth).
+        let d = maps.previous_depth[i].unwrap_or(maps.depth[i]);
+        let dq = prev.maps.depth[q];
         if (dq - d).abs() > DEPTH_TOLERANCE * d {
             continue;
         }

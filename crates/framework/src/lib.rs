@@ -16,7 +16,7 @@
 //! impl Renderer for Wall {
 //!     fn size(&self) -> [u32; 2] { [32, 24] }
 //!     fn primary(&self, _x: u32, _y: u32) -> Primary {
-//!         Primary { object: 0, depth: 1.0, motion: None }
+//!         Primary { object: 0, depth: 1.0, motion: None, previous_depth: None }
 //!     }
 //!     fn shade(&self, x: u32, y: u32, k: u32, _q: Quality) -> Shaded {
 //!         let noise = if (x + y + k) % 2 == 0 { 0.1 } else { -0.1 };

@@ -23,6 +23,8 @@ pub struct Maps {
     pub motion: Vec<[f32; 2]>,
     /// Whether the motion of the pixel is known.
     pub motion_known: Vec<bool>,
+    /// Distance from the previous camera to the surface point's previous position.
+    pub previous_depth: Vec<Option<f32>>,
     /// Task map S(x): the importance of the object under each pixel.
     pub task: Vec<f32>,
     /// Whether a 4-neighbour has a different object id.
@@ -66,6 +68,7 @@ impl Maps {
             depth: prim.iter().map(|p| p.depth).collect(),
             motion: prim.iter().map(|p| p.motion.unwrap_or([0.0; 2])).collect(),
             motion_known: prim.iter().map(|p| p.motion.is_some()).collect(),
+            previous_depth: prim.iter().map(|p| p.previous_depth).collect(),
             object,
             task,
             boundary,

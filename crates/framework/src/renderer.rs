@@ -16,6 +16,11 @@ pub struct Primary {
     /// displacement in pixels (previous − current), `None` when unknown (first frame,
     /// background, or off-screen before).
     pub motion: Option<[f32; 2]>,
+    /// Distance from the previous frame's camera to where the surface point was then
+    /// (in the units of `depth`), `None` when unknown: image-based reuse compares it with
+    /// the depth the previous frame stored at that position (SPEC §2's 3 % check). Without
+    /// it the current depth stands in, which is wrong by the camera's advance.
+    pub previous_depth: Option<f32>,
 }
 
 impl Primary {
@@ -24,6 +29,7 @@ impl Primary {
         object: NO_OBJECT,
         depth: f32::INFINITY,
         motion: None,
+        previous_depth: None,
     };
 
     /// Whether the ray hit an object.

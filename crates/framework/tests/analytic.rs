@@ -46,6 +46,7 @@ impl Renderer for Bands {
                 object,
                 depth: 1.0,
                 motion: Some([0.0, 0.0]),
+                previous_depth: Some(1.0),
             }
         }
     }
@@ -313,6 +314,7 @@ fn motion_blur_preserves_energy_and_leaves_still_images_alone() {
         depth: vec![1.0; w * h],
         motion: vec![[0.0; 2]; w * h],
         motion_known: vec![true; w * h],
+        previous_depth: vec![Some(1.0); w * h],
         task: vec![1.0; w * h],
         boundary: vec![false; w * h],
     };

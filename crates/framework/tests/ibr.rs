@@ -17,6 +17,8 @@ struct Scripted {
     depth: [f32; 2],
     mean: [f32; 2],
     motion: Option<[f32; 2]>,
+    /// Depth of each object as the previous camera saw it (None: not reported).
+    previous_depth: Option<[f32; 2]>,
     frame: u64,
 }
 
@@ -33,6 +35,7 @@ impl Renderer for Scripted {
             object: o,
             depth: self.depth[o as usize],
             motion: self.motion,
+            previous_depth: self.previous_depth.map(|d| d[o as usize]),
         }
     }
     fn shade(&self, x: u32, y: u32, k: u32, _q: Quality) -> Shaded {
@@ -58,6 +61,7 @@ fn still(frame: u64) -> Scripted {
         depth: [2.0, 2.0],
         mean: [0.5, 0.5],
         motion: Some([0.0, 0.0]),
+        previous_depth: None,
         frame,
     }
 }
@@ -139,6 +143,41 @@ fn no_reuse_across_a_depth_discontinuity() {
         "only the left half reuses: {}",
         f.stats.reused_share
     );
+}
+
+#[test]
+fn a_dolly_reuses_through_the_previous_depth() {
+    let first = render_frame(&still(0), &[1.0, 1.0], &settings(), None);
+    // The camera moved 10 % closer: every depth shrank beyond the 3 % tolerance, but the
+    // renderer reports where each point was before, at the depth the last frame stored.
+    let closer = Scripted {
+        depth: [1.8, 1.8],
+        previous_depth: Some([2.0, 2.0]),
+        ..still(1)
+    };
+    let f = render_frame(
+        &closer,
+        &[1.0, 1.0],
+        &settings(),
+        Some(&first.clone().into_previous()),
+    );
+    assert!(
+        f.stats.reused_share > 0.9,
+        "the same surfaces are reused: {}",
+        f.stats.reused_share
+    );
+    // Without the previous depth the current one stands in, and nothing matches.
+    let unreported = Scripted {
+        previous_depth: None,
+        ..closer
+    };
+    let f = render_frame(
+        &unreported,
+        &[1.0, 1.0],
+        &settings(),
+        Some(&first.into_previous()),
+    );
+    assert_eq!(f.stats.reused_share, 0.0);
 }
 
 #[test]

@@ -13,8 +13,16 @@ pub enum SceneError {
         /// The cause.
         source: std::io::Error,
     },
+    /// A `.zip` archive could not be read, or does not hold exactly one scene file.
+    #[error("{path}: {message}")]
+    Archive {
+        /// The archive.
+        path: PathBuf,
+        /// What is wrong.
+        message: String,
+    },
     /// The file's extension names no format this crate reads.
-    #[error("{path}: unknown scene format (expected .gltf, .glb, .obj or .toml)")]
+    #[error("{path}: unknown scene format (expected .gltf, .glb, .obj, .zip or .toml)")]
     UnknownFormat {
         /// The file.
         path: PathBuf,

@@ -56,6 +56,7 @@ pub fn load_scene(path: &Path) -> Result<Scene> {
     let load = match ext.as_str() {
         "gltf" | "glb" => gltf_load::load,
         "obj" => obj_load::load,
+        "zip" => return load_scene(&archive::extract(path)?),
         _ => {
             return Err(SceneError::UnknownFormat {
                 path: path.to_path_buf(),
@@ -94,6 +95,8 @@ pub fn load_shot(path: &Path) -> Result<Shot> {
         Loaded::Shot(s) => *s,
     })
 }
+
+mod archive;
 
 pub(crate) fn guard<T>(path: &Path, f: impl FnOnce() -> Result<T>) -> Result<T> {
     std::panic::catch_unwind(std::panic::AssertUnwindSafe(f)).unwrap_or_else(|p| {

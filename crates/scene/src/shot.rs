@@ -123,6 +123,8 @@ pub struct BudgetSpec {
     pub seconds_per_frame: Option<f64>,
     /// Stop a frame once no error is conspicuous.
     pub until_invisible: bool,
+    /// Carry a frame's unspent budget to the next frame (SPEC §6; ranimove does).
+    pub carry_over: bool,
     /// Noticeable difference ND of EC = S·max(E·CSF/ND − 1, 0), in JNDs.
     pub jnd: f64,
 }
@@ -134,6 +136,7 @@ impl Default for BudgetSpec {
             rays_per_frame: None,
             seconds_per_frame: None,
             until_invisible: false,
+            carry_over: false,
             jnd: DEFAULT_JND,
         }
     }
@@ -420,6 +423,7 @@ struct RawBudget {
     rays_per_frame: Option<u64>,
     seconds_per_frame: Option<f64>,
     until_invisible: Option<bool>,
+    carry_over: Option<bool>,
     jnd: Option<f64>,
 }
 
@@ -443,6 +447,7 @@ impl RawBudget {
             rays_per_frame: self.rays_per_frame,
             seconds_per_frame: self.seconds_per_frame,
             until_invisible: self.until_invisible.unwrap_or(false),
+            carry_over: self.carry_over.unwrap_or(false),
             jnd,
         })
     }

@@ -357,3 +357,43 @@ proptest! {
         let _ = attend_scene::obj_load::load_str(&text, Path::new("fuzz.obj"));
     }
 }
+
+fn write_zip(path: &std::path::Path, files: &[(&str, &str)]) {
+    use std::io::Write;
+    let mut z = zip::ZipWriter::new(std::fs::File::create(path).unwrap());
+    for (name, text) in files {
+        z.start_file(*name, zip::write::SimpleFileOptions::default())
+            .unwrap();
+        z.write_all(text.as_bytes()).unwrap();
+    }
+    z.finish().unwrap();
+}
+
+#[test]
+fn a_zip_archive_loads_as_the_scene_inside_it() {
+    let dir = temp_dir("zip");
+    let obj = "mtllib box.mtl\nv 0 0 0\nv 1 0 0\nv 0 1 0\ng tri\nusemtl red\nf 1 2 3\n";
+    let mtl = "newmtl red\nKd 0.8 0.1 0.1\n";
+    let good = dir.join("scene.zip");
+    write_zip(&good, &[("scene/box.obj", obj), ("scene/box.mtl", mtl)]);
+    let s = load_scene(&good).unwrap();
+    assert_eq!(s.objects.len(), 1);
+    assert_eq!(s.objects[0].name, "tri");
+    // The material came from the .mtl beside it in the archive.
+    assert!((s.materials.last().unwrap().base_color[0] - 0.8).abs() < 1e-6);
+    // Loading again reuses the unpacked copy.
+    assert_eq!(load_scene(&good).unwrap().objects.len(), 1);
+
+    let none = dir.join("none.zip");
+    write_zip(&none, &[("readme.txt", "hello")]);
+    let e = load_scene(&none).unwrap_err().to_string();
+    assert!(e.contains("none.zip") && e.contains("no .obj"), "{e}");
+    let two = dir.join("two.zip");
+    write_zip(&two, &[("a.obj", obj), ("b.obj", obj)]);
+    let e = load_scene(&two).unwrap_err().to_string();
+    assert!(e.contains("several") && e.contains("a.obj"), "{e}");
+    let broken = dir.join("broken.zip");
+    std::fs::write(&broken, b"PK\x03\x04 not really").unwrap();
+    let e = load_scene(&broken).unwrap_err().to_string();
+    assert!(e.contains("broken.zip") && e.contains("zip"), "{e}");
+}

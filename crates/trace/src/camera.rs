@@ -53,6 +53,13 @@ impl Camera {
         }
     }
 
+    /// The distance along this camera's ray to a world-space point — what a primary hit
+    /// there reports as its depth — or `None` behind the camera.
+    pub fn depth_of(&self, world: Vec3) -> Option<f32> {
+        let (o, d) = self.ray(self.project(world)?);
+        Some((world - o).dot(d))
+    }
+
     /// Where a world-space point lands on the image (pixels), or `None` behind the
     /// camera.
     pub fn project(&self, world: Vec3) -> Option<Vec2> {
@@ -89,6 +96,8 @@ mod tests {
             let (o, d) = cam.ray(p);
             let q = cam.project(o + d * 3.7).unwrap();
             assert!((q - p).length() < 1e-3, "{p} → {q}");
+            let t = cam.depth_of(o + d * 3.7).unwrap();
+            assert!((t - 3.7).abs() < 1e-4, "depth {t}");
         }
         // The centre ray looks at the target.
         let (o, d) = cam.ray(Vec2::new(32.0, 24.0));
