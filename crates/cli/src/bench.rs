@@ -177,3 +177,77 @@ pub fn speedup(job: &SpeedupJob) -> Result<String> {
     );
     Ok(report)
 }
+
+/// What `attend bench frame-time` measures.
+pub struct FrameTimeJob<'a> {
+    /// The shot.
+    pub shot: &'a Shot,
+    /// Frames to render (A included, B not).
+    pub frames: std::ops::Range<u32>,
+    /// Wall-clock budget per frame.
+    pub seconds: f64,
+}
+
+/// Frame-time stability: renders the frames with a time budget (image-based reuse from
+/// frame to frame, as `attend render`) and reports how the frames' times spread around
+/// the budget — the paper's "constant frame rate" (a frame overruns by at most one
+/// refinement batch).
+pub fn frame_time(job: &FrameTimeJob) -> Result<String> {
+    let shot = job.shot;
+    if job.frames.start >= job.frames.end || job.frames.end > shot.frames.count {
+        bail!(
+            "--frames {}..{}: the shot has frames 0..{}",
+            job.frames.start,
+            job.frames.end,
+            shot.frames.count
+        );
+    }
+    if !(job.seconds > 0.0 && job.seconds.is_finite()) {
+        bail!("--seconds-per-frame must be a positive number of seconds");
+    }
+    let meshes = MeshBvhs::build(&shot.scene);
+    let pixels = shot.resolution[0] as u64 * shot.resolution[1] as u64;
+    let settings = FrameSettings {
+        samples: pixels * attend_framework::MAX_SAMPLES_PER_PIXEL,
+        seconds: Some(job.seconds),
+        viewing: viewing(shot),
+        ec: attend_perception::EcParams {
+            fps: shot.frames.fps as f64,
+            ..attend_perception::EcParams::default()
+        },
+        ..FrameSettings::default()
+    };
+    let importance_of = |f: u32| shot.task.at_frame(f);
+    let mut previous = None;
+    let mut times = Vec::new();
+    let mut report = String::new();
+    for f in job.frames.clone() {
+        let t = Instant::now();
+        let renderer = traced_frame(shot, &meshes, f, 0)?;
+        let frame = render_frame(&renderer, &importance_of(f), &settings, previous.as_ref());
+        let secs = t.elapsed().as_secs_f64();
+        let _ = writeln!(
+            report,
+            "frame {f}: {secs:.3} s, {} samples, {} refinement rounds' worth",
+            frame.stats.samples,
+            frame.stats.samples / (pixels / attend_framework::REFINE_FRACTION as u64).max(1)
+        );
+        times.push(secs);
+        previous = Some(frame.into_previous());
+    }
+    let n = times.len() as f64;
+    let mean = times.iter().sum::<f64>() / n;
+    let sd = (times.iter().map(|t| (t - mean) * (t - mean)).sum::<f64>() / n).sqrt();
+    let (min, max) = times
+        .iter()
+        .fold((f64::INFINITY, 0.0f64), |(a, b), &t| (a.min(t), b.max(t)));
+    let _ = writeln!(
+        report,
+        "budget {:.3} s per frame over {} frames: mean {mean:.3} s, sd {sd:.3} s ({:.1} %), min {min:.3} s, max {max:.3} s (overrun at most {:.1} % of the budget)",
+        job.seconds,
+        times.len(),
+        100.0 * sd / mean,
+        100.0 * (max - job.seconds).max(0.0) / job.seconds
+    );
+    Ok(report)
+}

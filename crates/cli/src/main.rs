@@ -146,7 +146,8 @@ enum Command {
     /// Benchmarks. `speedup`: samples and seconds uniform refinement needs to match the
     /// task objects' error that task-driven refinement reaches with a budget.
     Bench {
-        /// Which benchmark: speedup.
+        /// Which benchmark: speedup, or frame-time (spread of frame times under
+        /// --seconds-per-frame over --frames).
         which: String,
         /// A shot .toml with a `[task]` section (default: the built-in demo).
         #[arg(long)]
@@ -160,6 +161,12 @@ enum Command {
         /// Samples per pixel of the converged reference.
         #[arg(long, default_value_t = 256)]
         reference_spp: u32,
+        /// frame-time: the time budget per frame.
+        #[arg(long, default_value_t = 1.0)]
+        seconds_per_frame: f64,
+        /// frame-time: frames A..B (default 0..12).
+        #[arg(long, value_parser = parse_range)]
+        frames: Option<std::ops::Range<u32>>,
     },
     /// The paper's inattentional-blindness study, run in a browser: prepare its images,
     /// serve it to participants, analyse their answers.
@@ -537,9 +544,24 @@ fn run(cli: Cli) -> Result<()> {
             frame,
             spp,
             reference_spp,
+            seconds_per_frame,
+            frames,
         } => {
+            if which == "frame-time" {
+                let shot = match shot {
+                    Some(f) => open(&f)?,
+                    None => demo_shot(),
+                };
+                let job = bench::FrameTimeJob {
+                    shot: &shot,
+                    frames: frames.unwrap_or(0..12.min(shot.frames.count)),
+                    seconds: seconds_per_frame,
+                };
+                print!("{}", bench::frame_time(&job)?);
+                return Ok(());
+            }
             if which != "speedup" {
-                bail!("unknown benchmark \"{which}\" (expected: speedup)");
+                bail!("unknown benchmark \"{which}\" (expected: speedup or frame-time)");
             }
             if !(spp > 0.0 && spp <= MAX_SPP as f64) || reference_spp == 0 {
                 bail!("--spp and --reference-spp must be positive");

@@ -6,7 +6,8 @@ use std::time::Instant;
 
 use anyhow::{Context, Result, bail};
 use attend_framework::{
-    Frame, FrameSettings, Mode, Primary, Quality, Renderer, Shaded, Stop, render_frame,
+    Frame, FrameSettings, Mode, Primary, Quality, Renderer, Shaded, Stop,
+    render_frame_with_progress,
 };
 use attend_perception::colormap::false_colour_png;
 use attend_perception::{Accuracy, Viewing};
@@ -368,11 +369,21 @@ pub fn render(job: &RenderJob) -> Result<String> {
             seconds: seconds_budget,
             ..settings
         };
-        let frame = render_frame(
+        let frame_bar = &bar;
+        let frame = render_frame_with_progress(
             &renderer,
             &importance,
             &frame_settings,
             previous_frame.as_ref(),
+            &|p| {
+                frame_bar.set_message(format!(
+                    "frame {f}: {:.0} % of {} samples, round {}, EC max {:.2}",
+                    100.0 * p.samples as f64 / p.budget.max(1) as f64,
+                    p.budget,
+                    p.round,
+                    p.ec_max
+                ))
+            },
         );
         if job.carry_over {
             carry = next_carry(

@@ -247,6 +247,20 @@ impl Frame {
     }
 }
 
+/// How far a frame has got, reported after its first-order pass and after every
+/// refinement round (for progress bars).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Progress {
+    /// Samples taken so far.
+    pub samples: u64,
+    /// The frame's sample limit.
+    pub budget: u64,
+    /// Refinement rounds done (the first full pass counts as round 1).
+    pub round: u32,
+    /// Largest EC of the latest EC map.
+    pub ec_max: f32,
+}
+
 /// Renders one frame as Figure 9: `importance` is the entity ranking (task importance
 /// per object id, ids beyond it count as 1).
 pub fn render_frame(
@@ -254,6 +268,18 @@ pub fn render_frame(
     importance: &[f32],
     settings: &FrameSettings,
     previous: Option<&ibr::Previous>,
+) -> Frame {
+    render_frame_with_progress(renderer, importance, settings, previous, &|_| {})
+}
+
+/// [`render_frame`], calling `progress` after the first-order pass and after every
+/// refinement round.
+pub fn render_frame_with_progress(
+    renderer: &dyn Renderer,
+    importance: &[f32],
+    settings: &FrameSettings,
+    previous: Option<&ibr::Previous>,
+    progress: &(dyn Fn(Progress) + Sync),
 ) -> Frame {
     let mut seconds = [0.0; STAGES.len()];
     let mut clock = Instant::now();
@@ -382,6 +408,16 @@ pub fn render_frame(
         estimate::mark_changed(samples, &maps, &list[..added], dirty);
     };
     let mut stop = Stop::Budget;
+    let mut round = 0u32;
+    let report = |samples: u64, round: u32, ec: &EcMap| {
+        progress(Progress {
+            samples,
+            budget: settings.samples,
+            round,
+            ec_max: ec.max(),
+        })
+    };
+    report(budget.used, round, &ec);
     // The first full pass: every pixel sampled once if the budget allows.
     if settings.until_invisible && ec.is_zero() {
         stop = Stop::Invisible;
@@ -404,6 +440,8 @@ pub fn render_frame(
                 &mut seconds,
                 Some(&mut dirty),
             );
+            round += 1;
+            report(budget.used, round, &ec);
             clock = Instant::now();
             if budget.left() == 0 {
                 break;
