@@ -472,3 +472,32 @@ fn experiment_stills_hq_lq_sq() {
     ]);
     assert!(!ok && err.contains("hq, lq or sq"), "{err}");
 }
+
+#[test]
+fn frame_time_bench_reports_the_spread_around_the_budget() {
+    let (ok, out, err) = attend(&[
+        "bench",
+        "frame-time",
+        "--seconds-per-frame",
+        "0.2",
+        "--frames",
+        "0..3",
+    ]);
+    assert!(ok, "{err}");
+    assert_eq!(
+        out.lines().filter(|l| l.starts_with("frame ")).count(),
+        3,
+        "{out}"
+    );
+    let summary = out.lines().last().unwrap();
+    assert!(
+        summary.starts_with("budget 0.200 s per frame over 3 frames: mean"),
+        "{summary}"
+    );
+    let (ok, _, err) = attend(&["bench", "frame-time", "--frames", "40..99"]);
+    assert!(!ok && err.contains("--frames 40..99"), "{err}");
+    let (ok, _, err) = attend(&["bench", "frame-time", "--seconds-per-frame", "0"]);
+    assert!(!ok && err.contains("--seconds-per-frame"), "{err}");
+    let (ok, _, err) = attend(&["bench", "sideways"]);
+    assert!(!ok && err.contains("speedup or frame-time"), "{err}");
+}
