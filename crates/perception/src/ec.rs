@@ -460,41 +460,65 @@ struct Ctx<'a> {
     rho: Vec<f64>,
 }
 
+/// One pixel's inputs to the EC map.
+struct Px {
+    sum: [f32; 3],
+    sum_sq: [f32; 3],
+    count: u32,
+    accuracy: Accuracy,
+    motion: [f32; 2],
+    sal: f32,
+}
+
+/// Adds one pixel to a node's pooled statistics.
+#[inline(always)]
+fn add_values(a: &mut Agg, p: Px) {
+    let m = p.motion;
+    if p.sal > a.sal {
+        a.sal = p.sal;
+    }
+    let err = match p.accuracy {
+        Accuracy::Exact => {
+            a.misc[0] += m[0];
+            a.misc[1] += m[1];
+            a.misc[3] += 1.0;
+            return;
+        }
+        Accuracy::Estimated(e) => e,
+        Accuracy::Unknown => UNKNOWN_RELATIVE_ERROR as f32,
+    };
+    for (a, v) in a.misc.iter_mut().zip([m[0], m[1], 1.0, 1.0]) {
+        *a += v;
+    }
+    a.sum_sq[3] += err;
+    if p.count == 0 {
+        // Most pixels of a first-order frame: nothing to pool but the estimate.
+        return;
+    }
+    let (s, q) = (p.sum, p.sum_sq);
+    for (a, v) in a.sum.iter_mut().zip([s[0], s[1], s[2], p.count as f32]) {
+        *a += v;
+    }
+    for (a, v) in a.sum_sq[..3].iter_mut().zip(q) {
+        *a += v;
+    }
+}
+
 impl Ctx<'_> {
     /// Adds pixel `i` to `a`.
     #[inline(always)]
     fn add_pixel(&self, a: &mut Agg, i: usize) {
-        let m = self.b.motion[i];
-        let sal = self.sal[i];
-        if sal > a.sal {
-            a.sal = sal;
-        }
-        let err = match self.b.accuracy[i] {
-            Accuracy::Exact => {
-                a.misc[0] += m[0];
-                a.misc[1] += m[1];
-                a.misc[3] += 1.0;
-                return;
-            }
-            Accuracy::Estimated(e) => e,
-            Accuracy::Unknown => UNKNOWN_RELATIVE_ERROR as f32,
-        };
-        for (a, v) in a.misc.iter_mut().zip([m[0], m[1], 1.0, 1.0]) {
-            *a += v;
-        }
-        a.sum_sq[3] += err;
-        let count = self.b.count[i];
-        if count == 0 {
-            // Most pixels of a first-order frame: nothing to pool but the estimate.
-            return;
-        }
-        let (s, q) = (self.b.sum[i], self.b.sum_sq[i]);
-        for (a, v) in a.sum.iter_mut().zip([s[0], s[1], s[2], count as f32]) {
-            *a += v;
-        }
-        for (a, v) in a.sum_sq[..3].iter_mut().zip(q) {
-            *a += v;
-        }
+        add_values(
+            a,
+            Px {
+                sum: self.b.sum[i],
+                sum_sq: self.b.sum_sq[i],
+                count: self.b.count[i],
+                accuracy: self.b.accuracy[i],
+                motion: self.b.motion[i],
+                sal: self.sal[i],
+            },
+        );
     }
 
     /// Relative error of a node: pooled standard error of the mean when it has enough
@@ -827,8 +851,30 @@ fn compute(
                     let nodes = &mut base[node_row..];
                     let pixels = row + x0..row + x0 + shape.x_parent.len();
                     if ctx.leaf_beyond_cutoff {
-                        for (i, &px) in pixels.zip(&shape.x_parent) {
-                            ctx.add_pixel(&mut nodes[px as usize], i);
+                        // Row slices zipped: no per-array bounds checks per pixel.
+                        let b = ctx.b;
+                        let r = pixels.clone();
+                        let inputs = b.sum[r.clone()]
+                            .iter()
+                            .zip(&b.sum_sq[r.clone()])
+                            .zip(&b.count[r.clone()])
+                            .zip(&b.accuracy[r.clone()])
+                            .zip(&b.motion[r.clone()])
+                            .zip(&ctx.sal[r]);
+                        for (&px, (((((&sum, &sum_sq), &count), &accuracy), &motion), &sal)) in
+                            shape.x_parent.iter().zip(inputs)
+                        {
+                            add_values(
+                                &mut nodes[px as usize],
+                                Px {
+                                    sum,
+                                    sum_sq,
+                                    count,
+                                    accuracy,
+                                    motion,
+                                    sal,
+                                },
+                            );
                         }
                     } else {
                         for (lx, (i, &px)) in pixels.zip(&shape.x_parent).enumerate() {
