@@ -113,21 +113,49 @@ fn estimate_rows(
 /// Marks what a change of the samples of `changed` pixels can affect: the pixels
 /// themselves, and every pixel within the 7×7 window of one that still has at most one
 /// sample (its estimate pools its neighbours).
+///
+/// Gathered rather than scattered: the changed pixels are dilated by the window's radius,
+/// first along rows, then along columns, in parallel — linear in the image, where marking
+/// each changed pixel's 49 neighbours cost 3 ms a round at 640×480.
 pub fn mark_changed(s: &Samples, maps: &Maps, changed: &[usize], dirty: &mut [bool]) {
-    let (w, h) = (maps.width as i32, maps.height as i32);
+    use rayon::prelude::*;
+    let (w, h) = (maps.width, maps.height);
+    if w == 0 || h == 0 {
+        return;
+    }
+    let r = NEIGHBOUR_RADIUS as usize;
+    let mut hit = vec![false; w * h];
     for &j in changed {
-        dirty[j] = true;
-        let (x, y) = ((j % maps.width) as i32, (j / maps.width) as i32);
-        for &(_, dx, dy) in window_offsets() {
-            let (nx, ny) = (x + dx, y + dy);
-            if nx >= 0 && ny >= 0 && nx < w && ny < h {
-                let q = (ny * w + nx) as usize;
-                if s.count[q] <= 1 {
-                    dirty[q] = true;
+        hit[j] = true;
+    }
+    // Along rows: is a changed pixel within r columns?
+    let mut across = vec![false; w * h];
+    across
+        .par_chunks_mut(w)
+        .zip(hit.par_chunks(w))
+        .for_each(|(out, row)| {
+            // Changed pixels in the window [x − r, x + r], kept as a running count.
+            let mut inside = row[..r.min(w)].iter().filter(|&&b| b).count();
+            for x in 0..w {
+                if x + r < w && row[x + r] {
+                    inside += 1;
                 }
+                if x > r && row[x - r - 1] {
+                    inside -= 1;
+                }
+                out[x] = inside > 0;
+            }
+        });
+    // Along columns, for the pixels whose estimate pools neighbours.
+    dirty.par_chunks_mut(w).enumerate().for_each(|(y, d)| {
+        let rows = y.saturating_sub(r)..(y + r + 1).min(h);
+        for (x, d) in d.iter_mut().enumerate() {
+            let i = y * w + x;
+            if hit[i] || (s.count[i] <= 1 && rows.clone().any(|yy| across[yy * w + x])) {
+                *d = true;
             }
         }
-    }
+    });
 }
 
 /// The offsets of the 7×7 window (centre included), as (d², dx, dy), nearest first; ties
@@ -206,6 +234,48 @@ fn pixel_error(s: &Samples, maps: &Maps, i: usize, near: &mut Vec<(i32, usize)>)
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The gathered marking equals marking each changed pixel's 7×7 window directly.
+    #[test]
+    fn marking_equals_the_direct_window_scan() {
+        let (w, h) = (37usize, 23usize);
+        let maps = Maps {
+            width: w,
+            height: h,
+            ..Maps::default()
+        };
+        let mut state = 99u64;
+        let mut rnd = move |m: u64| {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            state % m
+        };
+        for density in [1, 5, 40] {
+            let mut s = Samples::new(w * h);
+            for c in &mut s.count {
+                *c = rnd(3) as u32;
+            }
+            let changed: Vec<usize> = (0..w * h).filter(|_| rnd(100) < density).collect();
+            let mut direct = vec![false; w * h];
+            for &j in &changed {
+                direct[j] = true;
+                let (x, y) = ((j % w) as i32, (j / w) as i32);
+                for &(_, dx, dy) in window_offsets() {
+                    let (nx, ny) = (x + dx, y + dy);
+                    if nx >= 0 && ny >= 0 && nx < w as i32 && ny < h as i32 {
+                        let q = ny as usize * w + nx as usize;
+                        if s.count[q] <= 1 {
+                            direct[q] = true;
+                        }
+                    }
+                }
+            }
+            let mut gathered = vec![false; w * h];
+            mark_changed(&s, &maps, &changed, &mut gathered);
+            assert_eq!(gathered, direct, "density {density} %");
+        }
+    }
 
     #[test]
     fn incremental_update_equals_a_full_recompute() {

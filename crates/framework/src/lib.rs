@@ -394,18 +394,23 @@ pub fn render_frame_with_progress(
     );
     clock = Instant::now();
     let mut dirty = vec![false; n];
-    // One full-quality sample for each pixel of `list` the budget allows, remembering
-    // which pixels were refined and whose estimates the new samples may change.
+    // One full-quality sample for each pixel of `list` the budget allows (timed as
+    // refinement), remembering which pixels were refined and whose estimates the new
+    // samples may change (timed with the error estimate).
     let refine = |samples: &mut Samples,
                   budget: &mut Budget,
                   refined: &mut [bool],
                   dirty: &mut [bool],
-                  list: &[usize]| {
+                  list: &[usize],
+                  seconds: &mut [f64; STAGES.len()],
+                  clock: &mut Instant| {
         let added = shade_into(renderer, samples, budget, list, Quality::Full);
+        lap(seconds, STAGE_REFINE, clock);
         for &i in &list[..added] {
             refined[i] = true;
         }
         estimate::mark_changed(samples, &maps, &list[..added], dirty);
+        lap(seconds, STAGE_ERROR, clock);
     };
     let mut stop = Stop::Budget;
     let mut round = 0u32;
@@ -426,8 +431,15 @@ pub fn render_frame_with_progress(
         let exact = budget.ray_limit.is_some() || (budget.left() as usize) < n;
         let list = order(&samples, &accuracy, &ec, true, None, exact);
         lap(&mut seconds, STAGE_ORDER, &mut clock);
-        refine(&mut samples, &mut budget, &mut refined, &mut dirty, &list);
-        lap(&mut seconds, STAGE_REFINE, &mut clock);
+        refine(
+            &mut samples,
+            &mut budget,
+            &mut refined,
+            &mut dirty,
+            &list,
+            &mut seconds,
+            &mut clock,
+        );
         // Refinement rounds: re-estimate, re-sort, refine the top 1/8 — until the budget
         // is spent (the last estimate then describes the finished frame).
         let batch = (n / REFINE_FRACTION).max(1);
@@ -456,8 +468,15 @@ pub fn render_frame_with_progress(
             if list.is_empty() {
                 break;
             }
-            refine(&mut samples, &mut budget, &mut refined, &mut dirty, &list);
-            lap(&mut seconds, STAGE_REFINE, &mut clock);
+            refine(
+                &mut samples,
+                &mut budget,
+                &mut refined,
+                &mut dirty,
+                &list,
+                &mut seconds,
+                &mut clock,
+            );
         }
     }
     clock = Instant::now();
