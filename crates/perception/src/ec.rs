@@ -527,19 +527,20 @@ impl Ctx<'_> {
         let n = a.sum[3] as f64;
         if n >= self.p.min_pooled_samples as f64 {
             let inv_n = 1.0 / n;
-            let inv_n1 = 1.0 / (n - 1.0);
-            let mut max_var = 0.0f64;
-            let mut lum = 0.0;
+            // Per channel Σ(c − mean)² = Σc² − (Σc)²/n; the luminance of the sums.
+            let mut max_ss = 0.0f64;
+            let mut lum_sum = 0.0;
             for ((&s, &s2), wt) in a.sum.iter().zip(&a.sum_sq).zip(LUMINANCE_WEIGHTS) {
                 let (s, s2) = (s as f64, s2 as f64);
-                let mean = s * inv_n;
-                max_var = max_var.max((s2 - s * mean) * inv_n1);
-                lum += wt * mean;
+                max_ss = max_ss.max(s2 - s * s * inv_n);
+                lum_sum += wt * s;
             }
-            if lum < LUMINANCE_FLOOR {
+            if lum_sum * inv_n < LUMINANCE_FLOOR {
                 return 1.0;
             }
-            (max_var.max(0.0) * inv_n).sqrt() / lum
+            // SEM / mean luminance = √(max_ss / (n (n − 1))) / (lum_sum / n)
+            //                      = √(max_ss · n / ((n − 1) · lum_sum²)): one division.
+            (max_ss.max(0.0) * n / ((n - 1.0) * lum_sum * lum_sum)).sqrt()
         } else {
             // misc[2] (pixels with an estimate) is > 0 here: node_ec checked it.
             a.sum_sq[3] as f64 / a.misc[2] as f64
