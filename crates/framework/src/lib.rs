@@ -362,7 +362,8 @@ pub fn render_frame_with_progress(
                  exact: bool|
      -> Vec<usize> {
         let task = settings.mode == Mode::Task;
-        let keys = schedule::top_keys(n, top, |i| {
+        let prefix = |i: usize| Priority::packed_prefix(if task { ec.ec[i] } else { 0.0 });
+        let keys = schedule::top_keys(n, top, prefix, |i| {
             let count = samples.count[i];
             if accuracy[i] == Accuracy::Exact || (only_unsampled && count > 0) {
                 return None;

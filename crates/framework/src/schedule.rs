@@ -72,15 +72,18 @@ impl Priority {
     /// fields.
     pub fn packed(&self) -> u128 {
         // f32::total_cmp's order as unsigned integers, inverted for descending order.
-        let descending = |x: f32| {
-            let b = x.to_bits();
-            let ascending = if b >> 31 == 1 { !b } else { b ^ 0x8000_0000 };
-            !ascending as u128
-        };
+        let descending = |x: f32| Self::packed_prefix(x) as u128;
         descending(self.ec) << 96
             | descending(self.error) << 64
             | (self.count as u128) << 32
             | self.pixel as u128
+    }
+
+    /// The top 32 bits of [`Priority::packed`] for a pixel of error conspicuity `ec`.
+    pub fn packed_prefix(ec: f32) -> u32 {
+        let b = ec.to_bits();
+        let ascending = if b >> 31 == 1 { !b } else { b ^ 0x8000_0000 };
+        !ascending
     }
 
     /// The pixel of a packed key.
@@ -104,16 +107,22 @@ const KEY_BAND: usize = 16384;
 /// estimate — a few more than `k` — are collected, in parallel, and the `k` smallest of
 /// them selected. If the estimate falls short, every key is collected. Either way the
 /// result is exactly the `k` smallest keys.
-pub fn top_keys<F>(n: usize, k: Option<usize>, key: F) -> Vec<u128>
+///
+/// `prefix(i)` is the top 32 bits of pixel i's key (its EC part), cheaper to compute than
+/// the key: a pixel whose prefix is beyond the estimate's is passed over without its key.
+pub fn top_keys<P, F>(n: usize, k: Option<usize>, prefix: P, key: F) -> Vec<u128>
 where
+    P: Fn(usize) -> u32 + Sync,
     F: Fn(usize) -> Option<u128> + Sync,
 {
     use rayon::prelude::*;
     let collect = |threshold: u128| -> Vec<u128> {
+        let high = (threshold >> 96) as u32;
         let bands: Vec<Vec<u128>> = (0..n.div_ceil(KEY_BAND))
             .into_par_iter()
             .map(|b| {
                 (b * KEY_BAND..((b + 1) * KEY_BAND).min(n))
+                    .filter(|&i| prefix(i) <= high)
                     .filter_map(&key)
                     .filter(|&x| x <= threshold)
                     .collect()
@@ -130,13 +139,12 @@ where
         .filter_map(&key)
         .collect();
     if sample.len() >= 16 {
-        sample.sort_unstable();
         // The sample stands for about `stride` times as many keys.
         let expected = (k as f64 / THRESHOLD_SAMPLE_STRIDE as f64).ceil();
         let margin = 4.0 * expected.sqrt() + 4.0;
         let index = (expected + margin) as usize;
         if index < sample.len() {
-            threshold = sample[index];
+            threshold = *sample.select_nth_unstable(index).1;
         }
     }
     let mut pool = collect(threshold);
@@ -207,6 +215,7 @@ mod tests {
             let q = Priority { ec: b.0, error: b.1, count: b.2, pixel: b.3 };
             prop_assert_eq!(p.packed().cmp(&q.packed()), p.rank(&q));
             prop_assert_eq!(Priority::pixel_of(p.packed()), p.pixel as usize);
+            prop_assert_eq!(Priority::packed_prefix(p.ec), (p.packed() >> 96) as u32);
         }
 
         /// Selecting the top k then sorting gives the first k of a full sort.
@@ -222,11 +231,12 @@ mod tests {
             sorted.sort_by(Priority::rank);
             let full: Vec<usize> = sorted.iter().map(|p| p.pixel as usize).collect();
             let key = |i: usize| Some(ps[i].packed());
-            let top = in_rank_order(top_keys(ps.len(), Some(k), key));
+            let prefix = |i: usize| (ps[i].packed() >> 96) as u32;
+            let top = in_rank_order(top_keys(ps.len(), Some(k), prefix, key));
             prop_assert_eq!(&top[..], &full[..k.min(full.len())]);
             let mut by_pixel = full[..k.min(full.len())].to_vec();
             by_pixel.sort_unstable();
-            let keys = top_keys(ps.len(), Some(k), key);
+            let keys = top_keys(ps.len(), Some(k), prefix, key);
             prop_assert_eq!(in_pixel_order(&keys, ps.len()), by_pixel);
         }
 
@@ -243,12 +253,13 @@ mod tests {
             }).collect();
             // Every third pixel takes no part.
             let key = |i: usize| (i % 3 != 1).then_some(ps[i]);
+            let prefix = |i: usize| (ps[i] >> 96) as u32;
             let mut all: Vec<u128> = (0..n).filter_map(key).collect();
             all.sort_unstable();
-            let mut top = top_keys(n, Some(k), key);
+            let mut top = top_keys(n, Some(k), prefix, key);
             top.sort_unstable();
             prop_assert_eq!(&top[..], &all[..k.min(all.len())]);
-            prop_assert_eq!(top_keys(n, None, key).len(), all.len());
+            prop_assert_eq!(top_keys(n, None, prefix, key).len(), all.len());
         }
     }
 
