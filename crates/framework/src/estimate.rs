@@ -114,9 +114,10 @@ fn estimate_rows(
 /// themselves, and every pixel within the 7×7 window of one that still has at most one
 /// sample (its estimate pools its neighbours).
 ///
-/// Gathered rather than scattered: the changed pixels are dilated by the window's radius,
-/// first along rows, then along columns, in parallel — linear in the image, where marking
-/// each changed pixel's 49 neighbours cost 3 ms a round at 640×480.
+/// Dilated rather than scattered pixel by pixel: each changed pixel marks its row span of
+/// the window, then a parallel pass over the columns takes the pixels whose estimate
+/// pools neighbours — where checking each changed pixel's 49 neighbours cost 3 ms a round
+/// at 640×480.
 pub fn mark_changed(s: &Samples, maps: &Maps, changed: &[usize], dirty: &mut [bool]) {
     use rayon::prelude::*;
     let (w, h) = (maps.width, maps.height);
@@ -124,38 +125,30 @@ pub fn mark_changed(s: &Samples, maps: &Maps, changed: &[usize], dirty: &mut [bo
         return;
     }
     let r = NEIGHBOUR_RADIUS as usize;
-    let mut hit = vec![false; w * h];
-    for &j in changed {
-        hit[j] = true;
-    }
     // Along rows: is a changed pixel within r columns?
     let mut across = vec![false; w * h];
-    across
-        .par_chunks_mut(w)
-        .zip(hit.par_chunks(w))
-        .for_each(|(out, row)| {
-            // Changed pixels in the window [x − r, x + r], kept as a running count.
-            let mut inside = row[..r.min(w)].iter().filter(|&&b| b).count();
-            for x in 0..w {
-                if x + r < w && row[x + r] {
-                    inside += 1;
-                }
-                if x > r && row[x - r - 1] {
-                    inside -= 1;
-                }
-                out[x] = inside > 0;
-            }
-        });
+    for &j in changed {
+        dirty[j] = true;
+        let (x, row) = (j % w, j - j % w);
+        across[row + x.saturating_sub(r)..row + (x + r + 1).min(w)].fill(true);
+    }
     // Along columns, for the pixels whose estimate pools neighbours.
-    dirty.par_chunks_mut(w).enumerate().for_each(|(y, d)| {
-        let rows = y.saturating_sub(r)..(y + r + 1).min(h);
-        for (x, d) in d.iter_mut().enumerate() {
-            let i = y * w + x;
-            if hit[i] || (s.count[i] <= 1 && rows.clone().any(|yy| across[yy * w + x])) {
-                *d = true;
+    dirty.par_chunks_mut(w).enumerate().for_each_init(
+        || vec![false; w],
+        |near, (y, d)| {
+            // OR of the rows within r of this one, a whole row at a time.
+            near.fill(false);
+            for yy in y.saturating_sub(r)..(y + r + 1).min(h) {
+                for (n, &a) in near.iter_mut().zip(&across[yy * w..(yy + 1) * w]) {
+                    *n |= a;
+                }
             }
-        }
-    });
+            let counts = &s.count[y * w..(y + 1) * w];
+            for ((d, &c), &n) in d.iter_mut().zip(counts).zip(near.iter()) {
+                *d |= n && c <= 1;
+            }
+        },
+    );
 }
 
 /// The offsets of the 7×7 window (centre included), as (d², dx, dy), nearest first; ties
