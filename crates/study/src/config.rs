@@ -410,8 +410,9 @@ impl Study {
         });
         let consent = raw.consent.unwrap_or_else(|| {
             "This study is about how people look at computer-generated images. It takes about \
-             three minutes. Your answers are stored under a random identifier; no name, e-mail \
-             or network address is recorded. You may stop at any time by closing the page."
+             three minutes. Your answers are stored, with your browser's name and screen size, \
+             under a random identifier; no name, e-mail or network address is recorded. You \
+             may stop at any time by closing the page."
                 .to_string()
         });
         let title = raw.title.unwrap_or_else(|| "A study of images".to_string());
