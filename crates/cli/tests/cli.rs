@@ -116,7 +116,11 @@ fn bad_input_gives_clear_errors() {
         "{err}"
     );
     assert!(!err.contains("panicked"), "{err}");
-    assert_eq!(err.matches("os error 2").count(), 1, "the cause once: {err}");
+    assert_eq!(
+        err.matches("os error 2").count(),
+        1,
+        "the cause once: {err}"
+    );
 
     let shot = d.join("bad.toml");
     std::fs::write(
