@@ -188,10 +188,8 @@ impl std::str::FromStr for Format {
     }
 }
 
-/// Analyses the responses of a study folder; writes the bar chart to `chart` (default
-/// `DIR/results.png`) and returns the report.
-pub fn analyze(dir: &Path, format: Format, chart: Option<PathBuf>) -> Result<String> {
-    let manifest = Manifest::load(dir)?;
+/// The responses database of a study folder, which must exist.
+fn responses(dir: &Path) -> Result<attend_study::db::Responses> {
     let db_path = dir.join(DATABASE_FILE);
     if !db_path.is_file() {
         bail!(
@@ -200,7 +198,20 @@ pub fn analyze(dir: &Path, format: Format, chart: Option<PathBuf>) -> Result<Str
             dir.display()
         );
     }
-    let db = attend_study::db::Responses::open(&db_path)?;
+    Ok(attend_study::db::Responses::open(&db_path)?)
+}
+
+/// Every participant's raw answers as CSV.
+pub fn export(dir: &Path) -> Result<String> {
+    Manifest::load(dir)?;
+    Ok(attend_study::analysis::raw_csv(&responses(dir)?.records()?))
+}
+
+/// Analyses the responses of a study folder; writes the bar chart to `chart` (default
+/// `DIR/results.png`) and returns the report.
+pub fn analyze(dir: &Path, format: Format, chart: Option<PathBuf>) -> Result<String> {
+    let manifest = Manifest::load(dir)?;
+    let db = responses(dir)?;
     let report = attend_study::analysis::analyze(&manifest, &db.records()?);
     let chart = chart.unwrap_or_else(|| dir.join("results.png"));
     output::write_atomic(&chart, &attend_study::chart::bar_chart_png(&report))?;

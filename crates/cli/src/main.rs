@@ -256,6 +256,11 @@ enum ExperimentAction {
         #[arg(long)]
         chart: Option<PathBuf>,
     },
+    /// Every participant's raw answers as CSV on standard output (one line each).
+    Export {
+        /// The study folder.
+        dir: PathBuf,
+    },
 }
 
 fn open(file: &str) -> Result<Shot> {
@@ -553,6 +558,7 @@ fn run(cli: Cli) -> Result<()> {
             ExperimentAction::Analyze { dir, format, chart } => {
                 print!("{}", experiment::analyze(&dir, format, chart)?)
             }
+            ExperimentAction::Export { dir } => print!("{}", experiment::export(&dir)?),
         },
         Command::Bench {
             which,

@@ -431,6 +431,26 @@ fn a_participant_in_chromium_goes_through_the_study() {
     // The demo shows five teapots: one of the two counts was right.
     assert_eq!(row["count_accuracy"], json!(0.5));
     assert!(study.join("results.png").is_file());
+
+    // export gives the raw answers, one line for the participant.
+    let o = Command::new(ATTEND)
+        .args(["experiment", "export"])
+        .arg(&study)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let csv = String::from_utf8(o.stdout).unwrap();
+    let lines: Vec<&str> = csv.lines().collect();
+    assert_eq!(lines.len(), 2, "{csv}");
+    let header: Vec<&str> = lines[0].split(',').collect();
+    let values: Vec<&str> = lines[1].split(',').collect();
+    let field = |name: &str| values[header.iter().position(|h| *h == name).unwrap()];
+    assert_eq!(field("participant"), id);
+    assert_eq!((field("count_1"), field("count_2")), ("5", "4"));
+    assert_eq!(
+        (field("age"), field("sex"), field("remarks")),
+        ("34", "female", "none seen")
+    );
 }
 
 #[test]

@@ -309,6 +309,68 @@ impl Report {
     }
 }
 
+/// Quotes a CSV field when it needs it (RFC 4180: commas, quotes, line breaks).
+fn csv_field(s: &str) -> String {
+    if s.contains([',', '"', '\n', '\r']) {
+        format!("\"{}\"", s.replace('"', "\"\""))
+    } else {
+        s.to_string()
+    }
+}
+
+/// Every participant's raw answers, one CSV line each (for analyses of one's own):
+/// id, condition, times, each image's count, display time, frames, decode time and
+/// exposures, the questionnaire, the forced choices. Missing answers are empty fields.
+pub fn raw_csv(records: &[Record]) -> String {
+    let mut s = String::from(
+        "participant,condition,created_at,completed_at,\
+         count_1,display_ms_1,frames_1,decode_ms_1,exposures_1,\
+         count_2,display_ms_2,frames_2,decode_ms_2,exposures_2,\
+         age,sex,cg_experience,noticed,better,quality_first,quality_second,remarks,\
+         forced_1,forced_1_correct,forced_2,forced_2_correct\n",
+    );
+    let opt = |v: Option<String>| v.unwrap_or_default();
+    for r in records {
+        let p = &r.participant;
+        let mut f: Vec<String> = vec![
+            p.id.clone(),
+            p.condition.clone(),
+            format!("{:.3}", p.created_at),
+            opt(p.completed_at.map(|t| format!("{t:.3}"))),
+        ];
+        for pos in [1u8, 2] {
+            let t = r.trials.iter().find(|t| t.position == pos);
+            f.push(opt(t.and_then(|t| t.count).map(|c| c.to_string())));
+            f.push(opt(t.map(|t| format!("{:.3}", t.display_ms))));
+            f.push(opt(t.map(|t| t.frames.to_string())));
+            f.push(opt(t.map(|t| format!("{:.3}", t.decode_ms))));
+            f.push(r.exposures[pos as usize - 1].to_string());
+        }
+        let q = r.questionnaire.as_ref();
+        f.push(opt(q.and_then(|q| q.age).map(|a| a.to_string())));
+        for v in [
+            q.map(|q| q.sex.clone()),
+            q.map(|q| q.cg_experience.clone()),
+            q.map(|q| q.noticed.clone()),
+            q.map(|q| q.better.clone()),
+            q.map(|q| q.quality_first.to_string()),
+            q.map(|q| q.quality_second.to_string()),
+            q.map(|q| q.remarks.clone()),
+        ] {
+            f.push(opt(v));
+        }
+        for pos in [1u8, 2] {
+            let c = r.forced.iter().find(|c| c.position == pos);
+            f.push(opt(c.map(|c| c.chosen_level.clone())));
+            f.push(opt(c.map(|c| u8::from(c.correct).to_string())));
+        }
+        let line: Vec<String> = f.iter().map(|v| csv_field(v)).collect();
+        s.push_str(&line.join(","));
+        s.push('\n');
+    }
+    s
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -365,6 +427,13 @@ mod tests {
             );
             assert_eq!(r.df, df);
         }
+    }
+
+    #[test]
+    fn csv_fields_are_quoted_when_needed() {
+        assert_eq!(csv_field("plain"), "plain");
+        assert_eq!(csv_field("a, b"), "\"a, b\"");
+        assert_eq!(csv_field("say \"hi\"\nbye"), "\"say \"\"hi\"\"\nbye\"");
     }
 
     #[test]
