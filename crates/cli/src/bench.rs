@@ -217,14 +217,18 @@ pub fn frame_time(job: &FrameTimeJob) -> Result<String> {
         },
         ..FrameSettings::default()
     };
-    let importance_of = |f: u32| shot.task.at_frame(f);
     let mut previous = None;
     let mut times = Vec::new();
     let mut report = String::new();
     for f in job.frames.clone() {
         let t = Instant::now();
         let renderer = traced_frame(shot, &meshes, f, 0)?;
-        let frame = render_frame(&renderer, &importance_of(f), &settings, previous.as_ref());
+        let frame = render_frame(
+            &renderer,
+            &shot.task.at_frame(f),
+            &settings,
+            previous.as_ref(),
+        );
         let secs = t.elapsed().as_secs_f64();
         let _ = writeln!(
             report,

@@ -82,6 +82,11 @@ impl Reader<'_> {
             self.take(4)?.try_into().expect("4 bytes"),
         ))
     }
+    fn u64(&mut self) -> Result<u64> {
+        Ok(u64::from_le_bytes(
+            self.take(8)?.try_into().expect("8 bytes"),
+        ))
+    }
     fn f32(&mut self) -> Result<f32> {
         Ok(f32::from_le_bytes(
             self.take(4)?.try_into().expect("4 bytes"),
@@ -120,19 +125,10 @@ pub fn load(dir: &Path, key: &str) -> Result<Option<(u32, Carry, Previous)>> {
     }
     let frame = r.u32().with_context(|| ctx("truncated"))?;
     let carry = if version >= 2 {
-        let mut u64s = [0u64; 3];
-        for v in &mut u64s {
-            *v = u64::from_le_bytes(
-                r.take(8)
-                    .with_context(|| ctx("truncated"))?
-                    .try_into()
-                    .expect("8 bytes"),
-            );
-        }
         Carry {
-            samples: u64s[0],
-            rays: u64s[1],
-            seconds: f64::from_bits(u64s[2]),
+            samples: r.u64()?,
+            rays: r.u64()?,
+            seconds: f64::from_bits(r.u64()?),
         }
     } else {
         Carry::default()

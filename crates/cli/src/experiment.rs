@@ -35,7 +35,8 @@ pub fn prepare(study_file: &Path, out: &Path) -> Result<String> {
     let mut images = Vec::new();
     let mut answers = Vec::new();
     let mut report = String::new();
-    let mut per_level: Vec<(String, u64, f64, u64)> = Vec::new();
+    // Samples and seconds per level, over the scenes.
+    let mut per_level: Vec<(String, u64, f64)> = Vec::new();
     for scene in &study.scenes {
         let shot_path = resolve_shot(study_file, &scene.shot);
         let shot = crate::open(&shot_path.to_string_lossy())
@@ -82,13 +83,7 @@ pub fn prepare(study_file: &Path, out: &Path) -> Result<String> {
                 0.0,
             )?;
             if let Some(mask) = &rendered.mask {
-                let png = attend_perception::colormap::false_colour_png(
-                    mask,
-                    size[0],
-                    size[1],
-                    Some(1.0),
-                )?;
-                output::write_atomic(&out.join(MASKS_DIR).join(&file), &png)?;
+                stills::write_mask(&out.join(MASKS_DIR).join(&file), mask, size)?;
             }
             report.push_str(&format!(
                 "{:<12} {:<6} {:>12} samples ({:>6.3} per pixel) {:>8.2} s\n",
@@ -102,9 +97,8 @@ pub fn prepare(study_file: &Path, out: &Path) -> Result<String> {
                 Some(l) => {
                     l.1 += rendered.still.samples;
                     l.2 += seconds;
-                    l.3 += 1;
                 }
-                None => per_level.push((level_name.clone(), rendered.still.samples, seconds, 1)),
+                None => per_level.push((level_name.clone(), rendered.still.samples, seconds)),
             }
             images.push(manifest::Image {
                 scene: scene.name.clone(),
@@ -122,12 +116,15 @@ pub fn prepare(study_file: &Path, out: &Path) -> Result<String> {
         answers,
         images,
     };
-    manifest.save(out)?;
+    output::write_atomic(
+        &out.join(manifest::MANIFEST_FILE),
+        manifest.to_json().as_bytes(),
+    )?;
     let text = std::fs::read(study_file)?;
     output::write_atomic(&out.join("study.toml"), &text)?;
     if let Some(hq) = per_level.iter().find(|l| l.0 == "HQ") {
         report.push_str("cost relative to HQ (the paper: HQ 8.6 h, LQ 4.3 h, SQ 5.4 h):\n");
-        for (name, samples, seconds, _) in &per_level {
+        for (name, samples, seconds) in &per_level {
             report.push_str(&format!(
                 "  {name:<6} {:>6.3} × the samples, {:>6.3} × the time\n",
                 *samples as f64 / hq.1.max(1) as f64,

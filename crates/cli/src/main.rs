@@ -423,15 +423,10 @@ fn run(cli: Cli) -> Result<()> {
                 let rendered = stills::render_level(&tracer, &shot, &level)?;
                 if let (true, Some(mask)) = (maps, &rendered.mask) {
                     let stem = out.with_extension("");
-                    let png = attend_perception::colormap::false_colour_png(
-                        mask,
-                        size[0],
-                        size[1],
-                        Some(1.0),
-                    )?;
-                    output::write_atomic(
+                    stills::write_mask(
                         &PathBuf::from(format!("{}_sq_mask.png", stem.display())),
-                        &png,
+                        mask,
+                        size,
                     )?;
                 }
                 let still = rendered.still;

@@ -87,6 +87,17 @@ fn exr_encoding() -> exr::prelude::Encoding {
     }
 }
 
+/// Encodes an OpenEXR image in memory with `encode` (block order deterministic: not in
+/// parallel) and writes it atomically.
+fn write_exr_atomic(
+    path: &Path,
+    encode: impl FnOnce(&mut std::io::Cursor<Vec<u8>>) -> exr::error::UnitResult,
+) -> Result<()> {
+    let mut bytes = std::io::Cursor::new(Vec::new());
+    encode(&mut bytes).with_context(|| format!("cannot encode {}", path.display()))?;
+    write_atomic(path, &bytes.into_inner())
+}
+
 /// Encodes linear RGB as a 32-bit float OpenEXR file (scene-referred), written atomically.
 pub fn write_exr(path: &Path, pixels: &[Vec3], [w, h]: [u32; 2]) -> Result<()> {
     use exr::prelude::*;
@@ -96,13 +107,9 @@ pub fn write_exr(path: &Path, pixels: &[Vec3], [w, h]: [u32; 2]) -> Result<()> {
         (c.x, c.y, c.z)
     });
     let image = Image::from_encoded_channels((w, h), exr_encoding(), channels);
-    let mut bytes = std::io::Cursor::new(Vec::new());
-    image
-        .write()
-        .non_parallel()
-        .to_buffered(&mut bytes)
-        .with_context(|| format!("cannot encode {}", path.display()))?;
-    write_atomic(path, &bytes.into_inner())
+    write_exr_atomic(path, |bytes| {
+        image.write().non_parallel().to_buffered(bytes)
+    })
 }
 
 /// Writes diagnostic maps as the layers of one OpenEXR file (one float channel `Y` per
@@ -128,11 +135,7 @@ pub fn write_exr_layers(path: &Path, [w, h]: [u32; 2], layers: &[(&str, &[f32])]
         ImageAttributes::new(IntegerBounds::from_dimensions(size)),
         layers,
     );
-    let mut bytes = std::io::Cursor::new(Vec::new());
-    image
-        .write()
-        .non_parallel()
-        .to_buffered(&mut bytes)
-        .with_context(|| format!("cannot encode {}", path.display()))?;
-    write_atomic(path, &bytes.into_inner())
+    write_exr_atomic(path, |bytes| {
+        image.write().non_parallel().to_buffered(bytes)
+    })
 }

@@ -381,7 +381,7 @@ pub fn render(job: &RenderJob) -> Result<String> {
                     100.0 * p.samples as f64 / p.budget.max(1) as f64,
                     p.budget,
                     p.round,
-                    p.ec_max
+                    p.ec.max()
                 ))
             },
         );

@@ -189,3 +189,9 @@ pub fn render_level(tracer: &PathTracer, shot: &Shot, level: &Level) -> Result<L
         }
     }
 }
+
+/// Writes an SQ mask (the paper's Figure 4 circles) as a false-colour PNG, atomically.
+pub fn write_mask(path: &std::path::Path, mask: &[f32], [w, h]: [u32; 2]) -> Result<()> {
+    let png = attend_perception::colormap::false_colour_png(mask, w, h, Some(1.0))?;
+    crate::output::write_atomic(path, &png)
+}

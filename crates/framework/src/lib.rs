@@ -187,6 +187,12 @@ struct Budget {
 }
 
 impl Budget {
+    /// Whether the budget can run out inside a list of `len` samples — then the list
+    /// must be shaded in rank order; else any order gives the same frame.
+    fn may_end_within(&self, len: usize) -> bool {
+        self.ray_limit.is_some() || (self.left() as usize) < len
+    }
+
     /// Samples that may still be taken (0 once any limit is reached).
     fn left(&self) -> u64 {
         if self.spent || self.deadline.is_some_and(|d| Instant::now() >= d) {
@@ -249,16 +255,17 @@ impl Frame {
 
 /// How far a frame has got, reported after its first-order pass and after every
 /// refinement round (for progress bars).
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct Progress {
+#[derive(Clone, Copy, Debug)]
+pub struct Progress<'a> {
     /// Samples taken so far.
     pub samples: u64,
     /// The frame's sample limit.
     pub budget: u64,
     /// Refinement rounds done (the first full pass counts as round 1).
     pub round: u32,
-    /// Largest EC of the latest EC map.
-    pub ec_max: f32,
+    /// The latest EC map (its [`EcMap::max`] costs a pass: only a listener that shows it
+    /// pays for it).
+    pub ec: &'a EcMap,
 }
 
 /// Renders one frame as Figure 9: `importance` is the entity ranking (task importance
@@ -279,7 +286,7 @@ pub fn render_frame_with_progress(
     importance: &[f32],
     settings: &FrameSettings,
     previous: Option<&ibr::Previous>,
-    progress: &(dyn Fn(Progress) + Sync),
+    progress: &(dyn Fn(Progress<'_>) + Sync),
 ) -> Frame {
     let mut seconds = [0.0; STAGES.len()];
     let mut clock = Instant::now();
@@ -420,7 +427,7 @@ pub fn render_frame_with_progress(
             samples,
             budget: settings.samples,
             round,
-            ec_max: ec.max(),
+            ec,
         })
     };
     report(budget.used, round, &ec);
@@ -428,9 +435,14 @@ pub fn render_frame_with_progress(
     if settings.until_invisible && ec.is_zero() {
         stop = Stop::Invisible;
     } else {
-        // A budget that can end inside the list needs the list in rank order.
-        let exact = budget.ray_limit.is_some() || (budget.left() as usize) < n;
-        let list = order(&samples, &accuracy, &ec, true, None, exact);
+        let list = order(
+            &samples,
+            &accuracy,
+            &ec,
+            true,
+            None,
+            budget.may_end_within(n),
+        );
         lap(&mut seconds, STAGE_ORDER, &mut clock);
         refine(
             &mut samples,
@@ -463,7 +475,7 @@ pub fn render_frame_with_progress(
                 stop = Stop::Invisible;
                 break;
             }
-            let exact = budget.ray_limit.is_some() || (budget.left() as usize) < batch;
+            let exact = budget.may_end_within(batch);
             let list = order(&samples, &accuracy, &ec, false, Some(batch), exact);
             lap(&mut seconds, STAGE_ORDER, &mut clock);
             if list.is_empty() {

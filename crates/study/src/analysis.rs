@@ -130,11 +130,12 @@ fn row(name: String, records: &[&Record], manifest: &Manifest, baseline: Option<
         .map(|f| f.correct)
         .collect();
     let share = |k: usize, n: usize| (n > 0).then(|| k as f64 / n as f64);
+    let noticed_count = noticed.iter().filter(|&&v| v > 0.0).count();
     Row {
         condition: name,
         n,
-        noticed: noticed.iter().filter(|&&v| v > 0.0).count(),
-        noticed_share: share(noticed.iter().filter(|&&v| v > 0.0).count(), n).unwrap_or(0.0),
+        noticed: noticed_count,
+        noticed_share: share(noticed_count, n).unwrap_or(0.0),
         mean_count: (!counts.is_empty()).then(|| counts.iter().sum::<f64>() / counts.len() as f64),
         count_accuracy: share(judged.iter().filter(|&&b| b).count(), judged.len()),
         mean_display_ms: if trials.is_empty() {

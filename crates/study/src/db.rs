@@ -115,7 +115,8 @@ pub struct Trial {
     pub frames: u32,
     /// Milliseconds the page spent decoding the image before the timer started.
     pub decode_ms: f64,
-    /// Times the image was shown (more than one only after a resume mid-display).
+    /// Times the image was shown (more than one only after a resume mid-display); filled
+    /// from [`Record::exposures`] when read, ignored when stored.
     pub exposures: u32,
 }
 
@@ -349,13 +350,11 @@ impl Responses {
         let mut st = self
             .conn
             .prepare(
-                "SELECT t.position, t.scene, t.level, t.count, t.display_ms, t.frames, t.decode_ms,
-                 COALESCE(e.count, 1) FROM trials t LEFT JOIN exposures e
-                 ON e.participant = t.participant AND e.position = t.position
-                 WHERE t.participant = ?1 ORDER BY t.position",
+                "SELECT position, scene, level, count, display_ms, frames, decode_ms
+                 FROM trials WHERE participant = ?1 ORDER BY position",
             )
             .map_err(&err)?;
-        let trials = st
+        let mut trials = st
             .query_map([id], |r| {
                 Ok(Trial {
                     position: r.get(0)?,
@@ -365,7 +364,7 @@ impl Responses {
                     display_ms: r.get(4)?,
                     frames: r.get(5)?,
                     decode_ms: r.get(6)?,
-                    exposures: r.get(7)?,
+                    exposures: 0,
                 })
             })
             .map_err(&err)?
@@ -423,6 +422,10 @@ impl Responses {
                 .optional()
                 .map_err(&err)?
                 .unwrap_or(0);
+        }
+        // An answered image was shown at least once, reported or not.
+        for t in &mut trials {
+            t.exposures = exposures[t.position as usize - 1].max(1);
         }
         Ok(Some(Record {
             participant,

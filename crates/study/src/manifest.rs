@@ -1,7 +1,7 @@
 //! The study folder: `manifest.json` (the resolved study and every image with its cost),
 //! `images/` (the stills), `masks/` (the SQ circles) and `responses.sqlite` (the answers).
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 use serde::{Deserialize, Serialize};
 
@@ -93,10 +93,10 @@ impl Manifest {
         Ok(m)
     }
 
-    /// Writes `DIR/manifest.json` atomically.
-    pub fn save(&self, dir: &Path) -> Result<(), Error> {
-        let text = serde_json::to_string_pretty(self).expect("a manifest serialises");
-        write_atomic(&dir.join(MANIFEST_FILE), text.as_bytes())
+    /// The manifest as the JSON text of `DIR/manifest.json` (the writer of the study
+    /// folder stores it, atomically).
+    pub fn to_json(&self) -> String {
+        serde_json::to_string_pretty(self).expect("a manifest serialises")
     }
 
     /// The still of `scene` at `level`.
@@ -120,25 +120,4 @@ impl Manifest {
 /// The file name of a still: `SCENE_LEVEL.png`.
 pub fn image_file_name(scene: &str, level: &str) -> String {
     format!("{scene}_{level}.png")
-}
-
-/// Writes `path` through a temporary file in the same folder and a rename, so a reader
-/// sees either the old file or the new one.
-pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), Error> {
-    let io = |e| Error::Io {
-        path: path.to_path_buf(),
-        source: e,
-    };
-    let tmp: PathBuf = {
-        let mut name = path.file_name().unwrap_or_default().to_os_string();
-        name.push(format!(".tmp{}", std::process::id()));
-        path.with_file_name(name)
-    };
-    {
-        use std::io::Write;
-        let mut f = std::fs::File::create(&tmp).map_err(io)?;
-        f.write_all(bytes).map_err(io)?;
-        f.sync_all().map_err(io)?;
-    }
-    std::fs::rename(&tmp, path).map_err(io)
 }

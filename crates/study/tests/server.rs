@@ -6,7 +6,7 @@ use std::net::{SocketAddr, TcpStream};
 use std::path::{Path, PathBuf};
 
 use attend_study::config::Study;
-use attend_study::manifest::{Image, MANIFEST_VERSION, Manifest, image_file_name};
+use attend_study::manifest::{Image, MANIFEST_FILE, MANIFEST_VERSION, Manifest, image_file_name};
 use attend_study::server::{self, MAX_BODY_BYTES};
 use serde_json::{Value, json};
 
@@ -34,14 +34,13 @@ fn fixture(name: &str) -> PathBuf {
     }
     // A file next to the study folder that must never be served.
     std::fs::write(dir.join("secret.txt"), "do not serve").unwrap();
-    Manifest {
+    let manifest = Manifest {
         version: MANIFEST_VERSION,
         study,
         answers: vec![Some(5), Some(3)],
         images,
-    }
-    .save(&dir)
-    .unwrap();
+    };
+    std::fs::write(dir.join(MANIFEST_FILE), manifest.to_json()).unwrap();
     dir
 }
 
