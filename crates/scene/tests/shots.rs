@@ -254,6 +254,15 @@ fn repository_shots_load() {
     for e in std::fs::read_dir(&dir).unwrap() {
         let p = e.unwrap().path();
         if p.extension().is_some_and(|x| x == "toml") {
+            // Shots of the shared scenes (the conference room) need ../shared beside the
+            // repository; without it they are skipped, with the reason printed.
+            let text = std::fs::read_to_string(&p).unwrap();
+            if text.contains("shared/scenes/")
+                && common::shared_scenes(&format!("repository_shots_load ({})", p.display()))
+                    .is_none()
+            {
+                continue;
+            }
             let s = load_shot(&p).unwrap_or_else(|e| panic!("{e}"));
             assert!(s.camera_at(0.0).is_ok(), "{}", p.display());
             assert!(
