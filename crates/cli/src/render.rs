@@ -422,7 +422,7 @@ pub fn render(job: &RenderJob) -> Result<String> {
         }
         let _ = writeln!(
             stats,
-            "{{\"frame\":{f},\"time\":{t},\"budget\":{{\"samples\":{samples_budget},\"rays\":{},\"seconds\":{}}},\"seconds\":{{{stages}\"output\":{output_s:.6}}},\"total_seconds\":{:.6},\"samples\":{},\"rays\":{},\"refined_share\":{:.6},\"reused_share\":{:.6},\"ec_max\":{},\"ec_mean\":{:.6},\"stop\":\"{}\"}}",
+            "{{\"frame\":{f},\"time\":{t},\"budget\":{{\"samples\":{samples_budget},\"rays\":{},\"seconds\":{}}},\"seconds\":{{{stages}\"output\":{output_s:.6}}},\"total_seconds\":{:.6},\"samples\":{},\"rays\":{},\"refined_share\":{:.6},\"reused_share\":{:.6},\"ec_max\":{},\"ec_mean\":{:.6},\"rounds\":{},\"stop\":\"{}\"}}",
             rays_budget.map_or("null".to_string(), |r| r.to_string()),
             seconds_budget.map_or("null".to_string(), |s| format!("{s:.6}")),
             frame_start.elapsed().as_secs_f64(),
@@ -432,6 +432,7 @@ pub fn render(job: &RenderJob) -> Result<String> {
             s.reused_share,
             s.ec_max,
             s.ec_mean,
+            s.rounds,
             match s.stop {
                 Stop::Budget => "budget",
                 Stop::Invisible => "invisible",

@@ -151,6 +151,9 @@ pub struct FrameStats {
     pub ec_mean: f64,
     /// Why refinement stopped.
     pub stop: Stop,
+    /// Refinement rounds after the first full pass (each re-estimates, re-sorts and
+    /// refines up to W·H/8 pixels).
+    pub rounds: u32,
     /// Share of pixels that took a sample from the previous frame (IBR).
     pub reused_share: f64,
     /// Seconds per stage, named by [`STAGES`].
@@ -505,6 +508,7 @@ pub fn render_frame_with_progress(
         ec_max: ec.max(),
         ec_mean: ec.mean(),
         stop,
+        rounds: round.saturating_sub(1),
         seconds,
     };
     Frame {

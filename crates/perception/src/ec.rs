@@ -135,7 +135,10 @@ pub enum PerceptionError {
 }
 
 /// Error conspicuity per pixel.
-#[derive(Clone, Debug, PartialEq, Default)]
+///
+/// Two maps are equal when their sizes, ECs and saliencies are; the quadtrees a map keeps
+/// for [`ec_map_update`] take no part.
+#[derive(Clone, Debug, Default)]
 pub struct EcMap {
     /// Image width.
     pub width: usize,
@@ -146,6 +149,17 @@ pub struct EcMap {
     /// Saliency per pixel: the importance dilated by the 4-neighbour check (a
     /// diagnostic; see [`saliency`]).
     pub saliency: Vec<f32>,
+    /// The quadtrees behind `ec`, for updates.
+    tree: Tree,
+}
+
+impl PartialEq for EcMap {
+    fn eq(&self, o: &Self) -> bool {
+        self.width == o.width
+            && self.height == o.height
+            && self.ec == o.ec
+            && self.saliency == o.saliency
+    }
 }
 
 impl EcMap {
@@ -577,58 +591,183 @@ impl Ctx<'_> {
         crate::error_conspicuity(a.sal as f64, e, csf, self.p.nd) as f32
     }
 
-    /// EC of one cell: evaluates the base level (pooled from the input by the band
-    /// pass into `base_nodes`), pools upward level by level, then carries the largest EC
-    /// down to the pixels. `out` is the band of rows holding the cell, `(x0, y0)` the
-    /// cell's top-left pixel; `pix_ec` (band-sized) holds single-pixel ECs when those are
-    /// evaluated.
-    fn cell(
+    /// Marks the base nodes (≤ 2×2 pixels) of a cell that hold a changed pixel — all of
+    /// them with `changed = None` — and says how to re-pool them. `(x0, y0)` is the
+    /// cell's top-left pixel.
+    fn mark(
         &self,
         shape: &CellShape,
         (x0, y0): (usize, usize),
-        base_nodes: &[Agg],
-        pix_ec: &[f32],
-        out: &mut [f32],
-        sc: &mut Scratch,
-    ) {
+        ct: &mut CellTree,
+        changed: Option<&[bool]>,
+    ) -> Repool {
         let w = self.b.width;
-        let base = shape.base;
-        sc.agg.clear();
-        sc.agg.resize(shape.offsets[base], Agg::default());
-        sc.ec.clear();
-        sc.ec.resize(shape.total, 0.0);
-        {
-            let (xs, ys) = (&shape.x.intervals[base], &shape.y.intervals[base]);
-            let off = shape.offsets[base];
-            for (j, &(_, lh)) in ys.iter().enumerate() {
-                for (i, &(_, lw)) in xs.iter().enumerate() {
-                    let k = j * xs.len() + i;
-                    sc.ec[off + k] = self.node_ec(&base_nodes[k], lw, lh, &mut sc.cache);
+        let (bnx, nb) = (shape.x.intervals[shape.base].len(), shape.base_nodes());
+        let boff = shape.offsets[shape.base];
+        let cw = shape.x_parent.len();
+        ct.dirty.clear();
+        ct.dirty.resize(shape.total, false);
+        let Some(c) = changed else {
+            ct.dirty[boff..].fill(true);
+            return Repool::Rows;
+        };
+        let mut k = 0;
+        for (ly, &py) in shape.y_parent.iter().enumerate() {
+            let row = &c[(y0 + ly) * w + x0..][..cw];
+            if !row.contains(&true) {
+                continue;
+            }
+            let nodes = &mut ct.dirty[boff + py as usize * bnx..];
+            for (&d, &px) in row.iter().zip(&shape.x_parent) {
+                if d && !nodes[px as usize] {
+                    nodes[px as usize] = true;
+                    k += 1;
                 }
             }
         }
-        // Upper levels, bottom-up.
+        if k == 0 {
+            Repool::Nothing
+        } else if 2 * k >= nb {
+            // Most nodes changed: stream the inputs row by row through the whole cell.
+            ct.dirty[boff..].fill(true);
+            Repool::Rows
+        } else {
+            Repool::Nodes
+        }
+    }
+
+    /// Adds row `ly` of a cell to its base nodes (which [`Repool::Rows`] starts from
+    /// zero), and with single-pixel ECs evaluates them into `pix_ec` (the band's rows).
+    fn pool_row(
+        &self,
+        shape: &CellShape,
+        (x0, y0): (usize, usize),
+        ly: usize,
+        ct: &mut CellTree,
+        pix_ec: &mut [f32],
+        cache: &mut CsfCache,
+    ) {
+        let w = self.b.width;
+        let bnx = shape.x.intervals[shape.base].len();
+        let row = (y0 + ly) * w + x0;
+        let cw = shape.x_parent.len();
+        let nodes = &mut ct.agg[shape.offsets[shape.base] + shape.y_parent[ly] as usize * bnx..];
+        let r = row..row + cw;
+        // Row slices zipped: no per-array bounds checks per pixel.
+        let b = self.b;
+        let inputs = b.sum[r.clone()]
+            .iter()
+            .zip(&b.sum_sq[r.clone()])
+            .zip(&b.count[r.clone()])
+            .zip(&b.accuracy[r.clone()])
+            .zip(&b.motion[r.clone()])
+            .zip(&self.sal[r]);
+        for (&px, (((((&sum, &sum_sq), &count), &accuracy), &motion), &sal)) in
+            shape.x_parent.iter().zip(inputs)
+        {
+            add_values(
+                &mut nodes[px as usize],
+                Px {
+                    sum,
+                    sum_sq,
+                    count,
+                    accuracy,
+                    motion,
+                    sal,
+                },
+            );
+        }
+        if !self.leaf_beyond_cutoff {
+            for lx in 0..cw {
+                pix_ec[ly * w + x0 + lx] = self.pixel_ec(row + lx, cache);
+            }
+        }
+    }
+
+    /// Finishes a cell [`Ctx::mark`] found changed: re-pools its marked base nodes one by
+    /// one (unless [`Repool::Rows`] pooled them already), evaluates them and their
+    /// ancestors, carries the largest EC down and rewrites the pixels whose value may
+    /// have changed. `out` and `pix_ec` are the band of rows holding the cell. Every
+    /// node is pooled in the same order whatever changed, so an update gives exactly a
+    /// full recomputation's result.
+    #[allow(clippy::too_many_arguments)]
+    fn finish(
+        &self,
+        shape: &CellShape,
+        (x0, y0): (usize, usize),
+        repool: Repool,
+        ct: &mut CellTree,
+        pix_ec: &mut [f32],
+        out: &mut [f32],
+        down: &mut Vec<f32>,
+        cache: &mut CsfCache,
+    ) {
+        let w = self.b.width;
+        let base = shape.base;
+        let (xs, ys) = (&shape.x.intervals[base], &shape.y.intervals[base]);
+        let (bnx, nb) = (xs.len(), shape.base_nodes());
+        let boff = shape.offsets[base];
+        let cw = shape.x_parent.len();
+        let leaf = !self.leaf_beyond_cutoff;
+        if repool == Repool::Nodes {
+            for (j, &(sy, lh)) in ys.iter().enumerate() {
+                for (i, &(sx, lw)) in xs.iter().enumerate() {
+                    let k = j * bnx + i;
+                    if !ct.dirty[boff + k] {
+                        continue;
+                    }
+                    let mut a = Agg::default();
+                    for ly in sy as usize..(sy + lh) as usize {
+                        let row = (y0 + ly) * w + x0;
+                        for lx in sx as usize..(sx + lw) as usize {
+                            self.add_pixel(&mut a, row + lx);
+                            if leaf {
+                                pix_ec[ly * w + x0 + lx] = self.pixel_ec(row + lx, cache);
+                            }
+                        }
+                    }
+                    ct.agg[boff + k] = a;
+                }
+            }
+        }
+        for (j, &(_, lh)) in ys.iter().enumerate() {
+            for (i, &(_, lw)) in xs.iter().enumerate() {
+                let k = boff + j * bnx + i;
+                if ct.dirty[k] {
+                    ct.ec[k] = self.node_ec(&ct.agg[k], lw, lh, cache);
+                }
+            }
+        }
+        // Upper levels, bottom-up: a node changes when one of its children did.
         for d in (0..base).rev() {
             let (xs, ys) = (&shape.x.intervals[d], &shape.y.intervals[d]);
             let (xc, yc) = (&shape.x.children[d], &shape.y.children[d]);
-            let off = shape.offsets[d];
+            let (off, child_off) = (shape.offsets[d], shape.offsets[d + 1]);
             let child_nx = shape.x.intervals[d + 1].len();
-            // Level d lies before level d + 1 in `sc.agg`; the base level is `base_nodes`.
-            let (lower, upper) = sc.agg.split_at_mut(shape.offsets[d + 1]);
+            // Level d lies before level d + 1.
+            let (lower, upper) = ct.agg.split_at_mut(child_off);
             for (j, &(_, lh)) in ys.iter().enumerate() {
+                let (fy, ny) = yc[j];
                 for (i, &(_, lw)) in xs.iter().enumerate() {
-                    let a = if d + 1 == base {
-                        pool(base_nodes, child_nx, xc[i], yc[j])
-                    } else {
-                        pool(upper, child_nx, xc[i], yc[j])
-                    };
-                    let k = j * xs.len() + i;
-                    sc.ec[off + k] = self.node_ec(&a, lw, lh, &mut sc.cache);
-                    lower[off + k] = a;
+                    let (fx, nx) = xc[i];
+                    let any = (fy..fy + ny).any(|cy| {
+                        let s = child_off + cy as usize * child_nx + fx as usize;
+                        ct.dirty[s..s + nx as usize].contains(&true)
+                    });
+                    if !any {
+                        continue;
+                    }
+                    let a = pool(upper, child_nx, xc[i], yc[j]);
+                    let k = off + j * xs.len() + i;
+                    ct.ec[k] = self.node_ec(&a, lw, lh, cache);
+                    lower[k] = a;
+                    ct.dirty[k] = true;
                 }
             }
         }
         // Top-down: each node takes the largest EC of itself and its ancestors.
+        down.clear();
+        down.extend_from_slice(&ct.ec);
         for d in 0..base {
             let (xc, yc) = (&shape.x.children[d], &shape.y.children[d]);
             let nx = shape.x.intervals[d].len();
@@ -636,10 +775,10 @@ impl Ctx<'_> {
             let child_nx = shape.x.intervals[d + 1].len();
             for (j, &(fy, ny)) in yc.iter().enumerate() {
                 for (i, &(fx, cnx)) in xc.iter().enumerate() {
-                    let here = sc.ec[off + j * nx + i];
+                    let here = down[off + j * nx + i];
                     for cy in fy..fy + ny {
-                        let base = child_off + cy as usize * child_nx;
-                        for c in &mut sc.ec[base + fx as usize..base + (fx + cnx) as usize] {
+                        let s = child_off + cy as usize * child_nx + fx as usize;
+                        for c in &mut down[s..s + cnx as usize] {
                             if here > *c {
                                 *c = here;
                             }
@@ -648,26 +787,61 @@ impl Ctx<'_> {
                 }
             }
         }
-        let off = shape.offsets[base];
-        let bnx = shape.x.intervals[base].len();
+        // The pixels: all of them after a re-pool by rows, else those of the base nodes
+        // whose carried-down EC (or, with single-pixel ECs, own samples) changed.
         let floor = self.p.ec_floor as f32;
-        for (ly, &py) in shape.y_parent.iter().enumerate() {
-            let row = ly * w + x0;
-            let node_row = &sc.ec[off + py as usize * bnx..];
-            let imp = &self.b.importance[(y0 + ly) * w + x0..];
-            let o = &mut out[row..row + shape.x_parent.len()];
-            for ((o, &px), &own) in o.iter_mut().zip(&shape.x_parent).zip(imp) {
-                let e = node_row[px as usize];
-                *o = if own <= 0.0 || e < floor { 0.0 } else { e };
+        let imp = self.b.importance;
+        let down = &down[boff..boff + nb];
+        if repool == Repool::Rows {
+            for (ly, &py) in shape.y_parent.iter().enumerate() {
+                let row = ly * w + x0;
+                let node_row = &down[py as usize * bnx..];
+                let imp = &imp[(y0 + ly) * w + x0..][..cw];
+                let o = &mut out[row..row + cw];
+                for ((o, &px), &own) in o.iter_mut().zip(&shape.x_parent).zip(imp) {
+                    let e = node_row[px as usize];
+                    *o = if own <= 0.0 || e < floor { 0.0 } else { e };
+                }
+                if leaf {
+                    let p = &pix_ec[row..row + cw];
+                    for ((o, &p), &own) in o.iter_mut().zip(p).zip(imp) {
+                        if own > 0.0 && p >= floor && p > *o {
+                            *o = p;
+                        }
+                    }
+                }
             }
-            if !self.leaf_beyond_cutoff {
-                for ((o, &p), &own) in o.iter_mut().zip(&pix_ec[row..]).zip(imp) {
-                    if own > 0.0 && p >= floor && p > *o {
-                        *o = p;
+        } else {
+            for (j, &(sy, lh)) in ys.iter().enumerate() {
+                for (i, &(sx, lw)) in xs.iter().enumerate() {
+                    let k = j * bnx + i;
+                    let e = down[k];
+                    if e.to_bits() == ct.down[k].to_bits() && !(leaf && ct.dirty[boff + k]) {
+                        continue;
+                    }
+                    for ly in sy as usize..(sy + lh) as usize {
+                        let row = ly * w + x0;
+                        for lx in sx as usize..(sx + lw) as usize {
+                            let own = imp[(y0 + ly) * w + x0 + lx];
+                            let mut o = if own <= 0.0 || e < floor { 0.0 } else { e };
+                            let p = if leaf { pix_ec[row + lx] } else { 0.0 };
+                            if own > 0.0 && p >= floor && p > o {
+                                o = p;
+                            }
+                            out[row + lx] = o;
+                        }
                     }
                 }
             }
         }
+        ct.down.copy_from_slice(down);
+    }
+
+    /// EC of pixel `i` as a 1×1 node.
+    fn pixel_ec(&self, i: usize, cache: &mut CsfCache) -> f32 {
+        let mut a = Agg::default();
+        self.add_pixel(&mut a, i);
+        self.node_ec(&a, 1, 1, cache)
     }
 }
 
@@ -701,11 +875,75 @@ impl CsfCache {
 
 /// Per-thread working memory of the EC map.
 struct Scratch {
-    base: Vec<Agg>,
-    pix_ec: Vec<f32>,
-    agg: Vec<Agg>,
-    ec: Vec<f32>,
+    /// The quadtrees of a band's cells, when the map keeps none.
+    cells: Vec<CellTree>,
+    /// How each cell of the band is re-pooled.
+    repool: Vec<Repool>,
+    /// Per node of the cell being finished: the largest EC of itself and its ancestors.
+    down: Vec<f32>,
     cache: CsfCache,
+}
+
+/// How a cell's base nodes are re-pooled.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Repool {
+    /// None changed.
+    Nothing,
+    /// Node by node, the changed ones.
+    Nodes,
+    /// All of them, the band's inputs streamed row by row.
+    Rows,
+}
+
+/// The quadtrees of the last map computed, kept so that an update re-evaluates only the
+/// nodes whose pixels changed.
+#[derive(Clone, Default)]
+struct Tree {
+    /// What the trees were built for: width, height, cell size in pixels, and whether
+    /// single pixels lie beyond the frequency cut-off.
+    key: (usize, usize, usize, bool),
+    /// Per band of cells (one cell high), left to right; empty when the map was computed
+    /// without keeping them.
+    bands: Vec<Band>,
+}
+
+impl std::fmt::Debug for Tree {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Tree")
+            .field("bands", &self.bands.len())
+            .finish_non_exhaustive()
+    }
+}
+
+#[derive(Clone, Default)]
+struct Band {
+    cells: Vec<CellTree>,
+    /// Single-pixel ECs of the band's rows (empty when single pixels lie beyond the
+    /// frequency cut-off).
+    pix_ec: Vec<f32>,
+}
+
+/// One cell's quadtree.
+#[derive(Clone, Default)]
+struct CellTree {
+    /// Pooled statistics of every node of depths `0..=base` (see [`CellShape`]).
+    agg: Vec<Agg>,
+    /// EC of every node.
+    ec: Vec<f32>,
+    /// Per base node, the largest EC of itself and its ancestors: what its pixels show.
+    down: Vec<f32>,
+    /// Per node, whether the update in progress changed it (working memory).
+    dirty: Vec<bool>,
+}
+
+impl CellTree {
+    /// Sizes the tree for `shape`. A full recomputation overwrites every entry.
+    fn reset(&mut self, shape: &CellShape) {
+        self.agg.resize(shape.total, Agg::default());
+        self.dirty.resize(shape.total, false);
+        self.ec.resize(shape.total, 0.0);
+        self.down.resize(shape.base_nodes(), 0.0);
+    }
 }
 
 /// Computes the EC map of a frame. Runs in parallel over bands of cells; the result does
@@ -733,8 +971,9 @@ pub fn ec_map_into(
 
 /// Updates `map` — an earlier result of [`ec_map_into`] for the same frame, with the
 /// same importance, motion, viewing and parameters — after the samples or error
-/// estimates of the pixels marked in `changed` changed: only the cells holding a changed
-/// pixel are recomputed, and the result equals a full recomputation.
+/// estimates of the pixels marked in `changed` changed: only the quadtree nodes holding
+/// a changed pixel are re-pooled (the map keeps its quadtrees between calls), and the
+/// result equals a full recomputation.
 pub fn ec_map_update(
     buffers: &FrameBuffers,
     viewing: Viewing,
@@ -768,11 +1007,24 @@ fn compute(
     }
     let ppd = viewing.ppd;
     let half_cell = ((params.cell_deg * 0.5 * ppd).round() as usize).max(1);
+    let cell = ((params.cell_deg * ppd).round() as usize).max(1);
+    // A 1×1 node has rad² = 1/4, so ρ = 2·ppd.
+    let leaf_beyond_cutoff = 2.0 * ppd > params.max_cpd;
+    let key = (w, h, cell, leaf_beyond_cutoff);
+    // An update needs the trees of the same frame's last map; without them everything
+    // is recomputed, and kept for the next update. A full computation keeps none: each
+    // cell's tree then lives in per-thread memory, in cache, which halves its cost.
+    let keep = changed.is_some();
+    let changed = changed.filter(|_| map.tree.key == key && !map.tree.bands.is_empty());
     if changed.is_none() {
         // An update keeps the saliency: importance does not change within a frame.
         saliency_into(buffers.importance, w, h, half_cell, &mut map.saliency);
+        map.tree.key = key;
+        map.tree.bands.clear();
+        if keep {
+            map.tree.bands.resize_with(h.div_ceil(cell), Band::default);
+        }
     }
-    let cell = ((params.cell_deg * ppd).round() as usize).max(1);
     let sal = &map.saliency;
     let highest = buffers.importance.iter().copied().fold(0.0f32, f32::max) as f64;
     let ctx = Ctx {
@@ -780,8 +1032,7 @@ fn compute(
         sal,
         p: params,
         s_max: params.tracking.s_max(highest),
-        // A 1×1 node has rad² = 1/4, so ρ = 2·ppd.
-        leaf_beyond_cutoff: 2.0 * ppd > params.max_cpd,
+        leaf_beyond_cutoff,
         deg_s_per_px_frame: params.fps / ppd,
         cell: cell as u32,
         rho: (0..=cell)
@@ -799,101 +1050,88 @@ fn compute(
                 .map(move |ch| ((cw.min(w), ch.min(h)), CellShape::new(cw.min(w), ch.min(h))))
         })
         .collect();
-    map.ec.par_chunks_mut(cell * w).enumerate().for_each_init(
-        || Scratch {
-            base: Vec::new(),
-            pix_ec: Vec::new(),
-            agg: Vec::new(),
-            ec: Vec::new(),
-            cache: CsfCache::new(),
-        },
-        |sc, (band, out)| {
-            let y0 = band * cell;
-            let ch = cell.min(h - y0);
-            // Pool the band's pixels into the base level (nodes of ≤ 2×2 pixels) of
-            // every cell, reading the input row by row; cells' nodes lie contiguously.
-            // In an update, only cells holding a changed pixel are recomputed.
-            let active = |x0: usize, cw: usize| {
-                changed.is_none_or(|c| {
-                    (y0..y0 + ch).any(|y| c[y * w + x0..y * w + x0 + cw].iter().any(|&d| d))
-                })
-            };
-            let cells: Vec<(usize, &CellShape, usize)> = {
-                let mut off = 0;
-                (0..w)
-                    .step_by(cell)
-                    .filter(|&x0| active(x0, cell.min(w - x0)))
-                    .map(|x0| {
-                        let cw = cell.min(w - x0);
-                        let shape = &shapes[&(cw, ch)];
-                        let c = (x0, shape, off);
-                        off += shape.base_nodes();
-                        c
-                    })
-                    .collect()
-            };
-            if cells.is_empty() {
-                return;
-            }
-            let total = cells.last().map_or(0, |c| c.2 + c.1.base_nodes());
-            let mut base = std::mem::take(&mut sc.base);
-            base.clear();
-            base.resize(total, Agg::default());
-            let mut pix_ec = std::mem::take(&mut sc.pix_ec);
-            pix_ec.clear();
-            if !ctx.leaf_beyond_cutoff {
-                pix_ec.resize(w * ch, 0.0);
-            }
-            for ly in 0..ch {
-                let row = (y0 + ly) * w;
-                for &(x0, shape, off) in &cells {
-                    let bnx = shape.x.intervals[shape.base].len();
-                    let node_row = off + shape.y_parent[ly] as usize * bnx;
-                    let nodes = &mut base[node_row..];
-                    let pixels = row + x0..row + x0 + shape.x_parent.len();
-                    if ctx.leaf_beyond_cutoff {
-                        // Row slices zipped: no per-array bounds checks per pixel.
-                        let b = ctx.b;
-                        let r = pixels.clone();
-                        let inputs = b.sum[r.clone()]
-                            .iter()
-                            .zip(&b.sum_sq[r.clone()])
-                            .zip(&b.count[r.clone()])
-                            .zip(&b.accuracy[r.clone()])
-                            .zip(&b.motion[r.clone()])
-                            .zip(&ctx.sal[r]);
-                        for (&px, (((((&sum, &sum_sq), &count), &accuracy), &motion), &sal)) in
-                            shape.x_parent.iter().zip(inputs)
-                        {
-                            add_values(
-                                &mut nodes[px as usize],
-                                Px {
-                                    sum,
-                                    sum_sq,
-                                    count,
-                                    accuracy,
-                                    motion,
-                                    sal,
-                                },
+    let cells_x = w.div_ceil(cell);
+    // Without kept trees, the bands' cells use per-thread trees.
+    let mut unkept: Vec<Band> = Vec::new();
+    if !keep {
+        unkept.resize_with(h.div_ceil(cell), Band::default);
+    }
+    let bands = if keep {
+        &mut map.tree.bands
+    } else {
+        &mut unkept
+    };
+    map.ec
+        .par_chunks_mut(cell * w)
+        .zip(bands.par_iter_mut())
+        .enumerate()
+        .for_each_init(
+            || Scratch {
+                cells: Vec::new(),
+                repool: Vec::new(),
+                down: Vec::new(),
+                cache: CsfCache::new(),
+            },
+            |sc, (b, (out, band))| {
+                let y0 = b * cell;
+                let ch = cell.min(h - y0);
+                let shape = |cx: usize| &shapes[&(cell.min(w - cx * cell), ch)];
+                if changed.is_none() {
+                    band.cells
+                        .resize_with(if keep { cells_x } else { 0 }, CellTree::default);
+                    band.pix_ec.clear();
+                    if !leaf_beyond_cutoff {
+                        band.pix_ec.resize(w * ch, 0.0);
+                    }
+                }
+                let Scratch {
+                    cells,
+                    repool,
+                    down,
+                    cache,
+                } = sc;
+                let cells = if keep {
+                    &mut band.cells
+                } else {
+                    cells.resize_with(cells_x, CellTree::default);
+                    cells
+                };
+                repool.clear();
+                for (cx, ct) in cells.iter_mut().enumerate() {
+                    if changed.is_none() {
+                        ct.reset(shape(cx));
+                    }
+                    repool.push(ctx.mark(shape(cx), (cx * cell, y0), ct, changed));
+                }
+                // Cells re-pooled by rows: the band's inputs streamed row by row, across
+                // the cells.
+                for (ct, (cx, r)) in cells.iter_mut().zip(repool.iter().enumerate()) {
+                    if *r == Repool::Rows {
+                        let s = shape(cx);
+                        ct.agg[s.offsets[s.base]..].fill(Agg::default());
+                    }
+                }
+                for ly in 0..ch {
+                    for (ct, (cx, r)) in cells.iter_mut().zip(repool.iter().enumerate()) {
+                        if *r == Repool::Rows {
+                            ctx.pool_row(
+                                shape(cx),
+                                (cx * cell, y0),
+                                ly,
+                                ct,
+                                &mut band.pix_ec,
+                                cache,
                             );
-                        }
-                    } else {
-                        for (lx, (i, &px)) in pixels.zip(&shape.x_parent).enumerate() {
-                            ctx.add_pixel(&mut nodes[px as usize], i);
-                            let mut a = Agg::default();
-                            ctx.add_pixel(&mut a, i);
-                            pix_ec[ly * w + x0 + lx] = ctx.node_ec(&a, 1, 1, &mut sc.cache);
                         }
                     }
                 }
-            }
-            for &(x0, shape, off) in &cells {
-                let nodes = &base[off..off + shape.base_nodes()];
-                ctx.cell(shape, (x0, y0), nodes, &pix_ec, out, sc);
-            }
-            sc.base = base;
-            sc.pix_ec = pix_ec;
-        },
-    );
+                for (ct, (cx, &r)) in cells.iter_mut().zip(repool.iter().enumerate()) {
+                    if r != Repool::Nothing {
+                        let at = (cx * cell, y0);
+                        ctx.finish(shape(cx), at, r, ct, &mut band.pix_ec, out, down, cache);
+                    }
+                }
+            },
+        );
     Ok(())
 }

@@ -256,31 +256,70 @@ fn low_ppd_map_is_repeatable_on_many_threads() {
 }
 
 #[test]
-fn updating_changed_cells_equals_a_full_recompute() {
+fn updating_changed_nodes_equals_a_full_recompute() {
     use attend_perception::{ec_map_into, ec_map_update};
-    for ppd in [7.6, 15.3] {
-        let mut s = Synthetic::uniform(200, 150, 3, 0.4, 0.3, 1.0);
+    let (w, h) = (203usize, 151usize);
+    let n = w * h;
+    let mut state = 0x2545_f491_4f6c_dd1du64;
+    let mut rnd = move |m: usize| {
+        state ^= state << 13;
+        state ^= state >> 7;
+        state ^= state << 17;
+        (state % m as u64) as usize
+    };
+    // ppd 7.6: single pixels within the 30 cpd cut-off (their own ECs count); 15.3: not;
+    // 40: large cells. With and without motion-blur masking.
+    for (ppd, shutter) in [(7.6, 0.0), (15.3, 0.0), (15.3, 0.5), (40.0, 0.0)] {
+        let mut s = Synthetic::uniform(w, h, 3, 0.4, 0.3, 1.0);
         s.set_rect(50, 20, 120, 90, |s, i| {
             s.importance[i] = 2.5;
             s.motion[i] = [2.0, -1.0];
         });
-        let (v, p) = (Viewing::from_ppd(ppd), EcParams::default());
+        s.set_rect(130, 100, 200, 150, |s, i| s.importance[i] = 0.0);
+        let p = EcParams {
+            shutter,
+            ..EcParams::default()
+        };
+        let v = Viewing::from_ppd(ppd);
         let mut map = attend_perception::EcMap::new();
         ec_map_into(&s.buffers(), v, &p, &mut map).unwrap();
-        // Refine a scattered handful of pixels, then update only their cells.
-        let mut changed = vec![false; 200 * 150];
-        for k in 0..40usize {
-            let i = (k * 7919) % (200 * 150);
-            for c in 0..3 {
-                s.sum[i][c] += 0.9;
-                s.sum_sq[i][c] += 0.81;
+        // Rounds of refinement from a few scattered pixels to nearly all of them (the
+        // update re-pools node by node when few change, cell-wide when most do), some
+        // rounds clustered in one region.
+        for (round, per_mille) in [1usize, 20, 150, 600, 950, 5, 300].into_iter().enumerate() {
+            let mut changed = vec![false; n];
+            let (x0, x1) = if round % 2 == 0 { (0, w) } else { (40, 110) };
+            for y in 0..h {
+                for x in x0..x1 {
+                    if rnd(1000) >= per_mille {
+                        continue;
+                    }
+                    let i = y * w + x;
+                    let v = rnd(1000) as f32 / 500.0;
+                    for c in 0..3 {
+                        s.sum[i][c] += v;
+                        s.sum_sq[i][c] += v * v;
+                    }
+                    s.count[i] += 1;
+                    s.accuracy[i] = match rnd(10) {
+                        0 => Accuracy::Unknown,
+                        1 => Accuracy::Exact,
+                        _ => Accuracy::Estimated(rnd(1000) as f32 / 2000.0),
+                    };
+                    changed[i] = true;
+                }
             }
-            s.count[i] += 1;
-            s.accuracy[i] = Accuracy::Estimated(0.01);
-            changed[i] = true;
+            ec_map_update(&s.buffers(), v, &p, &mut map, &changed).unwrap();
+            let full = ec_map(&s.buffers(), v, &p).unwrap();
+            assert!(
+                map == full,
+                "ppd {ppd}, shutter {shutter}, round {round}: {} pixels differ",
+                map.ec.iter().zip(&full.ec).filter(|(a, b)| a != b).count()
+            );
+            assert!(
+                full.ec.iter().any(|&e| e > 0.0),
+                "a map with something to update"
+            );
         }
-        ec_map_update(&s.buffers(), v, &p, &mut map, &changed).unwrap();
-        let full = ec_map(&s.buffers(), v, &p).unwrap();
-        assert_eq!(map, full, "ppd {ppd}");
     }
 }
