@@ -18,6 +18,9 @@ use glam::{Mat4, Vec2, Vec3};
 use crate::checkpoint::{self, Carry};
 use crate::output;
 
+/// Least time between two refreshes of the per-frame progress message, milliseconds.
+const PROGRESS_INTERVAL_MS: u64 = 200;
+
 /// The path tracer seen through the framework's renderer seam for one frame, with the
 /// previous frame's camera and instance transforms for motion vectors.
 pub struct TracedFrame<'a> {
@@ -370,12 +373,21 @@ pub fn render(job: &RenderJob) -> Result<String> {
             ..settings
         };
         let frame_bar = &bar;
+        // The message is refreshed at most every PROGRESS_INTERVAL_MS: its EC maximum is
+        // a pass over the map, which would otherwise run after every round.
+        let shown = std::sync::atomic::AtomicU64::new(0);
         let frame = render_frame_with_progress(
             &renderer,
             &importance,
             &frame_settings,
             previous_frame.as_ref(),
             &|p| {
+                let now = frame_start.elapsed().as_millis() as u64;
+                let last = shown.load(std::sync::atomic::Ordering::Relaxed);
+                if p.round > 1 && now < last + PROGRESS_INTERVAL_MS {
+                    return;
+                }
+                shown.store(now, std::sync::atomic::Ordering::Relaxed);
                 frame_bar.set_message(format!(
                     "frame {f}: {:.0} % of {} samples, round {}, EC max {:.2}",
                     100.0 * p.samples as f64 / p.budget.max(1) as f64,

@@ -71,7 +71,11 @@ impl Renderer for Room {
         Primary {
             object,
             depth,
-            motion: Some([self.pan, 0.0]),
+            // A pan seen in perspective: nearer points move faster.
+            motion: Some([
+                self.pan * 3.0 / depth,
+                0.1 * (x as f32 / self.w as f32 - 0.5),
+            ]),
             previous_depth: Some(depth),
         }
     }

@@ -97,15 +97,42 @@ fn estimate_rows(
         .enumerate()
         .for_each(|(y, row)| {
             let mut near: Vec<(i32, usize)> = Vec::with_capacity(49);
-            for (x, slot) in row.iter_mut().enumerate() {
+            let mut estimate = |x: usize, slot: &mut Accuracy| {
                 let i = y * w + x;
-                if dirty.is_some_and(|d| !d[i]) {
-                    continue;
-                }
-                *slot = match reused.get(i).copied().flatten() {
-                    Some(e) if s.count[i] == 1 => Accuracy::Estimated(e),
-                    _ => pixel_error(s, maps, i, &mut near),
+                // (The count first: `reused` is read only for single-sample pixels.)
+                *slot = match s.count[i] == 1 {
+                    true => match reused.get(i).copied().flatten() {
+                        Some(e) => Accuracy::Estimated(e),
+                        None => pixel_error(s, maps, i, &mut near),
+                    },
+                    false => pixel_error(s, maps, i, &mut near),
                 };
+            };
+            match dirty {
+                None => {
+                    for (x, slot) in row.iter_mut().enumerate() {
+                        estimate(x, slot);
+                    }
+                }
+                Some(d) => {
+                    // Eight flags at a time: most of a row is unchanged.
+                    let flags = &d[y * w..(y + 1) * w];
+                    for (c, chunk) in flags.chunks(8).enumerate() {
+                        let any = match <[bool; 8]>::try_from(chunk) {
+                            Ok(eight) => u64::from_ne_bytes(eight.map(u8::from)) != 0,
+                            Err(_) => chunk.contains(&true),
+                        };
+                        if !any {
+                            continue;
+                        }
+                        for (k, &f) in chunk.iter().enumerate() {
+                            if f {
+                                let x = c * 8 + k;
+                                estimate(x, &mut row[x]);
+                            }
+                        }
+                    }
+                }
             }
         });
 }
@@ -132,10 +159,15 @@ pub fn mark_changed(s: &Samples, maps: &Maps, changed: &[usize], dirty: &mut [bo
         let (x, row) = (j % w, j - j % w);
         across[row + x.saturating_sub(r)..row + (x + r + 1).min(w)].fill(true);
     }
-    // Along columns, for the pixels whose estimate pools neighbours.
+    // Along columns, for the pixels whose estimate pools neighbours — in rows that have
+    // any (after the first rounds, most pixels have two samples or more).
     dirty.par_chunks_mut(w).enumerate().for_each_init(
         || vec![false; w],
         |near, (y, d)| {
+            let counts = &s.count[y * w..(y + 1) * w];
+            if counts.iter().fold(u32::MAX, |m, &c| m.min(c)) > 1 {
+                return;
+            }
             // OR of the rows within r of this one, a whole row at a time.
             near.fill(false);
             for yy in y.saturating_sub(r)..(y + r + 1).min(h) {
@@ -143,7 +175,6 @@ pub fn mark_changed(s: &Samples, maps: &Maps, changed: &[usize], dirty: &mut [bo
                     *n |= a;
                 }
             }
-            let counts = &s.count[y * w..(y + 1) * w];
             for ((d, &c), &n) in d.iter_mut().zip(counts).zip(near.iter()) {
                 *d |= n && c <= 1;
             }
@@ -177,19 +208,21 @@ fn pixel_error(s: &Samples, maps: &Maps, i: usize, near: &mut Vec<(i32, usize)>)
         };
     }
     if n >= 2 {
+        // Per channel Σ(c − mean)² = Σc² − (Σc)²/n; the largest, over the luminance of
+        // the sums: SEM / mean luminance = √(ss_max / (n (n − 1))) / (Σlum / n).
         let nf = n as f64;
-        let mean = s.sum[i].map(|v| (v as f64 / nf) as f32);
-        let max_var = (0..3)
-            .map(|k| {
-                ((s.sum_sq[i][k] as f64 - s.sum[i][k] as f64 * mean[k] as f64) / (nf - 1.0))
-                    .max(0.0)
-            })
-            .fold(0.0, f64::max);
-        let lum = luminance(mean);
-        return Accuracy::Estimated(if lum < LUMINANCE_FLOOR {
+        let inv_n = 1.0 / nf;
+        let mut max_ss = 0.0f64;
+        let mut lum_sum = 0.0;
+        for ((&sum, &sum_sq), wt) in s.sum[i].iter().zip(&s.sum_sq[i]).zip(LUMINANCE_WEIGHTS) {
+            let (sum, sum_sq) = (sum as f64, sum_sq as f64);
+            max_ss = max_ss.max(sum_sq - sum * sum * inv_n);
+            lum_sum += wt * sum;
+        }
+        return Accuracy::Estimated(if lum_sum * inv_n < LUMINANCE_FLOOR {
             1.0
         } else {
-            ((max_var / nf).sqrt() / lum) as f32
+            ((max_ss * nf / (nf - 1.0)).sqrt() / lum_sum) as f32
         });
     }
     // Nearest sampled same-object neighbours in the 7×7 window, scanning offsets by

@@ -372,8 +372,7 @@ pub fn render_frame_with_progress(
                  exact: bool|
      -> Vec<usize> {
         let task = settings.mode == Mode::Task;
-        let prefix = |i: usize| Priority::packed_prefix(if task { ec.ec[i] } else { 0.0 });
-        let keys = schedule::top_keys(n, top, prefix, |i| {
+        let keys = schedule::top_keys(n, top, task.then_some(&ec.ec[..]), |i| {
             let count = samples.count[i];
             if accuracy[i] == Accuracy::Exact || (only_unsampled && count > 0) {
                 return None;
@@ -384,7 +383,7 @@ pub fn render_frame_with_progress(
         if exact {
             schedule::in_rank_order(keys)
         } else {
-            schedule::in_pixel_order(&keys, n)
+            schedule::pixels_of(&keys)
         }
     };
     // Image-based reuse: take better pixels from the previous frame.

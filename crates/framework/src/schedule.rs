@@ -93,39 +93,71 @@ impl Priority {
 }
 
 /// Keys of a strided sample taken to estimate the selection threshold: one in this many.
-const THRESHOLD_SAMPLE_STRIDE: usize = 32;
+const THRESHOLD_SAMPLE_STRIDE: usize = 128;
 
 /// Pixels per parallel task when collecting keys.
 const KEY_BAND: usize = 16384;
 
-/// The `k` smallest keys (all of them with `None`) of the pixels `0..n`, in no
-/// particular order; `key(i)` is pixel i's packed key, or None when it takes no part.
-/// Keys are distinct (each holds its pixel).
+/// [`Priority::packed_prefix`] inverted: ascending in `x` as f32::total_cmp orders, and
+/// without branches, so that a scan over many pixels vectorises.
+#[inline(always)]
+fn ascending(x: f32) -> u32 {
+    let b = x.to_bits();
+    // Negative: all bits flipped; else the sign bit set.
+    b ^ (((b as i32) >> 31) as u32 | 0x8000_0000)
+}
+
+/// The `k` smallest keys (all of them with `None`) of the pixels `0..n`, in pixel order;
+/// `key(i)` is pixel i's packed key, or None when it takes no part. Keys are distinct
+/// (each holds its pixel).
 ///
 /// Writing a key for every pixel would cost more than choosing among them, so a strided
 /// sample first estimates the k-th key, with a safety margin; only keys up to that
 /// estimate — a few more than `k` — are collected, in parallel, and the `k` smallest of
-/// them selected. If the estimate falls short, every key is collected. Either way the
-/// result is exactly the `k` smallest keys.
+/// them kept. If the estimate falls short, every key is collected. Either way the result
+/// is exactly the `k` smallest keys.
 ///
-/// `prefix(i)` is the top 32 bits of pixel i's key (its EC part), cheaper to compute than
-/// the key: a pixel whose prefix is beyond the estimate's is passed over without its key.
-pub fn top_keys<P, F>(n: usize, k: Option<usize>, prefix: P, key: F) -> Vec<u128>
+/// `ec`, when given, holds each pixel's error conspicuity — the top 32 bits of its key,
+/// [`Priority::packed_prefix`] — cheaper to scan than the keys: a pixel whose EC ranks
+/// below the estimate's is passed over without its key. `None`: the top bits are the
+/// same for every pixel.
+pub fn top_keys<F>(n: usize, k: Option<usize>, ec: Option<&[f32]>, key: F) -> Vec<u128>
 where
-    P: Fn(usize) -> u32 + Sync,
     F: Fn(usize) -> Option<u128> + Sync,
 {
     use rayon::prelude::*;
     let collect = |threshold: u128| -> Vec<u128> {
-        let high = (threshold >> 96) as u32;
+        // A pixel can rank within the threshold only if its EC does.
+        let least = !((threshold >> 96) as u32);
         let bands: Vec<Vec<u128>> = (0..n.div_ceil(KEY_BAND))
             .into_par_iter()
             .map(|b| {
-                (b * KEY_BAND..((b + 1) * KEY_BAND).min(n))
-                    .filter(|&i| prefix(i) <= high)
-                    .filter_map(&key)
-                    .filter(|&x| x <= threshold)
-                    .collect()
+                let range = b * KEY_BAND..((b + 1) * KEY_BAND).min(n);
+                let mut out = Vec::new();
+                let mut take = |i: usize| {
+                    if let Some(x) = key(i).filter(|&x| x <= threshold) {
+                        out.push(x);
+                    }
+                };
+                match ec {
+                    Some(ec) => {
+                        // 64 pixels at a time: a mask of those whose EC ranks high
+                        // enough, then only those.
+                        for (c, chunk) in ec[range.clone()].chunks(64).enumerate() {
+                            let mut mask = 0u64;
+                            for (j, &e) in chunk.iter().enumerate() {
+                                mask |= ((ascending(e) >= least) as u64) << j;
+                            }
+                            while mask != 0 {
+                                let j = mask.trailing_zeros() as usize;
+                                mask &= mask - 1;
+                                take(range.start + c * 64 + j);
+                            }
+                        }
+                    }
+                    None => range.for_each(&mut take),
+                }
+                out
             })
             .collect();
         bands.concat()
@@ -152,8 +184,10 @@ where
         pool = collect(u128::MAX);
     }
     if k < pool.len() {
-        pool.select_nth_unstable(k);
-        pool.truncate(k);
+        // The k-th smallest key, found in a copy so that the pool keeps pixel order.
+        let mut copy = pool.clone();
+        let kth = *copy.select_nth_unstable(k - 1).1;
+        pool.retain(|&x| x <= kth);
     }
     pool
 }
@@ -165,15 +199,11 @@ pub fn in_rank_order(mut keys: Vec<u128>) -> Vec<usize> {
     keys.into_iter().map(Priority::pixel_of).collect()
 }
 
-/// The pixels of `keys` in pixel order (row by row): for a batch that is shaded in full,
-/// where the order cannot change the result, and neighbouring pixels shade faster
-/// together.
-pub fn in_pixel_order(keys: &[u128], pixels: usize) -> Vec<usize> {
-    let mut marked = vec![false; pixels];
-    for &k in keys {
-        marked[Priority::pixel_of(k)] = true;
-    }
-    (0..pixels).filter(|&i| marked[i]).collect()
+/// The pixels of `keys` in their order (for [`top_keys`]' result, pixel order: for a
+/// batch that is shaded in full, where the order cannot change the result, and
+/// neighbouring pixels shade faster together).
+pub fn pixels_of(keys: &[u128]) -> Vec<usize> {
+    keys.iter().map(|&k| Priority::pixel_of(k)).collect()
 }
 
 #[cfg(test)]
@@ -216,6 +246,7 @@ mod tests {
             prop_assert_eq!(p.packed().cmp(&q.packed()), p.rank(&q));
             prop_assert_eq!(Priority::pixel_of(p.packed()), p.pixel as usize);
             prop_assert_eq!(Priority::packed_prefix(p.ec), (p.packed() >> 96) as u32);
+            prop_assert_eq!(!ascending(p.ec), Priority::packed_prefix(p.ec));
         }
 
         /// Selecting the top k then sorting gives the first k of a full sort.
@@ -231,13 +262,13 @@ mod tests {
             sorted.sort_by(Priority::rank);
             let full: Vec<usize> = sorted.iter().map(|p| p.pixel as usize).collect();
             let key = |i: usize| Some(ps[i].packed());
-            let prefix = |i: usize| (ps[i].packed() >> 96) as u32;
-            let top = in_rank_order(top_keys(ps.len(), Some(k), prefix, key));
+            let ec: Vec<f32> = ps.iter().map(|p| p.ec).collect();
+            let top = in_rank_order(top_keys(ps.len(), Some(k), Some(&ec), key));
             prop_assert_eq!(&top[..], &full[..k.min(full.len())]);
             let mut by_pixel = full[..k.min(full.len())].to_vec();
             by_pixel.sort_unstable();
-            let keys = top_keys(ps.len(), Some(k), prefix, key);
-            prop_assert_eq!(in_pixel_order(&keys, ps.len()), by_pixel);
+            let keys = top_keys(ps.len(), Some(k), Some(&ec), key);
+            prop_assert_eq!(pixels_of(&keys), by_pixel);
         }
 
         /// The sampled threshold never changes which keys are selected.
@@ -245,21 +276,35 @@ mod tests {
         fn sampled_threshold_selects_exactly(
             seed in any::<u64>(), n in 600usize..40000, k in 1usize..5000, zeros in 0usize..100,
         ) {
-            // Many equal EC values (as in a converged region) and a few distinct ones.
+            // Many equal EC values (as in a converged region), a few distinct ones, and
+            // now and then a negative one (never made by the EC map, but ordered all the
+            // same).
+            let ecs: Vec<f32> = (0..n).map(|i| {
+                let h = (i as u64 ^ seed).wrapping_mul(0x9E37_79B9_7F4A_7C15);
+                match h % 100 {
+                    x if x < zeros as u64 => 0.0,
+                    x if x == 99 => -((h >> 40) as f32),
+                    _ => (h >> 40) as f32,
+                }
+            }).collect();
             let ps: Vec<u128> = (0..n).map(|i| {
                 let h = (i as u64 ^ seed).wrapping_mul(0x9E37_79B9_7F4A_7C15);
-                let ec = if (h % 100) < zeros as u64 { 0.0 } else { (h >> 40) as f32 };
-                Priority { ec, error: (h >> 20 & 0xff) as f32, count: (h & 3) as u32, pixel: i as u32 }.packed()
+                Priority { ec: ecs[i], error: (h >> 20 & 0xff) as f32, count: (h & 3) as u32, pixel: i as u32 }.packed()
             }).collect();
             // Every third pixel takes no part.
             let key = |i: usize| (i % 3 != 1).then_some(ps[i]);
-            let prefix = |i: usize| (ps[i] >> 96) as u32;
             let mut all: Vec<u128> = (0..n).filter_map(key).collect();
             all.sort_unstable();
-            let mut top = top_keys(n, Some(k), prefix, key);
+            let top = top_keys(n, Some(k), Some(&ecs), key);
+            // In pixel order, and exactly the k smallest.
+            prop_assert!(top.windows(2).all(|p| Priority::pixel_of(p[0]) < Priority::pixel_of(p[1])));
+            let mut top = top;
             top.sort_unstable();
             prop_assert_eq!(&top[..], &all[..k.min(all.len())]);
-            prop_assert_eq!(top_keys(n, None, prefix, key).len(), all.len());
+            let mut same_ec = top_keys(n, Some(k), None, key);
+            same_ec.sort_unstable();
+            prop_assert_eq!(&same_ec[..], &all[..k.min(all.len())]);
+            prop_assert_eq!(top_keys(n, None, Some(&ecs), key).len(), all.len());
         }
     }
 
