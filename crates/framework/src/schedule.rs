@@ -283,7 +283,7 @@ mod tests {
                 let h = (i as u64 ^ seed).wrapping_mul(0x9E37_79B9_7F4A_7C15);
                 match h % 100 {
                     x if x < zeros as u64 => 0.0,
-                    x if x == 99 => -((h >> 40) as f32),
+                    99 => -((h >> 40) as f32),
                     _ => (h >> 40) as f32,
                 }
             }).collect();
