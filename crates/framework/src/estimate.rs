@@ -12,6 +12,32 @@ pub const NEIGHBOURS: usize = 5;
 /// Half width of the neighbour window (7×7, SPEC §3).
 pub const NEIGHBOUR_RADIUS: i32 = 3;
 
+/// Rows per parallel task when adding a batch of samples.
+const BATCH_BAND_ROWS: usize = 8;
+
+fn add_to(sum: &mut [f32; 3], sum_sq: &mut [f32; 3], count: &mut u32, c: [f32; 3]) {
+    for ((s, q), v) in sum.iter_mut().zip(sum_sq.iter_mut()).zip(c) {
+        *s += v;
+        *q += v * v;
+    }
+    *count += 1;
+}
+
+/// What [`Samples::add_batch`] notes of each pixel it adds to.
+#[derive(Debug)]
+pub struct Note<'a> {
+    /// The frame's maps (object ids: background pixels are exact).
+    pub maps: &'a Maps,
+    /// Per pixel: took a refinement sample this frame.
+    pub refined: &'a mut [bool],
+    /// Per pixel: its samples or estimate changed since the last evaluation.
+    pub dirty: &'a mut [bool],
+    /// Per pixel: the relative error, updated where it rests on the pixel's own samples.
+    pub accuracy: &'a mut [Accuracy],
+    /// The changes to spread to neighbours (see [`Changes::spread`]).
+    pub changes: &'a mut Changes,
+}
+
 /// Running sums of each pixel's samples.
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct Samples {
@@ -35,11 +61,68 @@ impl Samples {
 
     /// Adds one sample to pixel `i`.
     pub fn add(&mut self, i: usize, c: [f32; 3]) {
-        for ((s, q), v) in self.sum[i].iter_mut().zip(&mut self.sum_sq[i]).zip(c) {
-            *s += v;
-            *q += v * v;
+        add_to(&mut self.sum[i], &mut self.sum_sq[i], &mut self.count[i], c);
+    }
+
+    /// Adds a batch of samples — (pixel, colour), each pixel at most once — in parallel
+    /// over bands of rows, `width` pixels a row. With `note`, also does for each pixel
+    /// what [`Changes`] and [`own_errors`] would, in the same pass (while the pixel's
+    /// sums are in cache), and marks it refined. The result does not depend on the
+    /// batch's order or the thread count.
+    pub fn add_batch(
+        &mut self,
+        width: usize,
+        batch: &mut [(usize, [f32; 3])],
+        note: Option<Note<'_>>,
+    ) {
+        use rayon::prelude::*;
+        if !batch.is_sorted_by_key(|p| p.0) {
+            batch.sort_unstable_by_key(|p| p.0);
         }
-        self.count[i] += 1;
+        let w = width.max(1);
+        let bp = BATCH_BAND_ROWS * w;
+        let bands = self.count.len().div_ceil(bp);
+        // Where each band's samples start in the batch.
+        let starts: Vec<usize> = (0..=bands)
+            .map(|b| batch.partition_point(|&(i, _)| i < b * bp))
+            .collect();
+        let batch = &*batch;
+        let sums = self
+            .sum
+            .par_chunks_mut(bp)
+            .zip(self.sum_sq.par_chunks_mut(bp))
+            .zip(self.count.par_chunks_mut(bp))
+            .enumerate();
+        let Some(note) = note else {
+            sums.for_each(|(b, ((sum, sq), count))| {
+                for &(i, c) in &batch[starts[b]..starts[b + 1]] {
+                    let j = i - b * bp;
+                    add_to(&mut sum[j], &mut sq[j], &mut count[j], c);
+                }
+            });
+            return;
+        };
+        let words = note.changes.words;
+        let object = &note.maps.object;
+        sums.zip(note.refined.par_chunks_mut(bp))
+            .zip(note.dirty.par_chunks_mut(bp))
+            .zip(note.accuracy.par_chunks_mut(bp))
+            .zip(note.changes.across.par_chunks_mut(BATCH_BAND_ROWS * words))
+            .for_each(
+                |(((((b, ((sum, sq), count)), refined), dirty), accuracy), across)| {
+                    for &(i, c) in &batch[starts[b]..starts[b + 1]] {
+                        let j = i - b * bp;
+                        add_to(&mut sum[j], &mut sq[j], &mut count[j], c);
+                        refined[j] = true;
+                        dirty[j] = true;
+                        let row = j / w;
+                        set_span(&mut across[row * words..(row + 1) * words], j % w, w);
+                        if let Some(a) = own_estimate(object[i], &sum[j], &sq[j], count[j]) {
+                            accuracy[j] = a;
+                        }
+                    }
+                },
+            );
     }
 
     /// Mean colour of pixel `i` (black without samples).
@@ -70,9 +153,38 @@ pub fn relative_errors(s: &Samples, maps: &Maps, reused: &[Option<f32>], out: &m
     estimate_rows(s, maps, reused, out, None);
 }
 
-/// Recomputes the relative error of the pixels marked in `dirty` only (see
-/// [`mark_changed`]); the others keep their value in `out`, which must hold an earlier
-/// result of [`relative_errors`] for the same frame.
+/// Re-estimates, from their own samples, the pixels of `pixels` that have two samples
+/// or more: their estimate depends on nothing else. [`update_errors`] does the rest.
+/// ([`Samples::add_batch`] does the same as it adds samples.)
+pub fn own_errors(s: &Samples, maps: &Maps, pixels: &[usize], out: &mut [Accuracy]) {
+    for &i in pixels {
+        own_update(s, maps, i, out);
+    }
+}
+
+fn own_update(s: &Samples, maps: &Maps, i: usize, out: &mut [Accuracy]) {
+    if let Some(a) = own_estimate(maps.object[i], &s.sum[i], &s.sum_sq[i], s.count[i]) {
+        out[i] = a;
+    }
+}
+
+/// The estimate of a pixel of `object` with these sums when it rests on its own
+/// samples alone (two or more), else None.
+fn own_estimate(object: u32, sum: &[f32; 3], sum_sq: &[f32; 3], n: u32) -> Option<Accuracy> {
+    (n >= 2).then(|| {
+        if object == NO_OBJECT {
+            Accuracy::Exact
+        } else {
+            own_error(sum, sum_sq, n)
+        }
+    })
+}
+
+/// Recomputes the relative error of the pixels marked in `dirty` (see [`mark_changed`])
+/// that have at most one sample — whose estimate pools neighbours or was reused; the
+/// others keep their value in `out`, which must hold an earlier result of
+/// [`relative_errors`] for the same frame, brought up to date by [`own_errors`] (or
+/// [`Samples::add_batch`]) for every pixel that took samples since.
 pub fn update_errors(
     s: &Samples,
     maps: &Maps,
@@ -126,8 +238,8 @@ fn estimate_rows(
                             continue;
                         }
                         for (k, &f) in chunk.iter().enumerate() {
-                            if f {
-                                let x = c * 8 + k;
+                            let x = c * 8 + k;
+                            if f && s.count[y * w + x] <= 1 {
                                 estimate(x, &mut row[x]);
                             }
                         }
@@ -139,47 +251,121 @@ fn estimate_rows(
 
 /// Marks what a change of the samples of `changed` pixels can affect: the pixels
 /// themselves, and every pixel within the 7×7 window of one that still has at most one
-/// sample (its estimate pools its neighbours).
-///
-/// Dilated rather than scattered pixel by pixel: each changed pixel marks its row span of
-/// the window, then a parallel pass over the columns takes the pixels whose estimate
-/// pools neighbours — where checking each changed pixel's 49 neighbours cost 3 ms a round
-/// at 640×480.
+/// sample (its estimate pools its neighbours). [`Changes`] does the same as samples are
+/// added.
 pub fn mark_changed(s: &Samples, maps: &Maps, changed: &[usize], dirty: &mut [bool]) {
-    use rayon::prelude::*;
-    let (w, h) = (maps.width, maps.height);
-    if w == 0 || h == 0 {
-        return;
-    }
-    let r = NEIGHBOUR_RADIUS as usize;
-    // Along rows: is a changed pixel within r columns?
-    let mut across = vec![false; w * h];
+    let mut c = Changes::new(maps.width, maps.height);
     for &j in changed {
-        dirty[j] = true;
-        let (x, row) = (j % w, j - j % w);
-        across[row + x.saturating_sub(r)..row + (x + r + 1).min(w)].fill(true);
+        c.mark(j, dirty);
     }
-    // Along columns, for the pixels whose estimate pools neighbours — in rows that have
-    // any (after the first rounds, most pixels have two samples or more).
-    dirty.par_chunks_mut(w).enumerate().for_each_init(
-        || vec![false; w],
-        |near, (y, d)| {
-            let counts = &s.count[y * w..(y + 1) * w];
-            if counts.iter().fold(u32::MAX, |m, &c| m.min(c)) > 1 {
-                return;
-            }
-            // OR of the rows within r of this one, a whole row at a time.
-            near.fill(false);
-            for yy in y.saturating_sub(r)..(y + r + 1).min(h) {
-                for (n, &a) in near.iter_mut().zip(&across[yy * w..(yy + 1) * w]) {
-                    *n |= a;
+    c.spread(s, dirty);
+}
+
+/// What new samples change, noted pixel by pixel as each sample is added — while the
+/// pixel's sums are in cache — then spread to the neighbours whose estimates pool them.
+///
+/// Dilated rather than scattered pixel by pixel: each changed pixel sets its row span of
+/// the 7×7 window in a bit mask, then a parallel pass over the rows ORs the masks of the
+/// rows within reach, 64 pixels to a word, and takes the pixels whose estimate pools
+/// neighbours — where checking each changed pixel's 49 neighbours cost 3 ms a round at
+/// 640×480.
+#[derive(Clone, Debug)]
+pub struct Changes {
+    width: usize,
+    height: usize,
+    /// 64-bit words per row of `across`.
+    words: usize,
+    /// Bit x of row y: a changed pixel lies within the window's half width of (x, y)
+    /// along the row.
+    across: Vec<u64>,
+}
+
+impl Changes {
+    /// Nothing changed yet, in a `width × height` image.
+    pub fn new(width: usize, height: usize) -> Self {
+        let words = width.div_ceil(64);
+        Self {
+            width,
+            height,
+            words,
+            across: vec![0; words * height],
+        }
+    }
+
+    fn mark(&mut self, i: usize, dirty: &mut [bool]) {
+        dirty[i] = true;
+        let w = self.width;
+        let y = i / w;
+        set_span(
+            &mut self.across[y * self.words..(y + 1) * self.words],
+            i % w,
+            w,
+        );
+    }
+
+    /// Marks in `dirty` every pixel with at most one sample within the 7×7 window of a
+    /// pixel noted since the last call, and starts over.
+    pub fn spread(&mut self, s: &Samples, dirty: &mut [bool]) {
+        use rayon::prelude::*;
+        let (w, h, words) = (self.width, self.height, self.words);
+        if w == 0 || h == 0 {
+            return;
+        }
+        let r = NEIGHBOUR_RADIUS as usize;
+        let across = &self.across;
+        // Along columns, for the pixels whose estimate pools neighbours — in rows that
+        // have any (after the first rounds, most pixels have two samples or more).
+        dirty.par_chunks_mut(w).enumerate().for_each_init(
+            || vec![0u64; words],
+            |near, (y, d)| {
+                let counts = &s.count[y * w..(y + 1) * w];
+                if counts.iter().fold(u32::MAX, |m, &c| m.min(c)) > 1 {
+                    return;
                 }
-            }
-            for ((d, &c), &n) in d.iter_mut().zip(counts).zip(near.iter()) {
-                *d |= n && c <= 1;
-            }
-        },
-    );
+                near.fill(0);
+                for yy in y.saturating_sub(r)..(y + r + 1).min(h) {
+                    for (n, &a) in near.iter_mut().zip(&across[yy * words..(yy + 1) * words]) {
+                        *n |= a;
+                    }
+                }
+                for (k, (&reach, counts)) in near.iter().zip(counts.chunks(64)).enumerate() {
+                    if reach == 0 {
+                        continue;
+                    }
+                    let mut few = 0u64;
+                    for (b, &c) in counts.iter().enumerate() {
+                        few |= ((c <= 1) as u64) << b;
+                    }
+                    let mut m = reach & few;
+                    while m != 0 {
+                        let b = m.trailing_zeros() as usize;
+                        m &= m - 1;
+                        d[k * 64 + b] = true;
+                    }
+                }
+            },
+        );
+        self.across.fill(0);
+    }
+}
+
+/// Sets the bits of a row's mask (64-bit words, `w` pixels) within the window's half
+/// width of column `x`.
+fn set_span(row: &mut [u64], x: usize, w: usize) {
+    let r = NEIGHBOUR_RADIUS as usize;
+    set_bits(row, x.saturating_sub(r), (x + r).min(w - 1));
+}
+
+/// Sets bits `a..=b` (at most 64 apart) of a row of 64-bit words.
+fn set_bits(row: &mut [u64], a: usize, b: usize) {
+    let mask = |lo: usize, hi: usize| (u64::MAX >> (63 - hi)) & (u64::MAX << lo);
+    let (wa, wb) = (a / 64, b / 64);
+    if wa == wb {
+        row[wa] |= mask(a % 64, b % 64);
+    } else {
+        row[wa] |= mask(a % 64, 63);
+        row[wb] |= mask(0, b % 64);
+    }
 }
 
 /// The offsets of the 7×7 window (centre included), as (d², dx, dy), nearest first; ties
@@ -196,6 +382,27 @@ fn window_offsets() -> &'static [(i32, i32, i32)] {
     })
 }
 
+/// The relative error of an object pixel with two samples or more: the standard error of
+/// its mean over its mean luminance (largest channel variance).
+fn own_error(sum: &[f32; 3], sum_sq: &[f32; 3], n: u32) -> Accuracy {
+    // Per channel Σ(c − mean)² = Σc² − (Σc)²/n; the largest, over the luminance of
+    // the sums: SEM / mean luminance = √(ss_max / (n (n − 1))) / (Σlum / n).
+    let nf = n as f64;
+    let inv_n = 1.0 / nf;
+    let mut max_ss = 0.0f64;
+    let mut lum_sum = 0.0;
+    for ((&sum, &sum_sq), wt) in sum.iter().zip(sum_sq).zip(LUMINANCE_WEIGHTS) {
+        let (sum, sum_sq) = (sum as f64, sum_sq as f64);
+        max_ss = max_ss.max(sum_sq - sum * sum * inv_n);
+        lum_sum += wt * sum;
+    }
+    Accuracy::Estimated(if lum_sum * inv_n < LUMINANCE_FLOOR {
+        1.0
+    } else {
+        ((max_ss * nf / (nf - 1.0)).sqrt() / lum_sum) as f32
+    })
+}
+
 /// The relative error of pixel `i` (see [`relative_errors`]); `near` is scratch space.
 fn pixel_error(s: &Samples, maps: &Maps, i: usize, near: &mut Vec<(i32, usize)>) -> Accuracy {
     let (w, h) = (maps.width, maps.height);
@@ -208,22 +415,7 @@ fn pixel_error(s: &Samples, maps: &Maps, i: usize, near: &mut Vec<(i32, usize)>)
         };
     }
     if n >= 2 {
-        // Per channel Σ(c − mean)² = Σc² − (Σc)²/n; the largest, over the luminance of
-        // the sums: SEM / mean luminance = √(ss_max / (n (n − 1))) / (Σlum / n).
-        let nf = n as f64;
-        let inv_n = 1.0 / nf;
-        let mut max_ss = 0.0f64;
-        let mut lum_sum = 0.0;
-        for ((&sum, &sum_sq), wt) in s.sum[i].iter().zip(&s.sum_sq[i]).zip(LUMINANCE_WEIGHTS) {
-            let (sum, sum_sq) = (sum as f64, sum_sq as f64);
-            max_ss = max_ss.max(sum_sq - sum * sum * inv_n);
-            lum_sum += wt * sum;
-        }
-        return Accuracy::Estimated(if lum_sum * inv_n < LUMINANCE_FLOOR {
-            1.0
-        } else {
-            ((max_ss * nf / (nf - 1.0)).sqrt() / lum_sum) as f32
-        });
+        return own_error(&s.sum[i], &s.sum_sq[i], n);
     }
     // Nearest sampled same-object neighbours in the 7×7 window, scanning offsets by
     // increasing distance (ties: row, then column) and stopping at the fifth.
@@ -264,7 +456,13 @@ mod tests {
     /// The gathered marking equals marking each changed pixel's 7×7 window directly.
     #[test]
     fn marking_equals_the_direct_window_scan() {
-        let (w, h) = (37usize, 23usize);
+        // One word of mask per row, and several (spans crossing word boundaries).
+        for (w, h) in [(37usize, 23usize), (150, 17)] {
+            marking_matches(w, h);
+        }
+    }
+
+    fn marking_matches(w: usize, h: usize) {
         let maps = Maps {
             width: w,
             height: h,
@@ -299,7 +497,7 @@ mod tests {
             }
             let mut gathered = vec![false; w * h];
             mark_changed(&s, &maps, &changed, &mut gathered);
-            assert_eq!(gathered, direct, "density {density} %");
+            assert_eq!(gathered, direct, "{w}x{h}, density {density} %");
         }
     }
 
@@ -349,6 +547,7 @@ mod tests {
                 s.add(i, [(rnd() % 100) as f32 / 100.0; 3]);
             }
             let mut dirty = vec![false; n];
+            own_errors(&s, &maps, &changed, &mut acc);
             mark_changed(&s, &maps, &changed, &mut dirty);
             update_errors(&s, &maps, &reused, &mut acc, &dirty);
             let mut full = Vec::new();

@@ -212,13 +212,17 @@ fn lap(seconds: &mut [f64; STAGES.len()], k: usize, clock: &mut Instant) {
     *clock = Instant::now();
 }
 
+/// Shades one sample for each pixel of `pixels` (each at most once) the budget allows
+/// and adds them (see [`Samples::add_batch`] for `note`); returns how many were added
+/// and the seconds spent adding them (the bookkeeping after the shading).
 fn shade_into(
     r: &dyn Renderer,
     s: &mut Samples,
     budget: &mut Budget,
     pixels: &[usize],
     q: Quality,
-) -> usize {
+    note: Option<estimate::Note<'_>>,
+) -> (usize, f64) {
     use rayon::prelude::*;
     let w = r.size()[0] as usize;
     let take = pixels.len().min(budget.left() as usize);
@@ -226,9 +230,10 @@ fn shade_into(
         .par_iter()
         .map(|&i| r.shade((i % w) as u32, (i / w) as u32, s.count[i], q))
         .collect();
+    let clock = Instant::now();
     // Samples are kept in list order until the ray budget would be exceeded, so the
     // result is the same whatever thread shaded what.
-    let mut added = 0;
+    let mut batch = Vec::with_capacity(take);
     for (&i, sh) in pixels[..take].iter().zip(shaded) {
         if budget
             .ray_limit
@@ -237,12 +242,12 @@ fn shade_into(
             budget.spent = true;
             break;
         }
-        s.add(i, sh.color);
+        batch.push((i, sh.color));
         budget.rays += sh.rays as u64;
         budget.used += 1;
-        added += 1;
     }
-    added
+    s.add_batch(w, &mut batch, note);
+    (batch.len(), clock.elapsed().as_secs_f64())
 }
 
 impl Frame {
@@ -317,7 +322,14 @@ pub fn render_frame_with_progress(
     let first: Vec<usize> = (0..n)
         .filter(|&i| settings.first_order.contains(i % w, i / w))
         .collect();
-    let _ = shade_into(renderer, &mut samples, &mut budget, &first, Quality::First);
+    let _ = shade_into(
+        renderer,
+        &mut samples,
+        &mut budget,
+        &first,
+        Quality::First,
+        None,
+    );
     lap(&mut seconds, STAGE_FIRST_ORDER, &mut clock);
     // Error estimate and error conspicuity.
     let mut accuracy = Vec::new();
@@ -404,22 +416,32 @@ pub fn render_frame_with_progress(
     );
     clock = Instant::now();
     let mut dirty = vec![false; n];
-    // One full-quality sample for each pixel of `list` the budget allows (timed as
-    // refinement), remembering which pixels were refined and whose estimates the new
-    // samples may change (timed with the error estimate).
+    // One full-quality sample for each pixel of `list` the budget allows. The shading is
+    // timed as refinement; adding the samples — with remembering which pixels were
+    // refined, re-estimating those whose estimate rests on their own samples and marking
+    // whose estimates the new samples may change — is timed with the error estimate.
+    let mut changes = estimate::Changes::new(w, h);
     let refine = |samples: &mut Samples,
+                  accuracy: &mut [Accuracy],
                   budget: &mut Budget,
                   refined: &mut [bool],
                   dirty: &mut [bool],
+                  changes: &mut estimate::Changes,
                   list: &[usize],
                   seconds: &mut [f64; STAGES.len()],
                   clock: &mut Instant| {
-        let added = shade_into(renderer, samples, budget, list, Quality::Full);
+        let note = estimate::Note {
+            maps: &maps,
+            refined,
+            dirty,
+            accuracy,
+            changes,
+        };
+        let (_, noting) = shade_into(renderer, samples, budget, list, Quality::Full, Some(note));
         lap(seconds, STAGE_REFINE, clock);
-        for &i in &list[..added] {
-            refined[i] = true;
-        }
-        estimate::mark_changed(samples, &maps, &list[..added], dirty);
+        seconds[STAGE_REFINE] -= noting;
+        seconds[STAGE_ERROR] += noting;
+        changes.spread(samples, dirty);
         lap(seconds, STAGE_ERROR, clock);
     };
     let mut stop = Stop::Budget;
@@ -448,9 +470,11 @@ pub fn render_frame_with_progress(
         lap(&mut seconds, STAGE_ORDER, &mut clock);
         refine(
             &mut samples,
+            &mut accuracy,
             &mut budget,
             &mut refined,
             &mut dirty,
+            &mut changes,
             &list,
             &mut seconds,
             &mut clock,
@@ -485,9 +509,11 @@ pub fn render_frame_with_progress(
             }
             refine(
                 &mut samples,
+                &mut accuracy,
                 &mut budget,
                 &mut refined,
                 &mut dirty,
+                &mut changes,
                 &list,
                 &mut seconds,
                 &mut clock,

@@ -340,3 +340,36 @@ fn motion_blur_preserves_energy_and_leaves_still_images_alone() {
         "below the 0.02 shutter threshold"
     );
 }
+
+/// The error estimates and the EC map a frame ends with — kept up to date incrementally,
+/// round after round — are exactly what a full recomputation from its final samples
+/// gives.
+#[test]
+fn incremental_estimates_equal_a_full_recomputation() {
+    use attend_framework::estimate::relative_errors;
+    use attend_perception::{FrameBuffers, ec_map};
+    let r = bands(0.3);
+    for budget in [96 * 64 * 2, 96 * 64 * 5 + 311] {
+        let settings = FrameSettings {
+            samples: budget,
+            ..FrameSettings::default()
+        };
+        let f = render_frame(&r, &[3.0, 1.0], &settings, None);
+        assert!(f.stats.rounds > 3, "{} rounds", f.stats.rounds);
+        let mut full = Vec::new();
+        relative_errors(&f.samples, &f.maps, &vec![None; 96 * 64], &mut full);
+        assert_eq!(f.accuracy, full, "budget {budget}");
+        let buffers = FrameBuffers {
+            width: 96,
+            height: 64,
+            sum: &f.samples.sum,
+            sum_sq: &f.samples.sum_sq,
+            count: &f.samples.count,
+            accuracy: &full,
+            motion: &f.maps.motion,
+            importance: &f.maps.task,
+        };
+        let ec = ec_map(&buffers, settings.viewing, &settings.ec).unwrap();
+        assert!(f.ec == ec, "budget {budget}: EC maps differ");
+    }
+}

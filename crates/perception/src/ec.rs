@@ -562,24 +562,28 @@ impl Ctx<'_> {
     }
 
     fn node_ec(&self, a: &Agg, w: u32, h: u32, cache: &mut CsfCache) -> f32 {
-        if a.sal <= 0.0 || a.misc[2] == 0.0 {
-            return 0.0;
+        self.node_ec_from(a, self.node_csf(a, w, h, cache))
+    }
+
+    /// The part of a node's EC that stays the same within a frame, since it depends only
+    /// on the node's size, mean motion and saliency: the CSF at its frequency and retinal
+    /// velocity — or None when the node never shows error (no saliency, beyond the
+    /// frequency cut-off, or masked by motion blur).
+    fn node_csf(&self, a: &Agg, w: u32, h: u32, cache: &mut CsfCache) -> Option<f64> {
+        if a.sal <= 0.0 {
+            return None;
         }
         let rad2 = ((w * w + h * h) as f64) / 8.0;
         let rho = self.rho[(w * (self.cell + 1) + h) as usize];
         if rho > self.p.max_cpd {
-            return 0.0;
+            return None;
         }
         let inv_px = 1.0 / a.misc[3] as f64;
         let (mx, my) = (a.misc[0] as f64 * inv_px, a.misc[1] as f64 * inv_px);
         let speed = (mx * mx + my * my).sqrt();
         let streak = self.p.shutter * speed;
         if self.p.shutter > 0.0 && streak * streak >= 4.0 * rad2 {
-            return 0.0;
-        }
-        let e = self.relative_error(a);
-        if e <= 0.0 {
-            return 0.0;
+            return None;
         }
         let v_i = speed * self.deg_s_per_px_frame;
         let v_r = self
@@ -587,7 +591,21 @@ impl Ctx<'_> {
             .tracking
             .retinal_velocity(v_i, a.sal as f64, self.s_max)
             .max(MIN_RETINAL_VELOCITY);
-        let csf = cache.get(&self.p.csf, rho, v_r);
+        Some(cache.get(&self.p.csf, rho, v_r))
+    }
+
+    /// A node's EC given its [`Ctx::node_csf`].
+    fn node_ec_from(&self, a: &Agg, csf: Option<f64>) -> f32 {
+        let Some(csf) = csf else {
+            return 0.0;
+        };
+        if a.misc[2] == 0.0 {
+            return 0.0;
+        }
+        let e = self.relative_error(a);
+        if e <= 0.0 {
+            return 0.0;
+        }
         crate::error_conspicuity(a.sal as f64, e, csf, self.p.nd) as f32
     }
 
@@ -695,6 +713,7 @@ impl Ctx<'_> {
         &self,
         shape: &CellShape,
         (x0, y0): (usize, usize),
+        fresh: bool,
         repool: Repool,
         ct: &mut CellTree,
         pix_ec: &mut [f32],
@@ -734,7 +753,10 @@ impl Ctx<'_> {
             for (i, &(_, lw)) in xs.iter().enumerate() {
                 let k = boff + j * bnx + i;
                 if ct.dirty[k] {
-                    ct.ec[k] = self.node_ec(&ct.agg[k], lw, lh, cache);
+                    if fresh {
+                        ct.csf[k] = self.node_csf(&ct.agg[k], lw, lh, cache);
+                    }
+                    ct.ec[k] = self.node_ec_from(&ct.agg[k], ct.csf[k]);
                 }
             }
         }
@@ -759,7 +781,10 @@ impl Ctx<'_> {
                     }
                     let a = pool(upper, child_nx, xc[i], yc[j]);
                     let k = off + j * xs.len() + i;
-                    ct.ec[k] = self.node_ec(&a, lw, lh, cache);
+                    if fresh {
+                        ct.csf[k] = self.node_csf(&a, lw, lh, cache);
+                    }
+                    ct.ec[k] = self.node_ec_from(&a, ct.csf[k]);
                     lower[k] = a;
                     ct.dirty[k] = true;
                 }
@@ -934,6 +959,8 @@ struct CellTree {
     down: Vec<f32>,
     /// Per node, whether the update in progress changed it (working memory).
     dirty: Vec<bool>,
+    /// Per node, [`Ctx::node_csf`]: the same all frame long.
+    csf: Vec<Option<f64>>,
 }
 
 impl CellTree {
@@ -941,6 +968,7 @@ impl CellTree {
     fn reset(&mut self, shape: &CellShape) {
         self.agg.resize(shape.total, Agg::default());
         self.dirty.resize(shape.total, false);
+        self.csf.resize(shape.total, None);
         self.ec.resize(shape.total, 0.0);
         self.down.resize(shape.base_nodes(), 0.0);
     }
@@ -1128,7 +1156,18 @@ fn compute(
                 for (ct, (cx, &r)) in cells.iter_mut().zip(repool.iter().enumerate()) {
                     if r != Repool::Nothing {
                         let at = (cx * cell, y0);
-                        ctx.finish(shape(cx), at, r, ct, &mut band.pix_ec, out, down, cache);
+                        let fresh = changed.is_none();
+                        ctx.finish(
+                            shape(cx),
+                            at,
+                            fresh,
+                            r,
+                            ct,
+                            &mut band.pix_ec,
+                            out,
+                            down,
+                            cache,
+                        );
                     }
                 }
             },
