@@ -1,7 +1,7 @@
 //! Per-pixel sample accumulation and the relative error estimate (SPEC §3).
 
-use attend_perception::Accuracy;
 use attend_perception::ec::{LUMINANCE_FLOOR, LUMINANCE_WEIGHTS};
+use attend_perception::{Accuracy, PixelMask};
 
 use crate::maps::Maps;
 use crate::renderer::NO_OBJECT;
@@ -28,10 +28,10 @@ fn add_to(sum: &mut [f32; 3], sum_sq: &mut [f32; 3], count: &mut u32, c: [f32; 3
 pub struct Note<'a> {
     /// The frame's maps (object ids: background pixels are exact).
     pub maps: &'a Maps,
-    /// Per pixel: took a refinement sample this frame.
-    pub refined: &'a mut [bool],
-    /// Per pixel: its samples or estimate changed since the last evaluation.
-    pub dirty: &'a mut [bool],
+    /// The pixels that took a refinement sample this frame.
+    pub refined: &'a mut PixelMask,
+    /// The pixels whose samples or estimate changed since the last evaluation.
+    pub dirty: &'a mut PixelMask,
     /// Per pixel: the relative error, updated where it rests on the pixel's own samples.
     pub accuracy: &'a mut [Accuracy],
     /// The changes to spread to neighbours (see [`Changes::spread`]).
@@ -102,21 +102,23 @@ impl Samples {
             });
             return;
         };
-        let words = note.changes.words;
+        let words = note.changes.across.words_per_row();
         let object = &note.maps.object;
-        sums.zip(note.refined.par_chunks_mut(bp))
-            .zip(note.dirty.par_chunks_mut(bp))
+        let band_words = BATCH_BAND_ROWS * words;
+        sums.zip(note.refined.words_mut().par_chunks_mut(band_words))
+            .zip(note.dirty.words_mut().par_chunks_mut(band_words))
             .zip(note.accuracy.par_chunks_mut(bp))
-            .zip(note.changes.across.par_chunks_mut(BATCH_BAND_ROWS * words))
+            .zip(note.changes.across.words_mut().par_chunks_mut(band_words))
             .for_each(
                 |(((((b, ((sum, sq), count)), refined), dirty), accuracy), across)| {
                     for &(i, c) in &batch[starts[b]..starts[b + 1]] {
                         let j = i - b * bp;
                         add_to(&mut sum[j], &mut sq[j], &mut count[j], c);
-                        refined[j] = true;
-                        dirty[j] = true;
-                        let row = j / w;
-                        set_span(&mut across[row * words..(row + 1) * words], j % w, w);
+                        let (x, row) = (j % w, j / w);
+                        let bit = (row * words + x / 64, 1 << (x % 64));
+                        refined[bit.0] |= bit.1;
+                        dirty[bit.0] |= bit.1;
+                        set_span(&mut across[row * words..(row + 1) * words], x, w);
                         if let Some(a) = own_estimate(object[i], &sum[j], &sq[j], count[j]) {
                             accuracy[j] = a;
                         }
@@ -190,7 +192,7 @@ pub fn update_errors(
     maps: &Maps,
     reused: &[Option<f32>],
     out: &mut [Accuracy],
-    dirty: &[bool],
+    dirty: &PixelMask,
 ) {
     estimate_rows(s, maps, reused, out, Some(dirty));
 }
@@ -201,7 +203,7 @@ fn estimate_rows(
     maps: &Maps,
     reused: &[Option<f32>],
     out: &mut [Accuracy],
-    dirty: Option<&[bool]>,
+    dirty: Option<&PixelMask>,
 ) {
     use rayon::prelude::*;
     let w = maps.width;
@@ -227,21 +229,9 @@ fn estimate_rows(
                     }
                 }
                 Some(d) => {
-                    // Eight flags at a time: most of a row is unchanged.
-                    let flags = &d[y * w..(y + 1) * w];
-                    for (c, chunk) in flags.chunks(8).enumerate() {
-                        let any = match <[bool; 8]>::try_from(chunk) {
-                            Ok(eight) => u64::from_ne_bytes(eight.map(u8::from)) != 0,
-                            Err(_) => chunk.contains(&true),
-                        };
-                        if !any {
-                            continue;
-                        }
-                        for (k, &f) in chunk.iter().enumerate() {
-                            let x = c * 8 + k;
-                            if f && s.count[y * w + x] <= 1 {
-                                estimate(x, &mut row[x]);
-                            }
+                    for x in d.row_pixels(y) {
+                        if s.count[y * w + x] <= 1 {
+                            estimate(x, &mut row[x]);
                         }
                     }
                 }
@@ -253,7 +243,7 @@ fn estimate_rows(
 /// themselves, and every pixel within the 7×7 window of one that still has at most one
 /// sample (its estimate pools its neighbours). [`Changes`] does the same as samples are
 /// added.
-pub fn mark_changed(s: &Samples, maps: &Maps, changed: &[usize], dirty: &mut [bool]) {
+pub fn mark_changed(s: &Samples, maps: &Maps, changed: &[usize], dirty: &mut PixelMask) {
     let mut c = Changes::new(maps.width, maps.height);
     for &j in changed {
         c.mark(j, dirty);
@@ -271,33 +261,25 @@ pub fn mark_changed(s: &Samples, maps: &Maps, changed: &[usize], dirty: &mut [bo
 /// 640×480.
 #[derive(Clone, Debug)]
 pub struct Changes {
-    width: usize,
-    height: usize,
-    /// 64-bit words per row of `across`.
-    words: usize,
-    /// Bit x of row y: a changed pixel lies within the window's half width of (x, y)
-    /// along the row.
-    across: Vec<u64>,
+    /// Pixel (x, y): a changed pixel lies within the window's half width of it along
+    /// its row.
+    across: PixelMask,
 }
 
 impl Changes {
     /// Nothing changed yet, in a `width × height` image.
     pub fn new(width: usize, height: usize) -> Self {
-        let words = width.div_ceil(64);
         Self {
-            width,
-            height,
-            words,
-            across: vec![0; words * height],
+            across: PixelMask::new(width, height),
         }
     }
 
-    fn mark(&mut self, i: usize, dirty: &mut [bool]) {
-        dirty[i] = true;
-        let w = self.width;
+    fn mark(&mut self, i: usize, dirty: &mut PixelMask) {
+        dirty.insert(i);
+        let (w, words) = (self.across.width(), self.across.words_per_row());
         let y = i / w;
         set_span(
-            &mut self.across[y * self.words..(y + 1) * self.words],
+            &mut self.across.words_mut()[y * words..(y + 1) * words],
             i % w,
             w,
         );
@@ -305,47 +287,48 @@ impl Changes {
 
     /// Marks in `dirty` every pixel with at most one sample within the 7×7 window of a
     /// pixel noted since the last call, and starts over.
-    pub fn spread(&mut self, s: &Samples, dirty: &mut [bool]) {
+    pub fn spread(&mut self, s: &Samples, dirty: &mut PixelMask) {
         use rayon::prelude::*;
-        let (w, h, words) = (self.width, self.height, self.words);
+        let a = &self.across;
+        let (w, h, words) = (a.width(), a.height(), a.words_per_row());
         if w == 0 || h == 0 {
             return;
         }
         let r = NEIGHBOUR_RADIUS as usize;
-        let across = &self.across;
         // Along columns, for the pixels whose estimate pools neighbours — in rows that
         // have any (after the first rounds, most pixels have two samples or more).
-        dirty.par_chunks_mut(w).enumerate().for_each_init(
-            || vec![0u64; words],
-            |near, (y, d)| {
-                let counts = &s.count[y * w..(y + 1) * w];
-                if counts.iter().fold(u32::MAX, |m, &c| m.min(c)) > 1 {
-                    return;
-                }
-                near.fill(0);
-                for yy in y.saturating_sub(r)..(y + r + 1).min(h) {
-                    for (n, &a) in near.iter_mut().zip(&across[yy * words..(yy + 1) * words]) {
-                        *n |= a;
+        dirty
+            .words_mut()
+            .par_chunks_mut(words)
+            .enumerate()
+            .for_each_init(
+                || vec![0u64; words],
+                |near, (y, d)| {
+                    let counts = &s.count[y * w..(y + 1) * w];
+                    if counts.iter().fold(u32::MAX, |m, &c| m.min(c)) > 1 {
+                        return;
                     }
-                }
-                for (k, (&reach, counts)) in near.iter().zip(counts.chunks(64)).enumerate() {
-                    if reach == 0 {
-                        continue;
+                    near.fill(0);
+                    for yy in y.saturating_sub(r)..(y + r + 1).min(h) {
+                        for (n, &x) in near.iter_mut().zip(a.row(yy)) {
+                            *n |= x;
+                        }
                     }
-                    let mut few = 0u64;
-                    for (b, &c) in counts.iter().enumerate() {
-                        few |= ((c <= 1) as u64) << b;
+                    for ((d, &reach), counts) in
+                        d.iter_mut().zip(near.iter()).zip(counts.chunks(64))
+                    {
+                        if reach == 0 {
+                            continue;
+                        }
+                        let mut few = 0u64;
+                        for (b, &c) in counts.iter().enumerate() {
+                            few |= ((c <= 1) as u64) << b;
+                        }
+                        *d |= reach & few;
                     }
-                    let mut m = reach & few;
-                    while m != 0 {
-                        let b = m.trailing_zeros() as usize;
-                        m &= m - 1;
-                        d[k * 64 + b] = true;
-                    }
-                }
-            },
-        );
-        self.across.fill(0);
+                },
+            );
+        self.across.clear();
     }
 }
 
@@ -495,8 +478,9 @@ mod tests {
                     }
                 }
             }
-            let mut gathered = vec![false; w * h];
+            let mut gathered = PixelMask::new(w, h);
             mark_changed(&s, &maps, &changed, &mut gathered);
+            let gathered: Vec<bool> = (0..w * h).map(|i| gathered.contains(i)).collect();
             assert_eq!(gathered, direct, "{w}x{h}, density {density} %");
         }
     }
@@ -546,7 +530,7 @@ mod tests {
             for &i in &changed {
                 s.add(i, [(rnd() % 100) as f32 / 100.0; 3]);
             }
-            let mut dirty = vec![false; n];
+            let mut dirty = PixelMask::new(w, h);
             own_errors(&s, &maps, &changed, &mut acc);
             mark_changed(&s, &maps, &changed, &mut dirty);
             update_errors(&s, &maps, &reused, &mut acc, &dirty);

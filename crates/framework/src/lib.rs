@@ -42,7 +42,7 @@ pub mod schedule;
 use std::time::Instant;
 
 use attend_perception::{
-    Accuracy, EcMap, EcParams, FrameBuffers, Viewing, ec_map_into, ec_map_update,
+    Accuracy, EcMap, EcParams, FrameBuffers, PixelMask, Viewing, ec_map_into, ec_map_update,
 };
 
 pub use estimate::Samples;
@@ -334,7 +334,7 @@ pub fn render_frame_with_progress(
     // Error estimate and error conspicuity.
     let mut accuracy = Vec::new();
     let mut ec = EcMap::new();
-    let mut refined = vec![false; n];
+    let mut refined = PixelMask::new(w, h);
     let mut reused: Vec<Option<f32>> = vec![None; n];
     // `dirty`: the pixels whose samples or error estimates may have changed since the
     // last evaluation (None: evaluate everything). Both the error estimate and the EC
@@ -344,7 +344,7 @@ pub fn render_frame_with_progress(
                     accuracy: &mut Vec<Accuracy>,
                     ec: &mut EcMap,
                     seconds: &mut [f64; STAGES.len()],
-                    dirty: Option<&mut Vec<bool>>| {
+                    dirty: Option<&mut PixelMask>| {
         let t = Instant::now();
         match &dirty {
             Some(d) => estimate::update_errors(samples, &maps, reused, accuracy, d),
@@ -365,7 +365,7 @@ pub fn render_frame_with_progress(
         let result = match dirty {
             Some(d) => {
                 let r = ec_map_update(&buffers, settings.viewing, &settings.ec, ec, d);
-                d.iter_mut().for_each(|x| *x = false);
+                d.clear();
                 r
             }
             None => ec_map_into(&buffers, settings.viewing, &settings.ec, ec),
@@ -415,7 +415,7 @@ pub fn render_frame_with_progress(
         None,
     );
     clock = Instant::now();
-    let mut dirty = vec![false; n];
+    let mut dirty = PixelMask::new(w, h);
     // One full-quality sample for each pixel of `list` the budget allows. The shading is
     // timed as refinement; adding the samples — with remembering which pixels were
     // refined, re-estimating those whose estimate rests on their own samples and marking
@@ -424,8 +424,8 @@ pub fn render_frame_with_progress(
     let refine = |samples: &mut Samples,
                   accuracy: &mut [Accuracy],
                   budget: &mut Budget,
-                  refined: &mut [bool],
-                  dirty: &mut [bool],
+                  refined: &mut PixelMask,
+                  dirty: &mut PixelMask,
                   changes: &mut estimate::Changes,
                   list: &[usize],
                   seconds: &mut [f64; STAGES.len()],
@@ -528,7 +528,7 @@ pub fn render_frame_with_progress(
     let stats = FrameStats {
         samples: budget.used,
         rays: budget.rays,
-        refined_share: refined.iter().filter(|&&r| r).count() as f64 / n.max(1) as f64,
+        refined_share: refined.len() as f64 / n.max(1) as f64,
         reused_share: reused_pixels as f64 / n.max(1) as f64,
         ec_max: ec.max(),
         ec_mean: ec.mean(),

@@ -10,6 +10,7 @@
 use rayon::prelude::*;
 
 use crate::csf::Csf;
+use crate::mask::PixelMask;
 use crate::tracking::Tracking;
 use crate::viewing::Viewing;
 
@@ -617,9 +618,8 @@ impl Ctx<'_> {
         shape: &CellShape,
         (x0, y0): (usize, usize),
         ct: &mut CellTree,
-        changed: Option<&[bool]>,
+        changed: Option<&PixelMask>,
     ) -> Repool {
-        let w = self.b.width;
         let (bnx, nb) = (shape.x.intervals[shape.base].len(), shape.base_nodes());
         let boff = shape.offsets[shape.base];
         let cw = shape.x_parent.len();
@@ -631,14 +631,11 @@ impl Ctx<'_> {
         };
         let mut k = 0;
         for (ly, &py) in shape.y_parent.iter().enumerate() {
-            let row = &c[(y0 + ly) * w + x0..][..cw];
-            if !row.contains(&true) {
-                continue;
-            }
             let nodes = &mut ct.dirty[boff + py as usize * bnx..];
-            for (&d, &px) in row.iter().zip(&shape.x_parent) {
-                if d && !nodes[px as usize] {
-                    nodes[px as usize] = true;
+            for x in crate::mask::bits_of(c.row(y0 + ly), x0..x0 + cw) {
+                let px = shape.x_parent[x - x0] as usize;
+                if !nodes[px] {
+                    nodes[px] = true;
                     k += 1;
                 }
             }
@@ -753,10 +750,13 @@ impl Ctx<'_> {
             for (i, &(_, lw)) in xs.iter().enumerate() {
                 let k = boff + j * bnx + i;
                 if ct.dirty[k] {
-                    if fresh {
+                    let csf = if fresh {
                         ct.csf[k] = self.node_csf(&ct.agg[k], lw, lh, cache);
-                    }
-                    ct.ec[k] = self.node_ec_from(&ct.agg[k], ct.csf[k]);
+                        ct.csf[k]
+                    } else {
+                        ct.csf[k]
+                    };
+                    ct.ec[k] = self.node_ec_from(&ct.agg[k], csf);
                 }
             }
         }
@@ -772,19 +772,24 @@ impl Ctx<'_> {
                 let (fy, ny) = yc[j];
                 for (i, &(_, lw)) in xs.iter().enumerate() {
                     let (fx, nx) = xc[i];
-                    let any = (fy..fy + ny).any(|cy| {
-                        let s = child_off + cy as usize * child_nx + fx as usize;
-                        ct.dirty[s..s + nx as usize].contains(&true)
-                    });
+                    // (Everything changed in a fresh tree.)
+                    let any = fresh
+                        || (fy..fy + ny).any(|cy| {
+                            let s = child_off + cy as usize * child_nx + fx as usize;
+                            ct.dirty[s..s + nx as usize].contains(&true)
+                        });
                     if !any {
                         continue;
                     }
                     let a = pool(upper, child_nx, xc[i], yc[j]);
                     let k = off + j * xs.len() + i;
-                    if fresh {
+                    let csf = if fresh {
                         ct.csf[k] = self.node_csf(&a, lw, lh, cache);
-                    }
-                    ct.ec[k] = self.node_ec_from(&a, ct.csf[k]);
+                        ct.csf[k]
+                    } else {
+                        ct.csf[k]
+                    };
+                    ct.ec[k] = self.node_ec_from(&a, csf);
                     lower[k] = a;
                     ct.dirty[k] = true;
                 }
@@ -1007,12 +1012,13 @@ pub fn ec_map_update(
     viewing: Viewing,
     params: &EcParams,
     map: &mut EcMap,
-    changed: &[bool],
+    changed: &PixelMask,
 ) -> Result<(), PerceptionError> {
     let same_frame = map.width == buffers.width
         && map.height == buffers.height
         && map.ec.len() == buffers.width * buffers.height
-        && changed.len() == map.ec.len();
+        && changed.width() == buffers.width
+        && changed.height() == buffers.height;
     compute(buffers, viewing, params, map, same_frame.then_some(changed))
 }
 
@@ -1021,7 +1027,7 @@ fn compute(
     viewing: Viewing,
     params: &EcParams,
     map: &mut EcMap,
-    changed: Option<&[bool]>,
+    changed: Option<&PixelMask>,
 ) -> Result<(), PerceptionError> {
     buffers.check()?;
     params.check(&viewing)?;

@@ -32,6 +32,7 @@
 pub mod colormap;
 pub mod csf;
 pub mod ec;
+pub mod mask;
 pub mod tracking;
 pub mod viewing;
 
@@ -40,6 +41,7 @@ pub use ec::{
     Accuracy, EcMap, EcParams, FrameBuffers, PerceptionError, ec_map, ec_map_into, ec_map_update,
     saliency,
 };
+pub use mask::PixelMask;
 pub use tracking::Tracking;
 pub use viewing::Viewing;
 

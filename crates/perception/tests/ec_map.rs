@@ -259,7 +259,6 @@ fn low_ppd_map_is_repeatable_on_many_threads() {
 fn updating_changed_nodes_equals_a_full_recompute() {
     use attend_perception::{ec_map_into, ec_map_update};
     let (w, h) = (203usize, 151usize);
-    let n = w * h;
     let mut state = 0x2545_f491_4f6c_dd1du64;
     let mut rnd = move |m: usize| {
         state ^= state << 13;
@@ -287,7 +286,7 @@ fn updating_changed_nodes_equals_a_full_recompute() {
         // update re-pools node by node when few change, cell-wide when most do), some
         // rounds clustered in one region.
         for (round, per_mille) in [1usize, 20, 150, 600, 950, 5, 300].into_iter().enumerate() {
-            let mut changed = vec![false; n];
+            let mut changed = attend_perception::PixelMask::new(w, h);
             let (x0, x1) = if round % 2 == 0 { (0, w) } else { (40, 110) };
             for y in 0..h {
                 for x in x0..x1 {
@@ -306,7 +305,7 @@ fn updating_changed_nodes_equals_a_full_recompute() {
                         1 => Accuracy::Exact,
                         _ => Accuracy::Estimated(rnd(1000) as f32 / 2000.0),
                     };
-                    changed[i] = true;
+                    changed.insert(i);
                 }
             }
             ec_map_update(&s.buffers(), v, &p, &mut map, &changed).unwrap();
