@@ -226,26 +226,32 @@ fn shade_into(
     use rayon::prelude::*;
     let w = r.size()[0] as usize;
     let take = pixels.len().min(budget.left() as usize);
-    let shaded: Vec<Shaded> = pixels[..take]
+    let (mut batch, rays): (Vec<(usize, [f32; 3])>, Vec<u32>) = pixels[..take]
         .par_iter()
-        .map(|&i| r.shade((i % w) as u32, (i / w) as u32, s.count[i], q))
-        .collect();
+        .map(|&i| {
+            let sh = r.shade((i % w) as u32, (i / w) as u32, s.count[i], q);
+            ((i, sh.color), sh.rays)
+        })
+        .unzip();
     let clock = Instant::now();
     // Samples are kept in list order until the ray budget would be exceeded, so the
     // result is the same whatever thread shaded what.
-    let mut batch = Vec::with_capacity(take);
-    for (&i, sh) in pixels[..take].iter().zip(shaded) {
+    let mut kept = batch.len();
+    let mut spent = 0u64;
+    for (k, &n) in rays.iter().enumerate() {
         if budget
             .ray_limit
-            .is_some_and(|r| budget.rays + sh.rays as u64 > r)
+            .is_some_and(|r| budget.rays + spent + n as u64 > r)
         {
             budget.spent = true;
+            kept = k;
             break;
         }
-        batch.push((i, sh.color));
-        budget.rays += sh.rays as u64;
-        budget.used += 1;
+        spent += n as u64;
     }
+    batch.truncate(kept);
+    budget.rays += spent;
+    budget.used += kept as u64;
     s.add_batch(w, &mut batch, note);
     (batch.len(), clock.elapsed().as_secs_f64())
 }

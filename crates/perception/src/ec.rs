@@ -354,6 +354,7 @@ fn pool(children: &[Agg], nx: usize, (fx, cx): (u32, u32), (fy, cy): (u32, u32))
 /// of depth d is (x-interval at d) × (y-interval at d); an interval of length 1 carries
 /// over to the next depth unchanged, exactly as a recursive split of w into ⌈w/2⌉ and
 /// ⌊w/2⌋ (dropping empty halves) would leave it.
+#[derive(Clone)]
 struct Axis {
     /// (start, length) of each interval, per depth.
     intervals: Vec<Vec<(u32, u32)>>,
@@ -405,6 +406,7 @@ impl Axis {
 /// The split structure of one cell size, shared by every cell of that size. Nodes of
 /// depths `0..=base` are stored; `base` is the level just above single pixels (nodes of
 /// at most 2×2 pixels), which is pooled straight from the input buffers.
+#[derive(Clone)]
 struct CellShape {
     x: Axis,
     y: Axis,
@@ -472,7 +474,7 @@ struct Ctx<'a> {
     /// Cell size in pixels.
     cell: u32,
     /// ρ = ppd / √((w² + h²) / 8) for node sizes w, h ≤ cell, at `w · (cell + 1) + h`.
-    rho: Vec<f64>,
+    rho: &'a [f64],
 }
 
 /// One pixel's inputs to the EC map.
@@ -935,6 +937,12 @@ struct Tree {
     /// Per band of cells (one cell high), left to right; empty when the map was computed
     /// without keeping them.
     bands: Vec<Band>,
+    /// The frame's highest importance.
+    highest: f64,
+    /// ρ of each node size (see [`Ctx`]).
+    rho: Vec<f64>,
+    /// The quadtree shape of each cell size.
+    shapes: std::collections::HashMap<(usize, usize), CellShape>,
 }
 
 impl std::fmt::Debug for Tree {
@@ -1059,31 +1067,37 @@ fn compute(
             map.tree.bands.resize_with(h.div_ceil(cell), Band::default);
         }
     }
-    let sal = &map.saliency;
-    let highest = buffers.importance.iter().copied().fold(0.0f32, f32::max) as f64;
+    if changed.is_none() {
+        // What stays the same all frame long: the highest importance, the frequency of
+        // every node size and the quadtree shapes of the cells (square except along the
+        // right and bottom edges).
+        let t = &mut map.tree;
+        t.highest = buffers.importance.iter().copied().fold(0.0f32, f32::max) as f64;
+        t.rho = (0..=cell)
+            .flat_map(|w| (0..=cell).map(move |h| ppd / (((w * w + h * h) as f64) / 8.0).sqrt()))
+            .collect();
+        t.shapes = [cell, w % cell]
+            .into_iter()
+            .filter(|&cw| cw > 0)
+            .flat_map(|cw| {
+                [cell, h % cell]
+                    .into_iter()
+                    .filter(|&ch| ch > 0)
+                    .map(move |ch| ((cw.min(w), ch.min(h)), CellShape::new(cw.min(w), ch.min(h))))
+            })
+            .collect();
+    }
     let ctx = Ctx {
         b: buffers,
-        sal,
+        sal: &map.saliency,
         p: params,
-        s_max: params.tracking.s_max(highest),
+        s_max: params.tracking.s_max(map.tree.highest),
         leaf_beyond_cutoff,
         deg_s_per_px_frame: params.fps / ppd,
         cell: cell as u32,
-        rho: (0..=cell)
-            .flat_map(|w| (0..=cell).map(move |h| ppd / (((w * w + h * h) as f64) / 8.0).sqrt()))
-            .collect(),
+        rho: &map.tree.rho,
     };
-    // Cells are `cell` square except along the right and bottom edges.
-    let shapes: std::collections::HashMap<(usize, usize), CellShape> = [cell, w % cell]
-        .into_iter()
-        .filter(|&cw| cw > 0)
-        .flat_map(|cw| {
-            [cell, h % cell]
-                .into_iter()
-                .filter(|&ch| ch > 0)
-                .map(move |ch| ((cw.min(w), ch.min(h)), CellShape::new(cw.min(w), ch.min(h))))
-        })
-        .collect();
+    let shapes = &map.tree.shapes;
     let cells_x = w.div_ceil(cell);
     // Without kept trees, the bands' cells use per-thread trees.
     let mut unkept: Vec<Band> = Vec::new();
