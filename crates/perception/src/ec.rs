@@ -1010,11 +1010,13 @@ pub fn ec_map_into(
     compute(buffers, viewing, params, map, None)
 }
 
-/// Updates `map` — an earlier result of [`ec_map_into`] for the same frame, with the
-/// same importance, motion, viewing and parameters — after the samples or error
-/// estimates of the pixels marked in `changed` changed: only the quadtree nodes holding
-/// a changed pixel are re-pooled (the map keeps its quadtrees between calls), and the
-/// result equals a full recomputation.
+/// Updates `map` — an earlier result of [`ec_map_into`] or of this function for the same
+/// frame, with the same importance, motion, viewing and parameters — after the samples or
+/// error estimates of the pixels in `changed` changed. The result equals a full
+/// recomputation. The first update after [`ec_map_into`] recomputes the map in full and
+/// keeps its quadtrees (with what is constant within the frame: each node's CSF, the
+/// highest importance); later ones re-pool only the nodes holding a changed pixel and
+/// their ancestors.
 pub fn ec_map_update(
     buffers: &FrameBuffers,
     viewing: Viewing,
