@@ -76,6 +76,9 @@ impl Samples {
         note: Option<Note<'_>>,
     ) {
         use rayon::prelude::*;
+        if batch.is_empty() {
+            return;
+        }
         if !batch.is_sorted_by_key(|p| p.0) {
             batch.sort_unstable_by_key(|p| p.0);
         }

@@ -373,3 +373,48 @@ fn incremental_estimates_equal_a_full_recomputation() {
         assert!(f.ec == ec, "budget {budget}: EC maps differ");
     }
 }
+
+/// Empty, degenerate and word-boundary sizes (the change masks keep 64 pixels to a word,
+/// the sample bands 8 rows): every frame renders, takes exactly its sample budget (an
+/// empty one takes none), and equals itself on one and on two threads.
+#[test]
+fn odd_sizes_render_exactly_on_budget() {
+    for (w, h) in [
+        (0u32, 0u32),
+        (0, 5),
+        (5, 0),
+        (1, 1),
+        (1, 9),
+        (9, 1),
+        (63, 2),
+        (64, 3),
+        (65, 17),
+        (130, 9),
+    ] {
+        let r = Bands {
+            w,
+            h,
+            mean: [0.5, 0.4],
+            sigma: [0.3, 0.2],
+            background: 0.2,
+        };
+        let budget = (w * h) as u64 * 3 + 1;
+        let settings = FrameSettings {
+            samples: budget,
+            ..FrameSettings::default()
+        };
+        let run = |t| {
+            rayon::ThreadPoolBuilder::new()
+                .num_threads(t)
+                .build()
+                .unwrap()
+                .install(|| render_frame(&r, &[2.0, 1.0], &settings, None))
+        };
+        let (a, b) = (run(1), run(2));
+        let expected = if w * h == 0 { 0 } else { budget };
+        assert_eq!(a.stats.samples, expected, "{w}x{h}");
+        assert_eq!(a.pixels.len(), (w * h) as usize);
+        assert_eq!(a.samples, b.samples, "{w}x{h}");
+        assert_eq!(a.pixels, b.pixels, "{w}x{h}");
+    }
+}
