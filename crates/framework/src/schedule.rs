@@ -144,6 +144,14 @@ where
                         // 64 pixels at a time: a mask of those whose EC ranks high
                         // enough, then only those.
                         for (c, chunk) in ec[range.clone()].chunks(64).enumerate() {
+                            // Most chunks hold no candidate: a reduction without early
+                            // exit, which vectorises, says so first.
+                            if !chunk
+                                .iter()
+                                .fold(false, |a, &e| a | (ascending(e) >= least))
+                            {
+                                continue;
+                            }
                             let mut mask = 0u64;
                             for (j, &e) in chunk.iter().enumerate() {
                                 mask |= ((ascending(e) >= least) as u64) << j;
