@@ -13,6 +13,10 @@ use attend_framework::{
     render_frame,
 };
 
+#[path = "../tests/support/mod.rs"]
+mod support;
+use support::hash;
+
 /// Repetitions per configuration.
 const RUNS: usize = 5;
 /// Average samples per pixel per frame: about what the office shot at 640×480 takes
@@ -27,15 +31,6 @@ struct Room {
     h: u32,
     /// Camera pan in pixels per frame.
     pan: f32,
-}
-
-fn hash(mut x: u64) -> f32 {
-    x ^= x >> 33;
-    x = x.wrapping_mul(0xff51_afd7_ed55_8ccd);
-    x ^= x >> 33;
-    x = x.wrapping_mul(0xc4ce_b9fe_1a85_ec53);
-    x ^= x >> 33;
-    (x >> 40) as f32 / (1u64 << 24) as f32
 }
 
 impl Room {

@@ -30,11 +30,10 @@ pub struct Note<'a> {
     pub maps: &'a Maps,
     /// The pixels that took a refinement sample this frame.
     pub refined: &'a mut PixelMask,
-    /// The pixels whose samples or estimate changed since the last evaluation.
-    pub dirty: &'a mut PixelMask,
     /// Per pixel: the relative error, updated where it rests on the pixel's own samples.
     pub accuracy: &'a mut [Accuracy],
-    /// The changes to spread to neighbours (see [`Changes::spread`]).
+    /// What changed since the last evaluation (to be spread to neighbours with
+    /// [`Changes::spread`]).
     pub changes: &'a mut Changes,
 }
 
@@ -105,13 +104,14 @@ impl Samples {
             });
             return;
         };
-        let words = note.changes.across.words_per_row();
+        let changes = note.changes;
+        let words = changes.across.words_per_row();
         let object = &note.maps.object;
         let band_words = BATCH_BAND_ROWS * words;
         sums.zip(note.refined.words_mut().par_chunks_mut(band_words))
-            .zip(note.dirty.words_mut().par_chunks_mut(band_words))
+            .zip(changes.changed.words_mut().par_chunks_mut(band_words))
             .zip(note.accuracy.par_chunks_mut(bp))
-            .zip(note.changes.across.words_mut().par_chunks_mut(band_words))
+            .zip(changes.across.words_mut().par_chunks_mut(band_words))
             .for_each(
                 |(((((b, ((sum, sq), count)), refined), dirty), accuracy), across)| {
                     for &(i, c) in &batch[starts[b]..starts[b + 1]] {
@@ -185,7 +185,7 @@ fn own_estimate(object: u32, sum: &[f32; 3], sum_sq: &[f32; 3], n: u32) -> Optio
     })
 }
 
-/// Recomputes the relative error of the pixels marked in `dirty` (see [`mark_changed`])
+/// Recomputes the relative error of the pixels in `dirty` (see [`mark_changed`])
 /// that have at most one sample — whose estimate pools neighbours or was reused; the
 /// others keep their value in `out`, which must hold an earlier result of
 /// [`relative_errors`] for the same frame, brought up to date by [`own_errors`] (or
@@ -246,12 +246,13 @@ fn estimate_rows(
 /// themselves, and every pixel within the 7×7 window of one that still has at most one
 /// sample (its estimate pools its neighbours). [`Changes`] does the same as samples are
 /// added.
-pub fn mark_changed(s: &Samples, maps: &Maps, changed: &[usize], dirty: &mut PixelMask) {
+pub fn mark_changed(s: &Samples, maps: &Maps, changed: &[usize]) -> PixelMask {
     let mut c = Changes::new(maps.width, maps.height);
     for &j in changed {
-        c.mark(j, dirty);
+        c.mark(j);
     }
-    c.spread(s, dirty);
+    c.spread(s);
+    c.changed
 }
 
 /// What new samples change, noted pixel by pixel as each sample is added — while the
@@ -264,8 +265,10 @@ pub fn mark_changed(s: &Samples, maps: &Maps, changed: &[usize], dirty: &mut Pix
 /// 640×480.
 #[derive(Clone, Debug)]
 pub struct Changes {
-    /// Pixel (x, y): a changed pixel lies within the window's half width of it along
-    /// its row.
+    /// The pixels whose samples or estimate changed since the last [`Changes::clear`].
+    changed: PixelMask,
+    /// Pixel (x, y): a pixel noted since the last [`Changes::spread`] lies within the
+    /// window's half width of it along its row.
     across: PixelMask,
 }
 
@@ -273,12 +276,23 @@ impl Changes {
     /// Nothing changed yet, in a `width × height` image.
     pub fn new(width: usize, height: usize) -> Self {
         Self {
+            changed: PixelMask::new(width, height),
             across: PixelMask::new(width, height),
         }
     }
 
-    fn mark(&mut self, i: usize, dirty: &mut PixelMask) {
-        dirty.insert(i);
+    /// The pixels whose samples or estimate changed.
+    pub fn pixels(&self) -> &PixelMask {
+        &self.changed
+    }
+
+    /// Forgets what changed (once the estimates and the EC map have taken it in).
+    pub fn clear(&mut self) {
+        self.changed.clear();
+    }
+
+    fn mark(&mut self, i: usize) {
+        self.changed.insert(i);
         let (w, words) = (self.across.width(), self.across.words_per_row());
         let y = i / w;
         set_span(
@@ -288,9 +302,9 @@ impl Changes {
         );
     }
 
-    /// Marks in `dirty` every pixel with at most one sample within the 7×7 window of a
-    /// pixel noted since the last call, and starts over.
-    pub fn spread(&mut self, s: &Samples, dirty: &mut PixelMask) {
+    /// Marks as changed every pixel with at most one sample within the 7×7 window of a
+    /// pixel noted since the last call.
+    pub fn spread(&mut self, s: &Samples) {
         use rayon::prelude::*;
         let a = &self.across;
         let (w, h, words) = (a.width(), a.height(), a.words_per_row());
@@ -300,7 +314,7 @@ impl Changes {
         let r = NEIGHBOUR_RADIUS as usize;
         // Along columns, for the pixels whose estimate pools neighbours — in rows that
         // have any (after the first rounds, most pixels have two samples or more).
-        dirty
+        self.changed
             .words_mut()
             .par_chunks_mut(words)
             .enumerate()
@@ -481,8 +495,7 @@ mod tests {
                     }
                 }
             }
-            let mut gathered = PixelMask::new(w, h);
-            mark_changed(&s, &maps, &changed, &mut gathered);
+            let gathered = mark_changed(&s, &maps, &changed);
             let gathered: Vec<bool> = (0..w * h).map(|i| gathered.contains(i)).collect();
             assert_eq!(gathered, direct, "{w}x{h}, density {density} %");
         }
@@ -533,9 +546,8 @@ mod tests {
             for &i in &changed {
                 s.add(i, [(rnd() % 100) as f32 / 100.0; 3]);
             }
-            let mut dirty = PixelMask::new(w, h);
             own_errors(&s, &maps, &changed, &mut acc);
-            mark_changed(&s, &maps, &changed, &mut dirty);
+            let dirty = mark_changed(&s, &maps, &changed);
             update_errors(&s, &maps, &reused, &mut acc, &dirty);
             let mut full = Vec::new();
             relative_errors(&s, &maps, &reused, &mut full);

@@ -213,8 +213,8 @@ fn lap(seconds: &mut [f64; STAGES.len()], k: usize, clock: &mut Instant) {
 }
 
 /// Shades one sample for each pixel of `pixels` (each at most once) the budget allows
-/// and adds them (see [`Samples::add_batch`] for `note`); returns how many were added
-/// and the seconds spent adding them (the bookkeeping after the shading).
+/// and adds them (see [`Samples::add_batch`] for `note`); returns the seconds spent
+/// adding them (the bookkeeping after the shading).
 fn shade_into(
     r: &dyn Renderer,
     s: &mut Samples,
@@ -222,7 +222,7 @@ fn shade_into(
     pixels: &[usize],
     q: Quality,
     note: Option<estimate::Note<'_>>,
-) -> (usize, f64) {
+) -> f64 {
     use rayon::prelude::*;
     let w = r.size()[0] as usize;
     let take = pixels.len().min(budget.left() as usize);
@@ -253,7 +253,7 @@ fn shade_into(
     budget.rays += spent;
     budget.used += kept as u64;
     s.add_batch(w, &mut batch, note);
-    (batch.len(), clock.elapsed().as_secs_f64())
+    clock.elapsed().as_secs_f64()
 }
 
 impl Frame {
@@ -328,7 +328,7 @@ pub fn render_frame_with_progress(
     let first: Vec<usize> = (0..n)
         .filter(|&i| settings.first_order.contains(i % w, i / w))
         .collect();
-    let _ = shade_into(
+    shade_into(
         renderer,
         &mut samples,
         &mut budget,
@@ -342,7 +342,7 @@ pub fn render_frame_with_progress(
     let mut ec = EcMap::new();
     let mut refined = PixelMask::new(w, h);
     let mut reused: Vec<Option<f32>> = vec![None; n];
-    // `dirty`: the pixels whose samples or error estimates may have changed since the
+    // `changes`: the pixels whose samples or error estimates may have changed since the
     // last evaluation (None: evaluate everything). Both the error estimate and the EC
     // map are then updated only there, with results equal to a full recomputation.
     let evaluate = |samples: &Samples,
@@ -350,10 +350,10 @@ pub fn render_frame_with_progress(
                     accuracy: &mut Vec<Accuracy>,
                     ec: &mut EcMap,
                     seconds: &mut [f64; STAGES.len()],
-                    dirty: Option<&mut PixelMask>| {
+                    changes: Option<&mut estimate::Changes>| {
         let t = Instant::now();
-        match &dirty {
-            Some(d) => estimate::update_errors(samples, &maps, reused, accuracy, d),
+        match &changes {
+            Some(c) => estimate::update_errors(samples, &maps, reused, accuracy, c.pixels()),
             None => estimate::relative_errors(samples, &maps, reused, accuracy),
         }
         seconds[STAGE_ERROR] += t.elapsed().as_secs_f64();
@@ -368,10 +368,10 @@ pub fn render_frame_with_progress(
             motion: &maps.motion,
             importance: &maps.task,
         };
-        let result = match dirty {
-            Some(d) => {
-                let r = ec_map_update(&buffers, settings.viewing, &settings.ec, ec, d);
-                d.clear();
+        let result = match changes {
+            Some(c) => {
+                let r = ec_map_update(&buffers, settings.viewing, &settings.ec, ec, c.pixels());
+                c.clear();
                 r
             }
             None => ec_map_into(&buffers, settings.viewing, &settings.ec, ec),
@@ -421,7 +421,6 @@ pub fn render_frame_with_progress(
         None,
     );
     clock = Instant::now();
-    let mut dirty = PixelMask::new(w, h);
     // One full-quality sample for each pixel of `list` the budget allows. The shading is
     // timed as refinement; adding the samples — with remembering which pixels were
     // refined, re-estimating those whose estimate rests on their own samples and marking
@@ -431,7 +430,6 @@ pub fn render_frame_with_progress(
                   accuracy: &mut [Accuracy],
                   budget: &mut Budget,
                   refined: &mut PixelMask,
-                  dirty: &mut PixelMask,
                   changes: &mut estimate::Changes,
                   list: &[usize],
                   seconds: &mut [f64; STAGES.len()],
@@ -439,15 +437,14 @@ pub fn render_frame_with_progress(
         let note = estimate::Note {
             maps: &maps,
             refined,
-            dirty,
             accuracy,
             changes,
         };
-        let (_, noting) = shade_into(renderer, samples, budget, list, Quality::Full, Some(note));
+        let noting = shade_into(renderer, samples, budget, list, Quality::Full, Some(note));
         lap(seconds, STAGE_REFINE, clock);
         seconds[STAGE_REFINE] -= noting;
         seconds[STAGE_ERROR] += noting;
-        changes.spread(samples, dirty);
+        changes.spread(samples);
         lap(seconds, STAGE_ERROR, clock);
     };
     let mut stop = Stop::Budget;
@@ -479,7 +476,6 @@ pub fn render_frame_with_progress(
             &mut accuracy,
             &mut budget,
             &mut refined,
-            &mut dirty,
             &mut changes,
             &list,
             &mut seconds,
@@ -495,7 +491,7 @@ pub fn render_frame_with_progress(
                 &mut accuracy,
                 &mut ec,
                 &mut seconds,
-                Some(&mut dirty),
+                Some(&mut changes),
             );
             round += 1;
             report(budget.used, round, &ec);
@@ -518,7 +514,6 @@ pub fn render_frame_with_progress(
                 &mut accuracy,
                 &mut budget,
                 &mut refined,
-                &mut dirty,
                 &mut changes,
                 &list,
                 &mut seconds,

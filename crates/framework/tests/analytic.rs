@@ -1,8 +1,11 @@
 //! The framework against an analytic renderer with known mean and noise per object.
 
 use attend_framework::{
-    FrameSettings, Mode, NO_OBJECT, Primary, Quality, Renderer, Shaded, Stop, render_frame,
+    Frame, FrameSettings, Mode, NO_OBJECT, Primary, Quality, Renderer, Shaded, Stop, render_frame,
 };
+
+mod support;
+use support::hash;
 
 /// Three vertical bands: object 0, object 1, background. Each object has a known mean
 /// grey and noise of known standard deviation (uniform, from a hash of pixel and index).
@@ -12,15 +15,6 @@ struct Bands {
     mean: [f32; 2],
     sigma: [f32; 2],
     background: f32,
-}
-
-fn hash(mut x: u64) -> f32 {
-    x ^= x >> 33;
-    x = x.wrapping_mul(0xff51_afd7_ed55_8ccd);
-    x ^= x >> 33;
-    x = x.wrapping_mul(0xc4ce_b9fe_1a85_ec53);
-    x ^= x >> 33;
-    (x >> 40) as f32 / (1u64 << 24) as f32
 }
 
 impl Bands {
@@ -250,6 +244,16 @@ fn noiseless_objects_fill_exactly_from_the_first_order_pass() {
     }
 }
 
+/// A frame of `r` (object 0 twice as important as object 1) rendered on `threads`
+/// threads.
+fn on_threads(threads: usize, r: &Bands, settings: &FrameSettings) -> Frame {
+    rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()
+        .unwrap()
+        .install(|| render_frame(r, &[2.0, 1.0], settings, None))
+}
+
 #[test]
 fn identical_frames_for_one_and_two_threads() {
     let r = bands(0.3);
@@ -257,14 +261,7 @@ fn identical_frames_for_one_and_two_threads() {
         samples: 96 * 64 * 3,
         ..FrameSettings::default()
     };
-    let run = |t| {
-        rayon::ThreadPoolBuilder::new()
-            .num_threads(t)
-            .build()
-            .unwrap()
-            .install(|| render_frame(&r, &[2.0, 1.0], &settings, None))
-    };
-    let (a, b) = (run(1), run(2));
+    let (a, b) = (on_threads(1, &r, &settings), on_threads(2, &r, &settings));
     assert_eq!(a.samples, b.samples);
     assert_eq!(a.pixels, b.pixels);
 }
@@ -403,14 +400,7 @@ fn odd_sizes_render_exactly_on_budget() {
             samples: budget,
             ..FrameSettings::default()
         };
-        let run = |t| {
-            rayon::ThreadPoolBuilder::new()
-                .num_threads(t)
-                .build()
-                .unwrap()
-                .install(|| render_frame(&r, &[2.0, 1.0], &settings, None))
-        };
-        let (a, b) = (run(1), run(2));
+        let (a, b) = (on_threads(1, &r, &settings), on_threads(2, &r, &settings));
         let expected = if w * h == 0 { 0 } else { budget };
         assert_eq!(a.stats.samples, expected, "{w}x{h}");
         assert_eq!(a.pixels.len(), (w * h) as usize);

@@ -71,6 +71,59 @@ pub struct FrameBuffers<'a> {
     pub importance: &'a [f32],
 }
 
+/// The per-pixel inputs of an EC map, owned: for a caller that assembles a frame itself
+/// (another renderer's output, a test, a benchmark). [`FrameData::buffers`] lends them.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct FrameData {
+    /// Image width in pixels.
+    pub width: usize,
+    /// Image height in pixels.
+    pub height: usize,
+    /// Σc per pixel (linear RGB).
+    pub sum: Vec<[f32; 3]>,
+    /// Σc² per pixel, per channel.
+    pub sum_sq: Vec<[f32; 3]>,
+    /// Number of samples per pixel.
+    pub count: Vec<u32>,
+    /// Per-pixel accuracy.
+    pub accuracy: Vec<Accuracy>,
+    /// Image motion in pixels per frame.
+    pub motion: Vec<[f32; 2]>,
+    /// Task importance.
+    pub importance: Vec<f32>,
+}
+
+impl FrameData {
+    /// A `width × height` frame without samples: errors unknown, no motion, importance 1.
+    pub fn new(width: usize, height: usize) -> Self {
+        let n = width * height;
+        Self {
+            width,
+            height,
+            sum: vec![[0.0; 3]; n],
+            sum_sq: vec![[0.0; 3]; n],
+            count: vec![0; n],
+            accuracy: vec![Accuracy::Unknown; n],
+            motion: vec![[0.0; 2]; n],
+            importance: vec![1.0; n],
+        }
+    }
+
+    /// The frame as the EC map's input.
+    pub fn buffers(&self) -> FrameBuffers<'_> {
+        FrameBuffers {
+            width: self.width,
+            height: self.height,
+            sum: &self.sum,
+            sum_sq: &self.sum_sq,
+            count: &self.count,
+            accuracy: &self.accuracy,
+            motion: &self.motion,
+            importance: &self.importance,
+        }
+    }
+}
+
 /// Parameters of the EC map; `Default` gives SPEC §5's values.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct EcParams {

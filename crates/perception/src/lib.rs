@@ -38,8 +38,8 @@ pub mod viewing;
 
 pub use csf::{Csf, CsfVariant};
 pub use ec::{
-    Accuracy, EcMap, EcParams, FrameBuffers, PerceptionError, ec_map, ec_map_into, ec_map_update,
-    saliency,
+    Accuracy, EcMap, EcParams, FrameBuffers, FrameData, PerceptionError, ec_map, ec_map_into,
+    ec_map_update, saliency,
 };
 pub use mask::PixelMask;
 pub use tracking::Tracking;

@@ -7,14 +7,13 @@
 //! let mut m = PixelMask::new(100, 3);
 //! m.insert(2 * 100 + 70);
 //! assert!(m.contains(270) && !m.contains(269));
-//! assert!(m.any_in_row(2, 64..71) && !m.any_in_row(2, 0..70));
 //! assert_eq!(m.row_pixels(2).collect::<Vec<_>>(), [70]);
 //! m.clear();
 //! assert!(!m.contains(270));
 //! ```
 
 /// One bit per pixel of a `width × height` image; each row starts a new 64-bit word, so
-/// rows can be handed to threads separately ([`PixelMask::rows_mut`]).
+/// bands of rows can be handed to threads separately ([`PixelMask::words_mut`]).
 #[derive(Clone, Debug, Default, PartialEq, Eq)]
 pub struct PixelMask {
     width: usize,
@@ -83,19 +82,9 @@ impl PixelMask {
         &self.bits[y * self.words..(y + 1) * self.words]
     }
 
-    /// Bands of `rows` rows' words, for filling in parallel.
-    pub fn rows_mut(&mut self, rows: usize) -> std::slice::ChunksMut<'_, u64> {
-        self.bits.chunks_mut((rows * self.words).max(1))
-    }
-
     /// The words, all rows, in order (for parallel iteration over bands of rows).
     pub fn words_mut(&mut self) -> &mut [u64] {
         &mut self.bits
-    }
-
-    /// Whether any pixel of row `y` with x in `xs` is in the set.
-    pub fn any_in_row(&self, y: usize, xs: std::ops::Range<usize>) -> bool {
-        words_in(self.row(y), xs).any(|(_, w)| w != 0)
     }
 
     /// The x of every pixel of row `y` in the set, ascending.
@@ -157,8 +146,7 @@ mod tests {
                 let expect: Vec<usize> = set.iter().filter(|&&i| i / w == y).map(|&i| i % w).collect();
                 prop_assert_eq!(m.row_pixels(y).collect::<Vec<_>>(), expect.clone());
                 let inside: Vec<usize> = expect.iter().copied().filter(|x| (a..b).contains(x)).collect();
-                prop_assert_eq!(bits_of(m.row(y), a..b).collect::<Vec<_>>(), inside.clone());
-                prop_assert_eq!(m.any_in_row(y, a..b), !inside.is_empty());
+                prop_assert_eq!(bits_of(m.row(y), a..b).collect::<Vec<_>>(), inside);
             }
             prop_assert_eq!(m.len(), set.len());
             prop_assert_eq!(m.is_empty(), set.is_empty());

@@ -1,7 +1,7 @@
 //! Properties of the conspicuity formula and of the EC map on synthetic buffers.
 
 use attend_perception::{
-    Accuracy, Csf, EcParams, FrameBuffers, Tracking, Viewing, ec_map, error_conspicuity,
+    Accuracy, Csf, EcParams, FrameData, Tracking, Viewing, ec_map, error_conspicuity,
 };
 use proptest::prelude::*;
 
@@ -47,50 +47,38 @@ proptest! {
     }
 }
 
-struct Synthetic {
-    w: usize,
-    h: usize,
-    sum: Vec<[f32; 3]>,
-    sum_sq: Vec<[f32; 3]>,
-    count: Vec<u32>,
-    accuracy: Vec<Accuracy>,
-    motion: Vec<[f32; 2]>,
-    importance: Vec<f32>,
+/// A synthetic frame with test helpers.
+struct Synthetic(FrameData);
+
+impl std::ops::Deref for Synthetic {
+    type Target = FrameData;
+    fn deref(&self) -> &FrameData {
+        &self.0
+    }
+}
+
+impl std::ops::DerefMut for Synthetic {
+    fn deref_mut(&mut self) -> &mut FrameData {
+        &mut self.0
+    }
 }
 
 impl Synthetic {
     /// Every pixel has `k` samples of mean `m` and per-sample standard deviation
     /// `sigma` (sums set exactly so the sample variance is sigma²).
     fn uniform(w: usize, h: usize, k: u32, m: f32, sigma: f32, importance: f32) -> Self {
-        let n = w * h;
         let kf = k as f32;
         let s = m * kf;
         // Σc² = (k−1)σ² + k·m².
         let s2 = (kf - 1.0) * sigma * sigma + kf * m * m;
         let rel = sigma / (kf.sqrt() * m);
-        Self {
-            w,
-            h,
-            sum: vec![[s; 3]; n],
-            sum_sq: vec![[s2; 3]; n],
-            count: vec![k; n],
-            accuracy: vec![Accuracy::Estimated(rel); n],
-            motion: vec![[0.0; 2]; n],
-            importance: vec![importance; n],
-        }
-    }
-
-    fn buffers(&self) -> FrameBuffers<'_> {
-        FrameBuffers {
-            width: self.w,
-            height: self.h,
-            sum: &self.sum,
-            sum_sq: &self.sum_sq,
-            count: &self.count,
-            accuracy: &self.accuracy,
-            motion: &self.motion,
-            importance: &self.importance,
-        }
+        let mut f = FrameData::new(w, h);
+        f.sum.fill([s; 3]);
+        f.sum_sq.fill([s2; 3]);
+        f.count.fill(k);
+        f.accuracy.fill(Accuracy::Estimated(rel));
+        f.importance.fill(importance);
+        Self(f)
     }
 
     fn set_rect(
@@ -103,7 +91,7 @@ impl Synthetic {
     ) {
         for y in y0..y1 {
             for x in x0..x1 {
-                f(self, y * self.w + x);
+                f(self, y * self.width + x);
             }
         }
     }

@@ -1,19 +1,10 @@
 //! The synthetic frames both EC-map benchmarks measure.
 
-use attend_perception::{Accuracy, FrameBuffers};
+use attend_perception::{Accuracy, FrameData};
 
 /// A synthetic frame after a first-order pass: 1 sample in 8 pixels, the rest estimated
 /// from neighbours; a task object (importance 3) moving over a still background.
-pub struct Frame {
-    pub w: usize,
-    pub h: usize,
-    pub sum: Vec<[f32; 3]>,
-    pub sum_sq: Vec<[f32; 3]>,
-    pub count: Vec<u32>,
-    pub accuracy: Vec<Accuracy>,
-    pub motion: Vec<[f32; 2]>,
-    pub importance: Vec<f32>,
-}
+pub type Frame = FrameData;
 
 pub fn frame(w: usize, h: usize) -> Frame {
     frame_with(w, h, false)
@@ -25,17 +16,8 @@ pub fn refined(w: usize, h: usize) -> Frame {
 }
 
 fn frame_with(w: usize, h: usize, all_sampled: bool) -> Frame {
-    let n = w * h;
-    let mut f = Frame {
-        w,
-        h,
-        sum: vec![[0.0; 3]; n],
-        sum_sq: vec![[0.0; 3]; n],
-        count: vec![0; n],
-        accuracy: vec![Accuracy::Estimated(0.2); n],
-        motion: vec![[0.0; 2]; n],
-        importance: vec![1.0; n],
-    };
+    let mut f = FrameData::new(w, h);
+    f.accuracy.fill(Accuracy::Estimated(0.2));
     let mut state = 12345u32;
     for y in 0..h {
         for x in 0..w {
@@ -64,22 +46,6 @@ fn frame_with(w: usize, h: usize, all_sampled: bool) -> Frame {
         }
     }
     f
-}
-
-impl Frame {
-    /// The frame as the EC map's input.
-    pub fn buffers(&self) -> FrameBuffers<'_> {
-        FrameBuffers {
-            width: self.w,
-            height: self.h,
-            sum: &self.sum,
-            sum_sq: &self.sum_sq,
-            count: &self.count,
-            accuracy: &self.accuracy,
-            motion: &self.motion,
-            importance: &self.importance,
-        }
-    }
 }
 
 /// The benchmarked configurations: size and label.
