@@ -64,10 +64,10 @@ impl Samples {
     }
 
     /// Adds a batch of samples — (pixel, colour), each pixel at most once — in parallel
-    /// over bands of rows, `width` pixels a row. With `note`, also does for each pixel
-    /// what [`Changes`] and [`own_errors`] would, in the same pass (while the pixel's
-    /// sums are in cache), and marks it refined. The result does not depend on the
-    /// batch's order or the thread count.
+    /// over bands of rows, `width` pixels a row. With `note`, also re-estimates each
+    /// pixel's error as [`own_errors`] would, in the same pass (while the pixel's sums are
+    /// in cache), and marks it refined and changed (see [`Changes`]). The result does not
+    /// depend on the batch's order or the thread count.
     pub fn add_batch(
         &mut self,
         width: usize,
@@ -81,8 +81,7 @@ impl Samples {
         if !batch.is_sorted_by_key(|p| p.0) {
             batch.sort_unstable_by_key(|p| p.0);
         }
-        let w = width.max(1);
-        let bp = BATCH_BAND_ROWS * w;
+        let bp = BATCH_BAND_ROWS * width.max(1);
         let bands = self.count.len().div_ceil(bp);
         // Where each band's samples start in the batch.
         let starts: Vec<usize> = (0..=bands)
@@ -104,30 +103,58 @@ impl Samples {
             });
             return;
         };
-        let changes = note.changes;
-        let words = changes.across.words_per_row();
         let object = &note.maps.object;
-        let band_words = BATCH_BAND_ROWS * words;
-        sums.zip(note.refined.words_mut().par_chunks_mut(band_words))
-            .zip(changes.changed.words_mut().par_chunks_mut(band_words))
-            .zip(note.accuracy.par_chunks_mut(bp))
-            .zip(changes.across.words_mut().par_chunks_mut(band_words))
-            .for_each(
-                |(((((b, ((sum, sq), count)), refined), dirty), accuracy), across)| {
-                    for &(i, c) in &batch[starts[b]..starts[b + 1]] {
-                        let j = i - b * bp;
-                        add_to(&mut sum[j], &mut sq[j], &mut count[j], c);
-                        let (x, row) = (j % w, j / w);
-                        let bit = (row * words + x / 64, 1 << (x % 64));
-                        refined[bit.0] |= bit.1;
-                        dirty[bit.0] |= bit.1;
-                        set_span(&mut across[row * words..(row + 1) * words], x, w);
-                        if let Some(a) = own_estimate(object[i], &sum[j], &sq[j], count[j]) {
-                            accuracy[j] = a;
-                        }
+        sums.zip(note.accuracy.par_chunks_mut(bp)).for_each(
+            |((b, ((sum, sq), count)), accuracy)| {
+                for &(i, c) in &batch[starts[b]..starts[b + 1]] {
+                    let j = i - b * bp;
+                    add_to(&mut sum[j], &mut sq[j], &mut count[j], c);
+                    if let Some(a) = own_estimate(object[i], &sum[j], &sq[j], count[j]) {
+                        accuracy[j] = a;
                     }
-                },
-            );
+                }
+            },
+        );
+        let pixels: Vec<usize> = batch.iter().map(|p| p.0).collect();
+        insert_sorted(&pixels, note.refined, &mut note.changes.changed);
+    }
+
+    /// Shades one sample for each pixel of `pixels` — in ascending order, each at most
+    /// once — with `shade(pixel, samples so far) → (colour, rays)`, and adds each as
+    /// [`Samples::add_batch`] with `note` would, right after shading it: the work is
+    /// split by pixel ranges over the threads, and a pixel's sums, error estimate and
+    /// object id are touched only by the thread that shaded it, while they are in its
+    /// cache. Returns the rays spent, and the seconds spent adding — the threads' time
+    /// spent adding divided by their number, plus the marking of the refined and changed
+    /// pixels. The result does not depend on the thread count. (Unordered or repeated
+    /// pixels are sorted and taken once.)
+    pub fn shade_and_add<F>(&mut self, pixels: &[usize], shade: F, note: Note<'_>) -> (u64, f64)
+    where
+        F: Fn(usize, u32) -> ([f32; 3], u32) + Sync,
+    {
+        let sorted;
+        let pixels = if pixels.windows(2).all(|p| p[0] < p[1]) {
+            pixels
+        } else {
+            let mut copy = pixels.to_vec();
+            copy.sort_unstable();
+            copy.dedup();
+            sorted = copy;
+            &sorted
+        };
+        let slots = Slots {
+            start: 0,
+            sum: &mut self.sum,
+            sum_sq: &mut self.sum_sq,
+            count: &mut self.count,
+            accuracy: note.accuracy,
+            object: &note.maps.object,
+        };
+        let (rays, adding) = slots.shade_and_add(pixels, &shade);
+        let clock = std::time::Instant::now();
+        insert_sorted(pixels, note.refined, &mut note.changes.changed);
+        let threads = rayon::current_num_threads().max(1) as f64;
+        (rays, adding / threads + clock.elapsed().as_secs_f64())
     }
 
     /// Mean colour of pixel `i` (black without samples).
@@ -135,6 +162,133 @@ impl Samples {
         let n = self.count[i].max(1) as f32;
         self.sum[i].map(|s| s / n)
     }
+}
+
+/// Pixels a thread shades before it adds their samples, in [`Samples::shade_and_add`]:
+/// small enough for the pixels' sums to stay in its cache between the two, large enough
+/// for the time spent adding to be timed once per unit.
+const SHADE_UNIT: usize = 64;
+
+/// A pixel of a unit of [`Slots::shade_and_add`]: its state, and its new sample.
+#[derive(Clone, Copy, Default)]
+struct Unit {
+    sum: [f32; 3],
+    sum_sq: [f32; 3],
+    count: u32,
+    object: u32,
+    colour: [f32; 3],
+}
+
+/// The per-pixel state of a range of pixels starting at `start`.
+struct Slots<'a> {
+    start: usize,
+    sum: &'a mut [[f32; 3]],
+    sum_sq: &'a mut [[f32; 3]],
+    count: &'a mut [u32],
+    accuracy: &'a mut [Accuracy],
+    object: &'a [u32],
+}
+
+impl Slots<'_> {
+    /// The pixels below `p`, and the rest.
+    fn split_at(self, p: usize) -> (Self, Self) {
+        let k = p - self.start;
+        let (sum, sum_b) = self.sum.split_at_mut(k);
+        let (sum_sq, sum_sq_b) = self.sum_sq.split_at_mut(k);
+        let (count, count_b) = self.count.split_at_mut(k);
+        let (accuracy, accuracy_b) = self.accuracy.split_at_mut(k);
+        let (object, object_b) = self.object.split_at(k);
+        (
+            Slots {
+                start: self.start,
+                sum,
+                sum_sq,
+                count,
+                accuracy,
+                object,
+            },
+            Slots {
+                start: p,
+                sum: sum_b,
+                sum_sq: sum_sq_b,
+                count: count_b,
+                accuracy: accuracy_b,
+                object: object_b,
+            },
+        )
+    }
+
+    /// Shades and adds `pixels` (ascending, within this range): halves in parallel down
+    /// to [`SHADE_UNIT`] pixels. Returns the rays and the thread-seconds spent adding.
+    fn shade_and_add<F>(self, pixels: &[usize], shade: &F) -> (u64, f64)
+    where
+        F: Fn(usize, u32) -> ([f32; 3], u32) + Sync,
+    {
+        if pixels.len() > SHADE_UNIT {
+            let mid = pixels.len() / 2;
+            let (a, b) = self.split_at(pixels[mid]);
+            let (x, y) = rayon::join(
+                || a.shade_and_add(&pixels[..mid], shade),
+                || b.shade_and_add(&pixels[mid..], shade),
+            );
+            return (x.0 + y.0, x.1 + y.1);
+        }
+        // Each pixel's state is read before it is shaded — the reads' cache misses then
+        // overlap the shading instead of stalling the adding — and written back after.
+        let mut unit = [Unit::default(); SHADE_UNIT];
+        let mut rays = 0u64;
+        for (u, &i) in unit.iter_mut().zip(pixels) {
+            let j = i - self.start;
+            u.sum = self.sum[j];
+            u.sum_sq = self.sum_sq[j];
+            u.count = self.count[j];
+            u.object = self.object[j];
+            let (colour, n) = shade(i, u.count);
+            u.colour = colour;
+            rays += n as u64;
+        }
+        let clock = std::time::Instant::now();
+        for (u, &i) in unit.iter_mut().zip(pixels) {
+            let j = i - self.start;
+            add_to(&mut u.sum, &mut u.sum_sq, &mut u.count, u.colour);
+            self.sum[j] = u.sum;
+            self.sum_sq[j] = u.sum_sq;
+            self.count[j] = u.count;
+            if let Some(a) = own_estimate(u.object, &u.sum, &u.sum_sq, u.count) {
+                self.accuracy[j] = a;
+            }
+        }
+        (rays, clock.elapsed().as_secs_f64())
+    }
+}
+
+/// Inserts `pixels` (ascending) into both masks (of the same size), in parallel over
+/// bands of rows.
+fn insert_sorted(pixels: &[usize], a: &mut PixelMask, b: &mut PixelMask) {
+    use rayon::prelude::*;
+    let (w, words) = (a.width(), a.words_per_row());
+    if pixels.is_empty() || words == 0 {
+        return;
+    }
+    let bp = BATCH_BAND_ROWS * w;
+    let bands = a.height().div_ceil(BATCH_BAND_ROWS);
+    let starts: Vec<usize> = (0..=bands)
+        .map(|k| pixels.partition_point(|&i| i < k * bp))
+        .collect();
+    let band_words = BATCH_BAND_ROWS * words;
+    a.words_mut()
+        .par_chunks_mut(band_words)
+        .zip(b.words_mut().par_chunks_mut(band_words))
+        .enumerate()
+        .for_each(|(k, (a, b))| {
+            for &i in &pixels[starts[k]..starts[k + 1]] {
+                let j = i - k * bp;
+                let word = j / w * words + j % w / 64;
+                let bit = 1u64 << (j % w % 64);
+                a[word] |= bit;
+                b[word] |= bit;
+            }
+        });
 }
 
 fn luminance(c: [f32; 3]) -> f64 {
@@ -249,26 +403,25 @@ fn estimate_rows(
 pub fn mark_changed(s: &Samples, maps: &Maps, changed: &[usize]) -> PixelMask {
     let mut c = Changes::new(maps.width, maps.height);
     for &j in changed {
-        c.mark(j);
+        c.changed.insert(j);
     }
     c.spread(s);
     c.changed
 }
 
-/// What new samples change, noted pixel by pixel as each sample is added — while the
-/// pixel's sums are in cache — then spread to the neighbours whose estimates pool them.
+/// What new samples change: the pixels that took them, noted as they are added, then
+/// spread to the neighbours whose estimates pool them.
 ///
-/// Dilated rather than scattered pixel by pixel: each changed pixel sets its row span of
-/// the 7×7 window in a bit mask, then a parallel pass over the rows ORs the masks of the
-/// rows within reach, 64 pixels to a word, and takes the pixels whose estimate pools
-/// neighbours — where checking each changed pixel's 49 neighbours cost 3 ms a round at
-/// 640×480.
+/// Dilated rather than scattered pixel by pixel: the changed pixels' row spans of the 7×7
+/// window are taken 64 pixels to a word, then a parallel pass over the rows ORs the spans
+/// of the rows within reach and keeps the pixels whose estimate pools neighbours — where
+/// checking each changed pixel's 49 neighbours cost 3 ms a round at 640×480.
 #[derive(Clone, Debug)]
 pub struct Changes {
     /// The pixels whose samples or estimate changed since the last [`Changes::clear`].
     changed: PixelMask,
-    /// Pixel (x, y): a pixel noted since the last [`Changes::spread`] lies within the
-    /// window's half width of it along its row.
+    /// Working memory of [`Changes::spread`]: pixel (x, y) lies within the window's half
+    /// width of a changed pixel along its row.
     across: PixelMask,
 }
 
@@ -291,27 +444,27 @@ impl Changes {
         self.changed.clear();
     }
 
-    fn mark(&mut self, i: usize) {
-        self.changed.insert(i);
-        let (w, words) = (self.across.width(), self.across.words_per_row());
-        let y = i / w;
-        set_span(
-            &mut self.across.words_mut()[y * words..(y + 1) * words],
-            i % w,
-            w,
-        );
-    }
-
     /// Marks as changed every pixel with at most one sample within the 7×7 window of a
-    /// pixel noted since the last call.
+    /// changed pixel. Pixels an earlier spread marked count as changed too: that only
+    /// re-estimates more pixels, never changes a result.
     pub fn spread(&mut self, s: &Samples) {
         use rayon::prelude::*;
-        let a = &self.across;
-        let (w, h, words) = (a.width(), a.height(), a.words_per_row());
+        let (w, h, words) = (
+            self.changed.width(),
+            self.changed.height(),
+            self.changed.words_per_row(),
+        );
         if w == 0 || h == 0 {
             return;
         }
         let r = NEIGHBOUR_RADIUS as usize;
+        let changed = &self.changed;
+        self.across
+            .words_mut()
+            .par_chunks_mut(words)
+            .enumerate()
+            .for_each(|(y, out)| dilate_row(changed.row(y), out, r, w));
+        let a = &self.across;
         // Along columns, for the pixels whose estimate pools neighbours — in rows that
         // have any (after the first rounds, most pixels have two samples or more).
         self.changed
@@ -345,26 +498,28 @@ impl Changes {
                     }
                 },
             );
-        self.across.clear();
     }
 }
 
-/// Sets the bits of a row's mask (64-bit words, `w` pixels) within the window's half
-/// width of column `x`.
-fn set_span(row: &mut [u64], x: usize, w: usize) {
-    let r = NEIGHBOUR_RADIUS as usize;
-    set_bits(row, x.saturating_sub(r), (x + r).min(w - 1));
-}
-
-/// Sets bits `a..=b` (at most 64 apart) of a row of 64-bit words.
-fn set_bits(row: &mut [u64], a: usize, b: usize) {
-    let mask = |lo: usize, hi: usize| (u64::MAX >> (63 - hi)) & (u64::MAX << lo);
-    let (wa, wb) = (a / 64, b / 64);
-    if wa == wb {
-        row[wa] |= mask(a % 64, b % 64);
-    } else {
-        row[wa] |= mask(a % 64, 63);
-        row[wb] |= mask(0, b % 64);
+/// Sets `out` (a row's words, `w` pixels) to `row` dilated by `r` < 64 pixels left and
+/// right.
+fn dilate_row(row: &[u64], out: &mut [u64], r: usize, w: usize) {
+    for (k, o) in out.iter_mut().enumerate() {
+        let v = row[k];
+        let (prev, next) = (
+            if k > 0 { row[k - 1] } else { 0 },
+            row.get(k + 1).copied().unwrap_or(0),
+        );
+        let mut d = v;
+        for s in 1..=r {
+            d |= v << s | v >> s | prev >> (64 - s) | next << (64 - s);
+        }
+        *o = d;
+    }
+    if let Some(last) = out.last_mut()
+        && w % 64 != 0
+    {
+        *last &= u64::MAX >> (64 - w % 64);
     }
 }
 
@@ -498,6 +653,95 @@ mod tests {
             let gathered = mark_changed(&s, &maps, &changed);
             let gathered: Vec<bool> = (0..w * h).map(|i| gathered.contains(i)).collect();
             assert_eq!(gathered, direct, "{w}x{h}, density {density} %");
+        }
+    }
+
+    /// Shading and adding fused gives what shading, then adding the batch, gives — on
+    /// one thread and on several, from a sorted list and from a shuffled one with
+    /// repeats.
+    #[test]
+    fn fused_shading_equals_adding_a_batch() {
+        let (w, h) = (150usize, 40usize);
+        let n = w * h;
+        let maps = Maps {
+            width: w,
+            height: h,
+            object: (0..n)
+                .map(|i| {
+                    if i % 7 == 0 {
+                        NO_OBJECT
+                    } else {
+                        (i % w / 50) as u32
+                    }
+                })
+                .collect(),
+            ..Maps::default()
+        };
+        let colour = |i: usize, k: u32| {
+            let v = ((i * 7919 + k as usize * 104_729) % 1000) as f32 / 1000.0;
+            ([v, 0.5 * v, 1.0 - v], 1 + (i % 3) as u32)
+        };
+        let mut start = Samples::new(n);
+        for i in 0..n {
+            for k in 0..(i % 4) as u32 {
+                start.add(i, colour(i, k).0);
+            }
+        }
+        let mut acc = Vec::new();
+        relative_errors(&start, &maps, &vec![None; n], &mut acc);
+        let list: Vec<usize> = (0..n).filter(|i| (i * 31) % 11 < 4).collect();
+        let state = |s: Samples, a: Vec<Accuracy>, r: PixelMask, c: Changes| (s, a, r, c.changed);
+        let expected = {
+            let (mut s, mut a, mut r, mut c) = (
+                start.clone(),
+                acc.clone(),
+                PixelMask::new(w, h),
+                Changes::new(w, h),
+            );
+            let mut batch: Vec<(usize, [f32; 3])> =
+                list.iter().map(|&i| (i, colour(i, s.count[i]).0)).collect();
+            let note = Note {
+                maps: &maps,
+                refined: &mut r,
+                accuracy: &mut a,
+                changes: &mut c,
+            };
+            s.add_batch(w, &mut batch, Some(note));
+            state(s, a, r, c)
+        };
+        let rays: u64 = list
+            .iter()
+            .map(|&i| colour(i, start.count[i]).1 as u64)
+            .sum();
+        let mut shuffled = list.clone();
+        shuffled.reverse();
+        shuffled.extend_from_slice(&list[..10]);
+        for threads in [1, 3] {
+            for pixels in [&list, &shuffled] {
+                let pool = rayon::ThreadPoolBuilder::new()
+                    .num_threads(threads)
+                    .build()
+                    .unwrap();
+                let got = pool.install(|| {
+                    let (mut s, mut a, mut r, mut c) = (
+                        start.clone(),
+                        acc.clone(),
+                        PixelMask::new(w, h),
+                        Changes::new(w, h),
+                    );
+                    let note = Note {
+                        maps: &maps,
+                        refined: &mut r,
+                        accuracy: &mut a,
+                        changes: &mut c,
+                    };
+                    let (spent, adding) = s.shade_and_add(pixels, colour, note);
+                    assert_eq!(spent, rays);
+                    assert!(adding >= 0.0);
+                    state(s, a, r, c)
+                });
+                assert!(got == expected, "{threads} threads");
+            }
         }
     }
 
