@@ -121,12 +121,11 @@ impl Samples {
 
     /// Shades one sample for each pixel of `pixels` — in ascending order, each at most
     /// once — with `shade(pixel, samples so far) → (colour, rays)`, and adds each as
-    /// [`Samples::add_batch`] with `note` would, right after shading it: the work is
-    /// split by pixel ranges over the threads, and a pixel's sums, error estimate and
-    /// object id are touched only by the thread that shaded it, while they are in its
-    /// cache. Returns the rays spent, and the seconds spent adding — the threads' time
-    /// spent adding divided by their number, plus the marking of the refined and changed
-    /// pixels. The result does not depend on the thread count. (Unordered or repeated
+    /// [`Samples::add_batch`] with `note` would, by the thread that shaded it: the work is
+    /// split by pixel ranges over the threads, without a batch of samples in between.
+    /// Returns the rays spent, and the seconds spent on everything but shading — the
+    /// threads' time spent reading and updating pixel state divided by their number,
+    /// plus the marking of the refined and changed pixels. The result does not depend on the thread count. (Unordered or repeated
     /// pixels are sorted and taken once.)
     pub fn shade_and_add<F>(&mut self, pixels: &[usize], shade: F, note: Note<'_>) -> (u64, f64)
     where
@@ -164,9 +163,10 @@ impl Samples {
     }
 }
 
-/// Pixels a thread shades before it adds their samples, in [`Samples::shade_and_add`]:
-/// small enough for the pixels' sums to stay in its cache between the two, large enough
-/// for the time spent adding to be timed once per unit.
+/// Pixels a thread takes at a time in [`Samples::shade_and_add`]: it reads their state,
+/// shades them, then adds their samples. Large enough for the reads' cache misses to
+/// overlap and for the bookkeeping to be timed once per unit; small enough to balance
+/// the threads' work.
 const SHADE_UNIT: usize = 64;
 
 /// A pixel of a unit of [`Slots::shade_and_add`]: its state, and its new sample.
@@ -233,16 +233,20 @@ impl Slots<'_> {
             );
             return (x.0 + y.0, x.1 + y.1);
         }
-        // Each pixel's state is read before it is shaded — the reads' cache misses then
-        // overlap the shading instead of stalling the adding — and written back after.
+        // The units' pixel states are read in one go before shading — independent loads
+        // whose cache misses overlap one another — and written back after.
+        let clock = std::time::Instant::now();
         let mut unit = [Unit::default(); SHADE_UNIT];
-        let mut rays = 0u64;
         for (u, &i) in unit.iter_mut().zip(pixels) {
             let j = i - self.start;
             u.sum = self.sum[j];
             u.sum_sq = self.sum_sq[j];
             u.count = self.count[j];
             u.object = self.object[j];
+        }
+        let mut adding = clock.elapsed().as_secs_f64();
+        let mut rays = 0u64;
+        for (u, &i) in unit.iter_mut().zip(pixels) {
             let (colour, n) = shade(i, u.count);
             u.colour = colour;
             rays += n as u64;
@@ -258,7 +262,8 @@ impl Slots<'_> {
                 self.accuracy[j] = a;
             }
         }
-        (rays, clock.elapsed().as_secs_f64())
+        adding += clock.elapsed().as_secs_f64();
+        (rays, adding)
     }
 }
 

@@ -232,7 +232,7 @@ fn shade_into(
         (sh.color, sh.rays)
     };
     // A list shaded in full, in pixel order: each pixel's sample is added by the thread
-    // that shaded it, right after.
+    // that shaded it.
     let whole = budget.ray_limit.is_none() && take == pixels.len();
     let note = match note {
         Some(note) if whole && pixels.windows(2).all(|p| p[0] < p[1]) => {

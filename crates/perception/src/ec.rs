@@ -353,33 +353,55 @@ fn saliency_into(importance: &[f32], width: usize, height: usize, d: usize, out:
     });
 }
 
-/// Pooled statistics of a quadtree node, stored in f32 lanes the compiler adds as
-/// vectors. The quadtree sums pairwise (four children at a time), so f32 rounding grows
-/// only with the tree's depth, far below the precision of the f32 per-pixel input sums.
+/// Pooled statistics of a quadtree node that change as samples are added, stored in f32
+/// lanes the compiler adds as vectors. The quadtree sums pairwise (four children at a
+/// time), so f32 rounding grows only with the tree's depth, far below the precision of
+/// the f32 per-pixel input sums. (What stays the same all frame long is pooled once, in
+/// [`Fixed`].)
 #[derive(Clone, Copy, Default)]
 struct Agg {
     /// Σr, Σg, Σb, sample count.
     sum: [f32; 4],
     /// Σr², Σg², Σb², Σ relative error.
     sum_sq: [f32; 4],
-    /// Σ motion x, Σ motion y, pixels with an error estimate, pixels.
-    misc: [f32; 4],
+    /// Pixels with an error estimate.
+    estimated: f32,
+}
+
+/// Pooled statistics of a quadtree node that stay the same within a frame.
+#[derive(Clone, Copy, Default)]
+struct Fixed {
+    /// Σ motion x, Σ motion y.
+    motion: [f32; 2],
+    /// Pixels.
+    pixels: f32,
     /// Largest saliency.
     sal: f32,
 }
 
-impl Agg {
+/// Node statistics pooled from children.
+trait Pooled: Copy + Default {
+    fn merge(&mut self, o: &Self);
+}
+
+impl Pooled for Agg {
     #[inline(always)]
     fn merge(&mut self, o: &Agg) {
-        for (a, b) in [
-            (&mut self.sum, &o.sum),
-            (&mut self.sum_sq, &o.sum_sq),
-            (&mut self.misc, &o.misc),
-        ] {
+        for (a, b) in [(&mut self.sum, &o.sum), (&mut self.sum_sq, &o.sum_sq)] {
             for (a, b) in a.iter_mut().zip(b) {
                 *a += b;
             }
         }
+        self.estimated += o.estimated;
+    }
+}
+
+impl Pooled for Fixed {
+    #[inline(always)]
+    fn merge(&mut self, o: &Fixed) {
+        self.motion[0] += o.motion[0];
+        self.motion[1] += o.motion[1];
+        self.pixels += o.pixels;
         // A comparison, not f32::max: the NaN handling of max() costs here, and
         // saliencies are never NaN.
         if o.sal > self.sal {
@@ -388,11 +410,21 @@ impl Agg {
     }
 }
 
+/// What a node's EC needs besides its [`Agg`], fixed within a frame
+/// ([`Ctx::node_const`]): the CSF at the node's frequency and retinal velocity (0 when
+/// the node never shows error: no saliency, beyond the frequency cut-off, or masked by
+/// motion blur) and the node's saliency.
+#[derive(Clone, Copy, Default)]
+struct NodeConst {
+    csf: f32,
+    sal: f32,
+}
+
 /// Pools the children `(first, count)` in x and y of a node from the next level's
 /// row-major node array (`nx` nodes a row).
 #[inline(always)]
-fn pool(children: &[Agg], nx: usize, (fx, cx): (u32, u32), (fy, cy): (u32, u32)) -> Agg {
-    let mut a = Agg::default();
+fn pool<T: Pooled>(children: &[T], nx: usize, (fx, cx): (u32, u32), (fy, cy): (u32, u32)) -> T {
+    let mut a = T::default();
     for y in fy..fy + cy {
         let row = &children[y as usize * nx..];
         for c in &row[fx as usize..(fx + cx) as usize] {
@@ -530,36 +562,34 @@ struct Ctx<'a> {
     rho: &'a [f64],
 }
 
-/// One pixel's inputs to the EC map.
+/// One pixel's inputs to the EC map that change as samples are added.
 struct Px {
     sum: [f32; 3],
     sum_sq: [f32; 3],
     count: u32,
     accuracy: Accuracy,
-    motion: [f32; 2],
-    sal: f32,
 }
 
-/// Adds one pixel to a node's pooled statistics.
+/// Adds one pixel's motion and saliency to a node's pooled statistics.
+#[inline(always)]
+fn add_fixed(f: &mut Fixed, motion: [f32; 2], sal: f32) {
+    f.motion[0] += motion[0];
+    f.motion[1] += motion[1];
+    f.pixels += 1.0;
+    if sal > f.sal {
+        f.sal = sal;
+    }
+}
+
+/// Adds one pixel's samples and error estimate to a node's pooled statistics.
 #[inline(always)]
 fn add_values(a: &mut Agg, p: Px) {
-    let m = p.motion;
-    if p.sal > a.sal {
-        a.sal = p.sal;
-    }
     let err = match p.accuracy {
-        Accuracy::Exact => {
-            a.misc[0] += m[0];
-            a.misc[1] += m[1];
-            a.misc[3] += 1.0;
-            return;
-        }
+        Accuracy::Exact => return,
         Accuracy::Estimated(e) => e,
         Accuracy::Unknown => UNKNOWN_RELATIVE_ERROR as f32,
     };
-    for (a, v) in a.misc.iter_mut().zip([m[0], m[1], 1.0, 1.0]) {
-        *a += v;
-    }
+    a.estimated += 1.0;
     a.sum_sq[3] += err;
     if p.count == 0 {
         // Most pixels of a first-order frame: nothing to pool but the estimate.
@@ -575,7 +605,7 @@ fn add_values(a: &mut Agg, p: Px) {
 }
 
 impl Ctx<'_> {
-    /// Adds pixel `i` to `a`.
+    /// Adds pixel `i`'s samples and estimate to `a`.
     #[inline(always)]
     fn add_pixel(&self, a: &mut Agg, i: usize) {
         add_values(
@@ -585,8 +615,6 @@ impl Ctx<'_> {
                 sum_sq: self.b.sum_sq[i],
                 count: self.b.count[i],
                 accuracy: self.b.accuracy[i],
-                motion: self.b.motion[i],
-                sal: self.sal[i],
             },
         );
     }
@@ -612,57 +640,56 @@ impl Ctx<'_> {
             //                      = √(max_ss · n / ((n − 1) · lum_sum²)): one division.
             (max_ss.max(0.0) * n / ((n - 1.0) * lum_sum * lum_sum)).sqrt()
         } else {
-            // misc[2] (pixels with an estimate) is > 0 here: node_ec checked it.
-            a.sum_sq[3] as f64 / a.misc[2] as f64
+            // `estimated` is > 0 here: node_ec_from checked it.
+            a.sum_sq[3] as f64 / a.estimated as f64
         }
     }
 
-    fn node_ec(&self, a: &Agg, w: u32, h: u32, cache: &mut CsfCache) -> f32 {
-        self.node_ec_from(a, self.node_csf(a, w, h, cache))
-    }
-
     /// The part of a node's EC that stays the same within a frame, since it depends only
-    /// on the node's size, mean motion and saliency: the CSF at its frequency and retinal
-    /// velocity — or None when the node never shows error (no saliency, beyond the
-    /// frequency cut-off, or masked by motion blur).
-    fn node_csf(&self, a: &Agg, w: u32, h: u32, cache: &mut CsfCache) -> Option<f64> {
-        if a.sal <= 0.0 {
-            return None;
+    /// on the node's size, mean motion and saliency (see [`NodeConst`]).
+    fn node_const(&self, f: &Fixed, w: u32, h: u32, cache: &mut CsfCache) -> NodeConst {
+        let never = NodeConst {
+            csf: 0.0,
+            sal: f.sal,
+        };
+        if f.sal <= 0.0 {
+            return never;
         }
         let rad2 = ((w * w + h * h) as f64) / 8.0;
         let rho = self.rho[(w * (self.cell + 1) + h) as usize];
         if rho > self.p.max_cpd {
-            return None;
+            return never;
         }
-        let inv_px = 1.0 / a.misc[3] as f64;
-        let (mx, my) = (a.misc[0] as f64 * inv_px, a.misc[1] as f64 * inv_px);
+        let inv_px = 1.0 / f.pixels as f64;
+        let (mx, my) = (f.motion[0] as f64 * inv_px, f.motion[1] as f64 * inv_px);
         let speed = (mx * mx + my * my).sqrt();
         let streak = self.p.shutter * speed;
         if self.p.shutter > 0.0 && streak * streak >= 4.0 * rad2 {
-            return None;
+            return never;
         }
         let v_i = speed * self.deg_s_per_px_frame;
         let v_r = self
             .p
             .tracking
-            .retinal_velocity(v_i, a.sal as f64, self.s_max)
+            .retinal_velocity(v_i, f.sal as f64, self.s_max)
             .max(MIN_RETINAL_VELOCITY);
-        Some(cache.get(&self.p.csf, rho, v_r))
+        NodeConst {
+            csf: cache.get(&self.p.csf, rho, v_r) as f32,
+            sal: f.sal,
+        }
     }
 
-    /// A node's EC given its [`Ctx::node_csf`].
-    fn node_ec_from(&self, a: &Agg, csf: Option<f64>) -> f32 {
-        let Some(csf) = csf else {
-            return 0.0;
-        };
-        if a.misc[2] == 0.0 {
+    /// A node's EC given its [`Ctx::node_const`].
+    #[inline]
+    fn node_ec_from(&self, a: &Agg, c: NodeConst) -> f32 {
+        if c.csf <= 0.0 || a.estimated == 0.0 {
             return 0.0;
         }
         let e = self.relative_error(a);
         if e <= 0.0 {
             return 0.0;
         }
-        crate::error_conspicuity(a.sal as f64, e, csf, self.p.nd) as f32
+        crate::error_conspicuity(c.sal as f64, e, c.csf as f64, self.p.nd) as f32
     }
 
     /// Marks the base nodes (≤ 2×2 pixels) of a cell that hold a changed pixel — all of
@@ -706,13 +733,16 @@ impl Ctx<'_> {
         }
     }
 
-    /// Adds row `ly` of a cell to its base nodes (which [`Repool::Rows`] starts from
-    /// zero), and with single-pixel ECs evaluates them into `pix_ec` (the band's rows).
+    /// Adds the samples and estimates of row `ly` of a cell to its base nodes (which
+    /// [`Repool::Rows`] starts from zero) — in a `fresh` tree its motion and saliency too
+    /// — and with single-pixel ECs evaluates them into `pix_ec` (the band's rows).
+    #[allow(clippy::too_many_arguments)]
     fn pool_row(
         &self,
         shape: &CellShape,
         (x0, y0): (usize, usize),
         ly: usize,
+        fresh: bool,
         ct: &mut CellTree,
         pix_ec: &mut [f32],
         cache: &mut CsfCache,
@@ -721,20 +751,24 @@ impl Ctx<'_> {
         let bnx = shape.x.intervals[shape.base].len();
         let row = (y0 + ly) * w + x0;
         let cw = shape.x_parent.len();
-        let nodes = &mut ct.agg[shape.offsets[shape.base] + shape.y_parent[ly] as usize * bnx..];
+        let first = shape.offsets[shape.base] + shape.y_parent[ly] as usize * bnx;
         let r = row..row + cw;
         // Row slices zipped: no per-array bounds checks per pixel.
         let b = self.b;
+        if fresh {
+            let fixed = &mut ct.fixed[first..];
+            let inputs = b.motion[r.clone()].iter().zip(&self.sal[r.clone()]);
+            for (&px, (&m, &sal)) in shape.x_parent.iter().zip(inputs) {
+                add_fixed(&mut fixed[px as usize], m, sal);
+            }
+        }
+        let nodes = &mut ct.agg[first..];
         let inputs = b.sum[r.clone()]
             .iter()
             .zip(&b.sum_sq[r.clone()])
             .zip(&b.count[r.clone()])
-            .zip(&b.accuracy[r.clone()])
-            .zip(&b.motion[r.clone()])
-            .zip(&self.sal[r]);
-        for (&px, (((((&sum, &sum_sq), &count), &accuracy), &motion), &sal)) in
-            shape.x_parent.iter().zip(inputs)
-        {
+            .zip(&b.accuracy[r]);
+        for (&px, (((&sum, &sum_sq), &count), &accuracy)) in shape.x_parent.iter().zip(inputs) {
             add_values(
                 &mut nodes[px as usize],
                 Px {
@@ -742,14 +776,41 @@ impl Ctx<'_> {
                     sum_sq,
                     count,
                     accuracy,
-                    motion,
-                    sal,
                 },
             );
         }
         if !self.leaf_beyond_cutoff {
             for lx in 0..cw {
                 pix_ec[ly * w + x0 + lx] = self.pixel_ec(row + lx, cache);
+            }
+        }
+    }
+
+    /// Pools what stays the same within the frame over the upper nodes of a fresh cell,
+    /// whose base nodes [`Ctx::pool_row`] pooled, and keeps each node's [`NodeConst`].
+    fn fix_nodes(&self, shape: &CellShape, ct: &mut CellTree, cache: &mut CsfCache) {
+        let base = shape.base;
+        let (xs, ys) = (&shape.x.intervals[base], &shape.y.intervals[base]);
+        let boff = shape.offsets[base];
+        for (j, &(_, lh)) in ys.iter().enumerate() {
+            for (i, &(_, lw)) in xs.iter().enumerate() {
+                let k = boff + j * xs.len() + i;
+                ct.node[k] = self.node_const(&ct.fixed[k], lw, lh, cache);
+            }
+        }
+        let fixed = &mut ct.fixed;
+        for d in (0..base).rev() {
+            let (xs, ys) = (&shape.x.intervals[d], &shape.y.intervals[d]);
+            let (xc, yc) = (&shape.x.children[d], &shape.y.children[d]);
+            let (off, child_off) = (shape.offsets[d], shape.offsets[d + 1]);
+            let child_nx = shape.x.intervals[d + 1].len();
+            let (lower, upper) = fixed.split_at_mut(child_off);
+            for (j, &(_, lh)) in ys.iter().enumerate() {
+                for (i, &(_, lw)) in xs.iter().enumerate() {
+                    let k = off + j * xs.len() + i;
+                    lower[k] = pool(upper, child_nx, xc[i], yc[j]);
+                    ct.node[k] = self.node_const(&lower[k], lw, lh, cache);
+                }
             }
         }
     }
@@ -775,6 +836,9 @@ impl Ctx<'_> {
     ) {
         let w = self.b.width;
         let base = shape.base;
+        if fresh {
+            self.fix_nodes(shape, ct, cache);
+        }
         let (xs, ys) = (&shape.x.intervals[base], &shape.y.intervals[base]);
         let (bnx, nb) = (xs.len(), shape.base_nodes());
         let boff = shape.offsets[base];
@@ -801,32 +865,20 @@ impl Ctx<'_> {
                 }
             }
         }
-        for (j, &(_, lh)) in ys.iter().enumerate() {
-            for (i, &(_, lw)) in xs.iter().enumerate() {
-                let k = boff + j * bnx + i;
-                if ct.dirty[k] {
-                    let csf = if fresh {
-                        ct.csf[k] = self.node_csf(&ct.agg[k], lw, lh, cache);
-                        ct.csf[k]
-                    } else {
-                        ct.csf[k]
-                    };
-                    ct.ec[k] = self.node_ec_from(&ct.agg[k], csf);
-                }
+        for k in boff..boff + nb {
+            if ct.dirty[k] {
+                ct.ec[k] = self.node_ec_from(&ct.agg[k], ct.node[k]);
             }
         }
         // Upper levels, bottom-up: a node changes when one of its children did.
         for d in (0..base).rev() {
-            let (xs, ys) = (&shape.x.intervals[d], &shape.y.intervals[d]);
             let (xc, yc) = (&shape.x.children[d], &shape.y.children[d]);
             let (off, child_off) = (shape.offsets[d], shape.offsets[d + 1]);
             let child_nx = shape.x.intervals[d + 1].len();
             // Level d lies before level d + 1.
             let (lower, upper) = ct.agg.split_at_mut(child_off);
-            for (j, &(_, lh)) in ys.iter().enumerate() {
-                let (fy, ny) = yc[j];
-                for (i, &(_, lw)) in xs.iter().enumerate() {
-                    let (fx, nx) = xc[i];
+            for (j, &(fy, ny)) in yc.iter().enumerate() {
+                for (i, &(fx, nx)) in xc.iter().enumerate() {
                     // (Everything changed in a fresh tree.)
                     let any = fresh
                         || (fy..fy + ny).any(|cy| {
@@ -836,15 +888,9 @@ impl Ctx<'_> {
                     if !any {
                         continue;
                     }
-                    let a = pool(upper, child_nx, xc[i], yc[j]);
-                    let k = off + j * xs.len() + i;
-                    let csf = if fresh {
-                        ct.csf[k] = self.node_csf(&a, lw, lh, cache);
-                        ct.csf[k]
-                    } else {
-                        ct.csf[k]
-                    };
-                    ct.ec[k] = self.node_ec_from(&a, csf);
+                    let a = pool(upper, child_nx, (fx, nx), (fy, ny));
+                    let k = off + j * xc.len() + i;
+                    ct.ec[k] = self.node_ec_from(&a, ct.node[k]);
                     lower[k] = a;
                     ct.dirty[k] = true;
                 }
@@ -924,9 +970,10 @@ impl Ctx<'_> {
 
     /// EC of pixel `i` as a 1×1 node.
     fn pixel_ec(&self, i: usize, cache: &mut CsfCache) -> f32 {
-        let mut a = Agg::default();
+        let (mut a, mut f) = (Agg::default(), Fixed::default());
         self.add_pixel(&mut a, i);
-        self.node_ec(&a, 1, 1, cache)
+        add_fixed(&mut f, self.b.motion[i], self.sal[i]);
+        self.node_ec_from(&a, self.node_const(&f, 1, 1, cache))
     }
 }
 
@@ -1025,8 +1072,11 @@ struct CellTree {
     down: Vec<f32>,
     /// Per node, whether the update in progress changed it (working memory).
     dirty: Vec<bool>,
-    /// Per node, [`Ctx::node_csf`]: the same all frame long.
-    csf: Vec<Option<f64>>,
+    /// Per node, [`Ctx::node_const`]: the same all frame long.
+    node: Vec<NodeConst>,
+    /// Per node, what stays the same all frame long, pooled (working memory of a fresh
+    /// tree, from which `node` is found).
+    fixed: Vec<Fixed>,
 }
 
 impl CellTree {
@@ -1034,7 +1084,8 @@ impl CellTree {
     fn reset(&mut self, shape: &CellShape) {
         self.agg.resize(shape.total, Agg::default());
         self.dirty.resize(shape.total, false);
-        self.csf.resize(shape.total, None);
+        self.node.resize(shape.total, NodeConst::default());
+        self.fixed.resize(shape.total, Fixed::default());
         self.ec.resize(shape.total, 0.0);
         self.down.resize(shape.base_nodes(), 0.0);
     }
@@ -1208,10 +1259,14 @@ fn compute(
                 }
                 // Cells re-pooled by rows: the band's inputs streamed row by row, across
                 // the cells.
+                let fresh = changed.is_none();
                 for (ct, (cx, r)) in cells.iter_mut().zip(repool.iter().enumerate()) {
                     if *r == Repool::Rows {
                         let s = shape(cx);
                         ct.agg[s.offsets[s.base]..].fill(Agg::default());
+                        if fresh {
+                            ct.fixed[s.offsets[s.base]..].fill(Fixed::default());
+                        }
                     }
                 }
                 for ly in 0..ch {
@@ -1221,6 +1276,7 @@ fn compute(
                                 shape(cx),
                                 (cx * cell, y0),
                                 ly,
+                                fresh,
                                 ct,
                                 &mut band.pix_ec,
                                 cache,
@@ -1231,7 +1287,6 @@ fn compute(
                 for (ct, (cx, &r)) in cells.iter_mut().zip(repool.iter().enumerate()) {
                     if r != Repool::Nothing {
                         let at = (cx * cell, y0);
-                        let fresh = changed.is_none();
                         ctx.finish(
                             shape(cx),
                             at,
