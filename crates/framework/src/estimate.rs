@@ -104,17 +104,27 @@ impl Samples {
             return;
         };
         let object = &note.maps.object;
-        sums.zip(note.accuracy.par_chunks_mut(bp)).for_each(
-            |((b, ((sum, sq), count)), accuracy)| {
+        let words = note.changes.few.words_per_row();
+        sums.zip(note.accuracy.par_chunks_mut(bp))
+            .zip(
+                note.changes
+                    .few
+                    .words_mut()
+                    .par_chunks_mut(BATCH_BAND_ROWS * words),
+            )
+            .for_each(|(((b, ((sum, sq), count)), accuracy), few)| {
                 for &(i, c) in &batch[starts[b]..starts[b + 1]] {
                     let j = i - b * bp;
                     add_to(&mut sum[j], &mut sq[j], &mut count[j], c);
                     if let Some(a) = own_estimate(object[i], &sum[j], &sq[j], count[j]) {
                         accuracy[j] = a;
                     }
+                    if count[j] == 2 {
+                        let (x, row) = (j % width, j / width);
+                        few[row * words + x / 64] &= !(1 << (x % 64));
+                    }
                 }
-            },
-        );
+            });
         let pixels: Vec<usize> = batch.iter().map(|p| p.0).collect();
         insert_sorted(&pixels, note.refined, &mut note.changes.changed);
     }
@@ -149,9 +159,12 @@ impl Samples {
             accuracy: note.accuracy,
             object: &note.maps.object,
         };
-        let (rays, adding) = slots.shade_and_add(pixels, &shade);
+        let (rays, adding, second) = slots.shade_and_add(pixels, &shade);
         let clock = std::time::Instant::now();
         insert_sorted(pixels, note.refined, &mut note.changes.changed);
+        for i in second {
+            note.changes.few.remove(i);
+        }
         let threads = rayon::current_num_threads().max(1) as f64;
         (rays, adding / threads + clock.elapsed().as_secs_f64())
     }
@@ -219,19 +232,21 @@ impl Slots<'_> {
     }
 
     /// Shades and adds `pixels` (ascending, within this range): halves in parallel down
-    /// to [`SHADE_UNIT`] pixels. Returns the rays and the thread-seconds spent adding.
-    fn shade_and_add<F>(self, pixels: &[usize], shade: &F) -> (u64, f64)
+    /// to [`SHADE_UNIT`] pixels. Returns the rays, the thread-seconds spent adding, and
+    /// the pixels that now have their second sample.
+    fn shade_and_add<F>(self, pixels: &[usize], shade: &F) -> (u64, f64, Vec<usize>)
     where
         F: Fn(usize, u32) -> ([f32; 3], u32) + Sync,
     {
         if pixels.len() > SHADE_UNIT {
             let mid = pixels.len() / 2;
             let (a, b) = self.split_at(pixels[mid]);
-            let (x, y) = rayon::join(
+            let (mut x, y) = rayon::join(
                 || a.shade_and_add(&pixels[..mid], shade),
                 || b.shade_and_add(&pixels[mid..], shade),
             );
-            return (x.0 + y.0, x.1 + y.1);
+            x.2.extend(y.2);
+            return (x.0 + y.0, x.1 + y.1, x.2);
         }
         // The units' pixel states are read in one go before shading — independent loads
         // whose cache misses overlap one another — and written back after.
@@ -252,9 +267,13 @@ impl Slots<'_> {
             rays += n as u64;
         }
         let clock = std::time::Instant::now();
+        let mut second = Vec::new();
         for (u, &i) in unit.iter_mut().zip(pixels) {
             let j = i - self.start;
             add_to(&mut u.sum, &mut u.sum_sq, &mut u.count, u.colour);
+            if u.count == 2 {
+                second.push(i);
+            }
             self.sum[j] = u.sum;
             self.sum_sq[j] = u.sum_sq;
             self.count[j] = u.count;
@@ -263,7 +282,7 @@ impl Slots<'_> {
             }
         }
         adding += clock.elapsed().as_secs_f64();
-        (rays, adding)
+        (rays, adding, second)
     }
 }
 
@@ -344,7 +363,7 @@ fn own_estimate(object: u32, sum: &[f32; 3], sum_sq: &[f32; 3], n: u32) -> Optio
     })
 }
 
-/// Recomputes the relative error of the pixels in `dirty` (see [`mark_changed`])
+/// Recomputes the relative error of the changed pixels (see [`Changes`], [`mark_changed`])
 /// that have at most one sample — whose estimate pools neighbours or was reused; the
 /// others keep their value in `out`, which must hold an earlier result of
 /// [`relative_errors`] for the same frame, brought up to date by [`own_errors`] (or
@@ -354,18 +373,19 @@ pub fn update_errors(
     maps: &Maps,
     reused: &[Option<f32>],
     out: &mut [Accuracy],
-    dirty: &PixelMask,
+    changes: &Changes,
 ) {
-    estimate_rows(s, maps, reused, out, Some(dirty));
+    estimate_rows(s, maps, reused, out, Some(changes));
 }
 
-/// Estimates every pixel (or only those marked in `dirty`), rows in parallel.
+/// Estimates every pixel (or only the changed ones with at most one sample), rows in
+/// parallel.
 fn estimate_rows(
     s: &Samples,
     maps: &Maps,
     reused: &[Option<f32>],
     out: &mut [Accuracy],
-    dirty: Option<&PixelMask>,
+    dirty: Option<&Changes>,
 ) {
     use rayon::prelude::*;
     let w = maps.width;
@@ -390,9 +410,13 @@ fn estimate_rows(
                         estimate(x, slot);
                     }
                 }
-                Some(d) => {
-                    for x in d.row_pixels(y) {
-                        if s.count[y * w + x] <= 1 {
+                Some(c) => {
+                    let rows = c.changed.row(y).iter().zip(c.few.row(y));
+                    for (k, (&changed, &few)) in rows.enumerate() {
+                        let mut bits = changed & few;
+                        while bits != 0 {
+                            let x = k * 64 + bits.trailing_zeros() as usize;
+                            bits &= bits - 1;
                             estimate(x, &mut row[x]);
                         }
                     }
@@ -401,17 +425,17 @@ fn estimate_rows(
         });
 }
 
-/// Marks what a change of the samples of `changed` pixels can affect: the pixels
-/// themselves, and every pixel within the 7×7 window of one that still has at most one
-/// sample (its estimate pools its neighbours). [`Changes`] does the same as samples are
-/// added.
-pub fn mark_changed(s: &Samples, maps: &Maps, changed: &[usize]) -> PixelMask {
-    let mut c = Changes::new(maps.width, maps.height);
+/// Marks what a change of the samples of `changed` pixels — now in `s` — can affect: the
+/// pixels themselves, and every pixel within the 7×7 window of one that still has at
+/// most one sample (its estimate pools its neighbours). [`Changes`] does the same as
+/// samples are added.
+pub fn mark_changed(s: &Samples, maps: &Maps, changed: &[usize]) -> Changes {
+    let mut c = Changes::new(s, maps.width, maps.height);
     for &j in changed {
         c.changed.insert(j);
     }
-    c.spread(s);
-    c.changed
+    c.spread();
+    c
 }
 
 /// What new samples change: the pixels that took them, noted as they are added, then
@@ -425,16 +449,28 @@ pub fn mark_changed(s: &Samples, maps: &Maps, changed: &[usize]) -> PixelMask {
 pub struct Changes {
     /// The pixels whose samples or estimate changed since the last [`Changes::clear`].
     changed: PixelMask,
+    /// The pixels with at most one sample: those whose estimates pool neighbours. Kept
+    /// up to date by the [`Note`]s of the samples added.
+    few: PixelMask,
     /// Working memory of [`Changes::spread`]: pixel (x, y) lies within the window's half
     /// width of a changed pixel along its row.
     across: PixelMask,
 }
 
 impl Changes {
-    /// Nothing changed yet, in a `width × height` image.
-    pub fn new(width: usize, height: usize) -> Self {
+    /// Nothing changed yet, in a `width × height` image whose samples so far are `s`.
+    /// Samples added later must be noted ([`Samples::add_batch`],
+    /// [`Samples::shade_and_add`]).
+    pub fn new(s: &Samples, width: usize, height: usize) -> Self {
+        let mut few = PixelMask::new(width, height);
+        for (i, &c) in s.count.iter().enumerate().take(width * height) {
+            if c <= 1 {
+                few.insert(i);
+            }
+        }
         Self {
             changed: PixelMask::new(width, height),
+            few,
             across: PixelMask::new(width, height),
         }
     }
@@ -452,7 +488,7 @@ impl Changes {
     /// Marks as changed every pixel with at most one sample within the 7×7 window of a
     /// changed pixel. Pixels an earlier spread marked count as changed too: that only
     /// re-estimates more pixels, never changes a result.
-    pub fn spread(&mut self, s: &Samples) {
+    pub fn spread(&mut self) {
         use rayon::prelude::*;
         let (w, h, words) = (
             self.changed.width(),
@@ -469,7 +505,7 @@ impl Changes {
             .par_chunks_mut(words)
             .enumerate()
             .for_each(|(y, out)| dilate_row(changed.row(y), out, r, w));
-        let a = &self.across;
+        let (a, few) = (&self.across, &self.few);
         // Along columns, for the pixels whose estimate pools neighbours — in rows that
         // have any (after the first rounds, most pixels have two samples or more).
         self.changed
@@ -479,8 +515,8 @@ impl Changes {
             .for_each_init(
                 || vec![0u64; words],
                 |near, (y, d)| {
-                    let counts = &s.count[y * w..(y + 1) * w];
-                    if counts.iter().fold(u32::MAX, |m, &c| m.min(c)) > 1 {
+                    let few = few.row(y);
+                    if few.iter().all(|&f| f == 0) {
                         return;
                     }
                     near.fill(0);
@@ -489,17 +525,8 @@ impl Changes {
                             *n |= x;
                         }
                     }
-                    for ((d, &reach), counts) in
-                        d.iter_mut().zip(near.iter()).zip(counts.chunks(64))
-                    {
-                        if reach == 0 {
-                            continue;
-                        }
-                        let mut few = 0u64;
-                        for (b, &c) in counts.iter().enumerate() {
-                            few |= ((c <= 1) as u64) << b;
-                        }
-                        *d |= reach & few;
+                    for ((d, &reach), &f) in d.iter_mut().zip(near.iter()).zip(few) {
+                        *d |= reach & f;
                     }
                 },
             );
@@ -656,7 +683,7 @@ mod tests {
                 }
             }
             let gathered = mark_changed(&s, &maps, &changed);
-            let gathered: Vec<bool> = (0..w * h).map(|i| gathered.contains(i)).collect();
+            let gathered: Vec<bool> = (0..w * h).map(|i| gathered.pixels().contains(i)).collect();
             assert_eq!(gathered, direct, "{w}x{h}, density {density} %");
         }
     }
@@ -695,13 +722,14 @@ mod tests {
         let mut acc = Vec::new();
         relative_errors(&start, &maps, &vec![None; n], &mut acc);
         let list: Vec<usize> = (0..n).filter(|i| (i * 31) % 11 < 4).collect();
-        let state = |s: Samples, a: Vec<Accuracy>, r: PixelMask, c: Changes| (s, a, r, c.changed);
+        let state =
+            |s: Samples, a: Vec<Accuracy>, r: PixelMask, c: Changes| (s, a, r, c.changed, c.few);
         let expected = {
             let (mut s, mut a, mut r, mut c) = (
                 start.clone(),
                 acc.clone(),
                 PixelMask::new(w, h),
-                Changes::new(w, h),
+                Changes::new(&start, w, h),
             );
             let mut batch: Vec<(usize, [f32; 3])> =
                 list.iter().map(|&i| (i, colour(i, s.count[i]).0)).collect();
@@ -732,7 +760,7 @@ mod tests {
                         start.clone(),
                         acc.clone(),
                         PixelMask::new(w, h),
-                        Changes::new(w, h),
+                        Changes::new(&start, w, h),
                     );
                     let note = Note {
                         maps: &maps,

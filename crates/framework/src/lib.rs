@@ -370,7 +370,7 @@ pub fn render_frame_with_progress(
                     changes: Option<&mut estimate::Changes>| {
         let t = Instant::now();
         match &changes {
-            Some(c) => estimate::update_errors(samples, &maps, reused, accuracy, c.pixels()),
+            Some(c) => estimate::update_errors(samples, &maps, reused, accuracy, c),
             None => estimate::relative_errors(samples, &maps, reused, accuracy),
         }
         seconds[STAGE_ERROR] += t.elapsed().as_secs_f64();
@@ -442,7 +442,7 @@ pub fn render_frame_with_progress(
     // timed as refinement; adding the samples — with remembering which pixels were
     // refined, re-estimating those whose estimate rests on their own samples and marking
     // whose estimates the new samples may change — is timed with the error estimate.
-    let mut changes = estimate::Changes::new(w, h);
+    let mut changes = estimate::Changes::new(&samples, w, h);
     let refine = |samples: &mut Samples,
                   accuracy: &mut [Accuracy],
                   budget: &mut Budget,
@@ -461,7 +461,7 @@ pub fn render_frame_with_progress(
         lap(seconds, STAGE_REFINE, clock);
         seconds[STAGE_REFINE] -= noting;
         seconds[STAGE_ERROR] += noting;
-        changes.spread(samples);
+        changes.spread();
         lap(seconds, STAGE_ERROR, clock);
     };
     let mut stop = Stop::Budget;

@@ -56,6 +56,12 @@ impl PixelMask {
         self.bits[y * self.words + x / 64] |= 1 << (x % 64);
     }
 
+    /// Removes pixel `i`.
+    pub fn remove(&mut self, i: usize) {
+        let (x, y) = (i % self.width, i / self.width);
+        self.bits[y * self.words + x / 64] &= !(1 << (x % 64));
+    }
+
     /// Whether pixel `i` is in the set.
     pub fn contains(&self, i: usize) -> bool {
         let (x, y) = (i % self.width, i / self.width);
@@ -135,8 +141,14 @@ mod tests {
             let mut set = std::collections::BTreeSet::new();
             for p in picks {
                 let i = p as usize % n;
-                m.insert(i);
-                set.insert(i);
+                // One pick in four takes a pixel out instead.
+                if p % 4 == 0 {
+                    m.remove(i);
+                    set.remove(&i);
+                } else {
+                    m.insert(i);
+                    set.insert(i);
+                }
             }
             for i in 0..n {
                 prop_assert_eq!(m.contains(i), set.contains(&i));
