@@ -4,7 +4,13 @@
 //! 10 s frame of the office shot takes (16 samples per pixel, about 120 rounds of
 //! W·H/8), and the time per stage is reported per round.
 //!
-//! `cargo bench -p attend-framework --bench overhead [-- [--runs N] THREADS...]`
+//! A path tracer evicts the framework's per-pixel state from the caches between two
+//! rounds (its scene is far larger than them), which makes the framework's passes
+//! several tens of percent slower than on a renderer that touches no memory. So each
+//! sample here also reads [`POLLUTION_LINES`] cache lines at random from a buffer of
+//! [`POLLUTION_MB`] MiB, as a tracer's traversal would; `--clean` leaves that out.
+//!
+//! `cargo bench -p attend-framework --bench overhead [-- [--runs N] [--clean] THREADS...]`
 //! (default: 1 and 2 threads). Each configuration runs `RUNS` times (or N); the least
 //! time per stage is shown, since the machines these run on are noisy.
 
@@ -22,6 +28,12 @@ const RUNS: usize = 5;
 /// Average samples per pixel per frame: about what the office shot at 640×480 takes
 /// in 10 s on the 2-core machine of BENCHMARKS.md.
 const SPP: u64 = 16;
+/// Size of the buffer each sample reads from at random, MiB: well beyond the caches, as
+/// a real scene's acceleration structure and textures are.
+const POLLUTION_MB: usize = 64;
+/// Cache lines each sample reads from it: enough for every thread to refill its 2 MiB
+/// L2 cache with other data between two rounds.
+const POLLUTION_LINES: u64 = 32;
 
 /// A room seen through a panning camera: a background strip, a wall, a floor and three
 /// task objects (discs), each with its own mean colour, texture and noise. The noise is
@@ -31,6 +43,8 @@ struct Room {
     h: u32,
     /// Camera pan in pixels per frame.
     pan: f32,
+    /// What each sample reads at random (empty: nothing).
+    scene: Vec<u64>,
 }
 
 impl Room {
@@ -83,9 +97,21 @@ impl Renderer for Room {
                 rays: 1,
             };
         }
+        let key = ((y as u64) << 40) ^ ((x as u64) << 20) ^ k as u64;
+        if !self.scene.is_empty() {
+            // Eight words to a 64-byte line.
+            let lines = self.scene.len() as u64 / 8;
+            let read: u64 = (0..POLLUTION_LINES)
+                .map(|j| {
+                    let at = (hash(key ^ (j << 56)) as f64 * lines as f64) as usize;
+                    self.scene[at.min(lines as usize - 1) * 8]
+                })
+                .fold(0, |a, v| a ^ v);
+            std::hint::black_box(read);
+        }
         let texture = if (x / 8 + y / 8) % 2 == 0 { 1.0 } else { 0.7 };
         let mean = (0.2 + 0.1 * o as f32) * texture;
-        let u = hash(((y as u64) << 40) ^ ((x as u64) << 20) ^ k as u64);
+        let u = hash(key);
         // Mostly small noise, now and then a bright sample.
         let v = mean * (0.5 + u + 8.0 * u.powi(16));
         Shaded {
@@ -99,9 +125,12 @@ fn main() {
     let args: Vec<String> = std::env::args().skip(1).collect();
     let mut runs = RUNS;
     let mut threads = Vec::new();
+    let mut clean = false;
     let mut it = args.iter();
     while let Some(a) = it.next() {
-        if a == "--runs" {
+        if a == "--clean" {
+            clean = true;
+        } else if a == "--runs" {
             runs = it.next().and_then(|r| r.parse().ok()).unwrap_or(RUNS);
         } else if let Ok(t) = a.parse() {
             threads.push(t);
@@ -116,6 +145,11 @@ fn main() {
         w: 640,
         h: 480,
         pan: 1.5,
+        scene: if clean {
+            Vec::new()
+        } else {
+            (0..POLLUTION_MB << 17).map(|i| i as u64).collect()
+        },
     };
     let n = (room.w * room.h) as u64;
     let importance = [1.0, 1.0, 3.0, 3.0, 3.0];
@@ -125,8 +159,14 @@ fn main() {
         ..FrameSettings::default()
     };
     println!(
-        "framework overhead per refinement round, {}x{}, {SPP} spp (W·H/{REFINE_FRACTION} samples a round), least of {runs} runs, ms",
-        room.w, room.h
+        "framework overhead per refinement round, {}x{}, {SPP} spp (W·H/{REFINE_FRACTION} samples a round), {}, least of {runs} runs, ms",
+        room.w,
+        room.h,
+        if clean {
+            "samples reading nothing".to_string()
+        } else {
+            format!("each sample reading {POLLUTION_LINES} lines of {POLLUTION_MB} MiB")
+        }
     );
     for t in threads {
         let pool = rayon::ThreadPoolBuilder::new()

@@ -319,6 +319,18 @@ pub fn render_frame_with_progress(
     previous: Option<&ibr::Previous>,
     progress: &(dyn Fn(Progress<'_>) + Sync),
 ) -> Frame {
+    // On a worker thread of the pool: the frame's many parallel passes are then handed to
+    // the other workers directly, not sent from outside the pool and waited for.
+    rayon::scope(|_| frame_on_worker(renderer, importance, settings, previous, progress))
+}
+
+fn frame_on_worker(
+    renderer: &dyn Renderer,
+    importance: &[f32],
+    settings: &FrameSettings,
+    previous: Option<&ibr::Previous>,
+    progress: &(dyn Fn(Progress<'_>) + Sync),
+) -> Frame {
     let mut seconds = [0.0; STAGES.len()];
     let mut clock = Instant::now();
     // Entity ranking → object, depth and motion maps → task map.
