@@ -248,16 +248,13 @@ impl Slots<'_> {
             x.2.extend(y.2);
             return (x.0 + y.0, x.1 + y.1, x.2);
         }
-        // The units' pixel states are read in one go before shading — independent loads
-        // whose cache misses overlap one another — and written back after.
+        // The sample counts (each sample's index) first; after shading, the pixels'
+        // states are read in one go — independent loads whose cache misses overlap one
+        // another, where the tracer has meanwhile evicted them — then updated.
         let clock = std::time::Instant::now();
         let mut unit = [Unit::default(); SHADE_UNIT];
         for (u, &i) in unit.iter_mut().zip(pixels) {
-            let j = i - self.start;
-            u.sum = self.sum[j];
-            u.sum_sq = self.sum_sq[j];
-            u.count = self.count[j];
-            u.object = self.object[j];
+            u.count = self.count[i - self.start];
         }
         let mut adding = clock.elapsed().as_secs_f64();
         let mut rays = 0u64;
@@ -267,6 +264,12 @@ impl Slots<'_> {
             rays += n as u64;
         }
         let clock = std::time::Instant::now();
+        for (u, &i) in unit.iter_mut().zip(pixels) {
+            let j = i - self.start;
+            u.sum = self.sum[j];
+            u.sum_sq = self.sum_sq[j];
+            u.object = self.object[j];
+        }
         let mut second = Vec::new();
         for (u, &i) in unit.iter_mut().zip(pixels) {
             let j = i - self.start;
