@@ -788,14 +788,32 @@ impl Ctx<'_> {
 
     /// Pools what stays the same within the frame over the upper nodes of a fresh cell,
     /// whose base nodes [`Ctx::pool_row`] pooled, and keeps each node's [`NodeConst`].
-    fn fix_nodes(&self, shape: &CellShape, ct: &mut CellTree, cache: &mut CsfCache) {
+    fn fix_nodes(
+        &self,
+        shape: &CellShape,
+        (x0, y0): (usize, usize),
+        ct: &mut CellTree,
+        cache: &mut CsfCache,
+    ) {
+        let (w, imp) = (self.b.width, self.b.importance);
         let base = shape.base;
         let (xs, ys) = (&shape.x.intervals[base], &shape.y.intervals[base]);
         let boff = shape.offsets[base];
-        for (j, &(_, lh)) in ys.iter().enumerate() {
-            for (i, &(_, lw)) in xs.iter().enumerate() {
-                let k = boff + j * xs.len() + i;
-                ct.node[k] = self.node_const(&ct.fixed[k], lw, lh, cache);
+        for (j, &(sy, lh)) in ys.iter().enumerate() {
+            for (i, &(sx, lw)) in xs.iter().enumerate() {
+                let k = j * xs.len() + i;
+                ct.node[boff + k] = self.node_const(&ct.fixed[boff + k], lw, lh, cache);
+                let pixels = (sy..sy + lh).flat_map(|ly| {
+                    let row = &imp[(y0 + ly as usize) * w + x0..];
+                    row[sx as usize..(sx + lw) as usize].iter()
+                });
+                let (some, all) =
+                    pixels.fold((false, true), |(s, a), &v| (s || v > 0.0, a && v > 0.0));
+                ct.important[k] = match (some, all) {
+                    (_, true) => Importance::All,
+                    (true, false) => Importance::Some,
+                    (false, false) => Importance::None,
+                };
             }
         }
         let fixed = &mut ct.fixed;
@@ -837,7 +855,7 @@ impl Ctx<'_> {
         let w = self.b.width;
         let base = shape.base;
         if fresh {
-            self.fix_nodes(shape, ct, cache);
+            self.fix_nodes(shape, (x0, y0), ct, cache);
         }
         let (xs, ys) = (&shape.x.intervals[base], &shape.y.intervals[base]);
         let (bnx, nb) = (xs.len(), shape.base_nodes());
@@ -923,15 +941,21 @@ impl Ctx<'_> {
         let floor = self.p.ec_floor as f32;
         let imp = self.b.importance;
         let down = &down[boff..boff + nb];
+        // A node's EC where its pixel is important, and 0 below the floor.
+        let shown = |e: f32, class: Importance, own: f32| match class {
+            Importance::All if e >= floor => e,
+            Importance::Some if e >= floor && own > 0.0 => e,
+            _ => 0.0,
+        };
         if repool == Repool::Rows {
             for (ly, &py) in shape.y_parent.iter().enumerate() {
                 let row = ly * w + x0;
-                let node_row = &down[py as usize * bnx..];
+                let first = py as usize * bnx;
+                let (node_row, classes) = (&down[first..], &ct.important[first..]);
                 let imp = &imp[(y0 + ly) * w + x0..][..cw];
                 let o = &mut out[row..row + cw];
                 for ((o, &px), &own) in o.iter_mut().zip(&shape.x_parent).zip(imp) {
-                    let e = node_row[px as usize];
-                    *o = if own <= 0.0 || e < floor { 0.0 } else { e };
+                    *o = shown(node_row[px as usize], classes[px as usize], own);
                 }
                 if leaf {
                     let p = &pix_ec[row..row + cw];
@@ -950,11 +974,21 @@ impl Ctx<'_> {
                     if e.to_bits() == ct.down[k].to_bits() && !(leaf && ct.dirty[boff + k]) {
                         continue;
                     }
+                    let class = ct.important[k];
+                    if !leaf && class != Importance::Some {
+                        // The same value for every pixel: no importance to read.
+                        let v = shown(e, class, 1.0);
+                        for ly in sy as usize..(sy + lh) as usize {
+                            let row = ly * w + x0 + sx as usize;
+                            out[row..row + lw as usize].fill(v);
+                        }
+                        continue;
+                    }
                     for ly in sy as usize..(sy + lh) as usize {
                         let row = ly * w + x0;
                         for lx in sx as usize..(sx + lw) as usize {
                             let own = imp[(y0 + ly) * w + x0 + lx];
-                            let mut o = if own <= 0.0 || e < floor { 0.0 } else { e };
+                            let mut o = shown(e, class, own);
                             let p = if leaf { pix_ec[row + lx] } else { 0.0 };
                             if own > 0.0 && p >= floor && p > o {
                                 o = p;
@@ -1077,6 +1111,20 @@ struct CellTree {
     /// Per node, what stays the same all frame long, pooled (working memory of a fresh
     /// tree, from which `node` is found).
     fixed: Vec<Fixed>,
+    /// Per base node, which of its pixels are important.
+    important: Vec<Importance>,
+}
+
+/// Which pixels of a base node have an importance above 0 (the others show no EC).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+enum Importance {
+    /// None of them.
+    #[default]
+    None,
+    /// Some of them.
+    Some,
+    /// All of them.
+    All,
 }
 
 impl CellTree {
@@ -1086,6 +1134,7 @@ impl CellTree {
         self.dirty.resize(shape.total, false);
         self.node.resize(shape.total, NodeConst::default());
         self.fixed.resize(shape.total, Fixed::default());
+        self.important.resize(shape.base_nodes(), Importance::None);
         self.ec.resize(shape.total, 0.0);
         self.down.resize(shape.base_nodes(), 0.0);
     }
