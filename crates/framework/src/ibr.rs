@@ -38,7 +38,9 @@ fn error_of(a: Accuracy) -> Option<f32> {
 }
 
 /// Reuses previous pixels into `samples`; returns for each reused pixel its degraded
-/// error in `reused`. `accuracy` is the current estimate (before reuse).
+/// error in `reused`. `accuracy` is the current estimate (before reuse). Every pixel is
+/// judged against this frame's own samples (a pixel reused a moment before is no
+/// current sample), so pixels are judged in parallel.
 pub fn reuse(
     prev: &Previous,
     maps: &Maps,
@@ -46,74 +48,150 @@ pub fn reuse(
     accuracy: &[Accuracy],
     reused: &mut [Option<f32>],
 ) -> usize {
+    use rayon::prelude::*;
     let (w, h) = (maps.width, maps.height);
-    if prev.maps.width != w || prev.maps.height != h {
+    if prev.maps.width != w || prev.maps.height != h || w == 0 {
         return 0;
     }
-    let mut count = 0;
-    for i in 0..w * h {
-        let o = maps.object[i];
-        if o == NO_OBJECT || !maps.motion_known[i] || maps.boundary[i] {
-            continue;
-        }
-        let (x, y) = (i % w, i / w);
-        let m = maps.motion[i];
-        let (qx, qy) = ((x as f32 + m[0]).round(), (y as f32 + m[1]).round());
-        if qx < 0.0 || qy < 0.0 || qx >= w as f32 || qy >= h as f32 {
-            continue;
-        }
-        let q = qy as usize * w + qx as usize;
-        // 1. The same object, at a consistent depth.
-        if prev.maps.object[q] != o || prev.samples.count[q] == 0 {
-            continue;
-        }
-        // The point's depth as the previous camera saw it (else the current depth).
-        let d = maps.previous_depth[i].unwrap_or(maps.depth[i]);
-        let dq = prev.maps.depth[q];
-        if (dq - d).abs() > DEPTH_TOLERANCE * d {
-            continue;
-        }
-        // 2. The old pixel is better by 15 % (an unknown current error always is worse).
-        let Some(e_prev) = error_of(prev.accuracy[q]) else {
-            continue;
-        };
-        if let Some(e) = error_of(accuracy[i]) {
-            if e_prev >= e * (1.0 - IBR_IMPROVEMENT) {
-                continue;
-            }
-        }
-        // 3. The old colour agrees with the nearest current sample on the same object.
-        let old = prev.samples.mean(q);
-        let mut nearest: Option<(i32, usize)> = None;
-        for dy in -COLOUR_CHECK_RADIUS..=COLOUR_CHECK_RADIUS {
-            for dx in -COLOUR_CHECK_RADIUS..=COLOUR_CHECK_RADIUS {
-                let (nx, ny) = (x as i32 + dx, y as i32 + dy);
-                if nx < 0 || ny < 0 || nx >= w as i32 || ny >= h as i32 {
-                    continue;
-                }
-                let j = ny as usize * w + nx as usize;
-                let d2 = dx * dx + dy * dy;
-                if samples.count[j] > 0
-                    && maps.object[j] == o
-                    && nearest.is_none_or(|(b, _)| d2 < b)
-                {
-                    nearest = Some((d2, j));
+    let current = &*samples;
+    let rows: Vec<Vec<(usize, [f32; 3])>> = reused[..w * h]
+        .par_chunks_mut(w)
+        .enumerate()
+        .map(|(y, row)| {
+            let mut taken = Vec::new();
+            for (x, slot) in row.iter_mut().enumerate() {
+                let i = y * w + x;
+                if let Some((old, error)) = judge(prev, maps, current, accuracy, i) {
+                    *slot = Some(error);
+                    taken.push((i, old));
                 }
             }
-        }
-        if let Some((_, j)) = nearest {
-            let cur = samples.mean(j);
-            let agrees = old
-                .iter()
-                .zip(cur)
-                .all(|(&a, b)| (a - b).abs() <= COLOUR_TOLERANCE * b.abs().max(a.abs()).max(1e-6));
-            if !agrees {
-                continue;
-            }
-        }
-        samples.add(i, old);
-        reused[i] = Some(e_prev / (1.0 - IBR_IMPROVEMENT));
-        count += 1;
+            taken
+        })
+        .collect();
+    let mut batch = rows.concat();
+    samples.add_batch(w, &mut batch, None);
+    batch.len()
+}
+
+/// Whether pixel `i` takes its previous pixel's colour: that colour and the degraded
+/// error it then has.
+fn judge(
+    prev: &Previous,
+    maps: &Maps,
+    samples: &Samples,
+    accuracy: &[Accuracy],
+    i: usize,
+) -> Option<([f32; 3], f32)> {
+    let (w, h) = (maps.width, maps.height);
+    let o = maps.object[i];
+    if o == NO_OBJECT || !maps.motion_known[i] || maps.boundary[i] {
+        return None;
     }
-    count
+    let (x, y) = (i % w, i / w);
+    let m = maps.motion[i];
+    let (qx, qy) = ((x as f32 + m[0]).round(), (y as f32 + m[1]).round());
+    if qx < 0.0 || qy < 0.0 || qx >= w as f32 || qy >= h as f32 {
+        return None;
+    }
+    let q = qy as usize * w + qx as usize;
+    // 1. The same object, at a consistent depth.
+    if prev.maps.object[q] != o || prev.samples.count[q] == 0 {
+        return None;
+    }
+    // The point's depth as the previous camera saw it (else the current depth).
+    let d = maps.previous_depth[i].unwrap_or(maps.depth[i]);
+    let dq = prev.maps.depth[q];
+    if (dq - d).abs() > DEPTH_TOLERANCE * d {
+        return None;
+    }
+    // 2. The old pixel is better by 15 % (an unknown current error always is worse).
+    let e_prev = error_of(prev.accuracy[q])?;
+    if let Some(e) = error_of(accuracy[i])
+        && e_prev >= e * (1.0 - IBR_IMPROVEMENT)
+    {
+        return None;
+    }
+    // 3. The old colour agrees with the nearest current sample on the same object.
+    let old = prev.samples.mean(q);
+    let mut nearest: Option<(i32, usize)> = None;
+    for dy in -COLOUR_CHECK_RADIUS..=COLOUR_CHECK_RADIUS {
+        for dx in -COLOUR_CHECK_RADIUS..=COLOUR_CHECK_RADIUS {
+            let (nx, ny) = (x as i32 + dx, y as i32 + dy);
+            if nx < 0 || ny < 0 || nx >= w as i32 || ny >= h as i32 {
+                continue;
+            }
+            let j = ny as usize * w + nx as usize;
+            let d2 = dx * dx + dy * dy;
+            if samples.count[j] > 0 && maps.object[j] == o && nearest.is_none_or(|(b, _)| d2 < b) {
+                nearest = Some((d2, j));
+            }
+        }
+    }
+    if let Some((_, j)) = nearest {
+        let cur = samples.mean(j);
+        let agrees = old
+            .iter()
+            .zip(cur)
+            .all(|(&a, b)| (a - b).abs() <= COLOUR_TOLERANCE * b.abs().max(a.abs()).max(1e-6));
+        if !agrees {
+            return None;
+        }
+    }
+    Some((old, e_prev / (1.0 - IBR_IMPROVEMENT)))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The colour check compares with this frame's own samples, never with a pixel that
+    /// took an old colour a moment before: in a row whose previous frame was grey, the
+    /// current frame's sample at x = 0 is grey and the one at x = 6 dark (a shadow came
+    /// in). Pixels 4…9, nearest to the dark sample, keep the old grey out; pixels 0…3
+    /// (nearest the grey sample) and 10, 11 (no current sample within reach) take it.
+    #[test]
+    fn reused_pixels_do_not_vouch_for_their_neighbours() {
+        let (w, h) = (12usize, 1usize);
+        let n = w * h;
+        let maps = Maps {
+            width: w,
+            height: h,
+            object: vec![0; n],
+            depth: vec![1.0; n],
+            motion: vec![[0.0; 2]; n],
+            motion_known: vec![true; n],
+            previous_depth: vec![Some(1.0); n],
+            task: vec![1.0; n],
+            boundary: vec![false; n],
+        };
+        let (grey, dark) = ([0.5f32; 3], [0.1f32; 3]);
+        let mut old = Samples::new(n);
+        for i in 0..n {
+            old.add(i, grey);
+        }
+        let prev = Previous {
+            maps: maps.clone(),
+            samples: old,
+            accuracy: vec![Accuracy::Estimated(0.01); n],
+        };
+        let mut samples = Samples::new(n);
+        samples.add(0, grey);
+        samples.add(6, dark);
+        let accuracy: Vec<Accuracy> = (0..n)
+            .map(|i| match samples.count[i] {
+                0 => Accuracy::Unknown,
+                _ => Accuracy::Estimated(0.5),
+            })
+            .collect();
+        let mut reused = vec![None; n];
+        let taken = reuse(&prev, &maps, &mut samples, &accuracy, &mut reused);
+        let which: Vec<usize> = (0..n).filter(|&i| reused[i].is_some()).collect();
+        assert_eq!(which, [0, 1, 2, 3, 10, 11]);
+        assert_eq!(taken, which.len());
+        // A reused pixel holds the old colour as one more sample, its error degraded.
+        assert_eq!(samples.count[0], 2);
+        assert_eq!(samples.mean(1), grey);
+        assert_eq!(reused[1], Some(0.01 / (1.0 - IBR_IMPROVEMENT)));
+    }
 }
