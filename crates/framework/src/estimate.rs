@@ -129,163 +129,10 @@ impl Samples {
         insert_sorted(&pixels, note.refined, &mut note.changes.changed);
     }
 
-    /// Shades one sample for each pixel of `pixels` — in ascending order, each at most
-    /// once — with `shade(pixel, samples so far) → (colour, rays)`, and adds each as
-    /// [`Samples::add_batch`] with `note` would, by the thread that shaded it: the work is
-    /// split by pixel ranges over the threads, without a batch of samples in between.
-    /// Returns the rays spent, and the seconds spent on everything but shading — the
-    /// threads' time spent reading and updating pixel state divided by their number,
-    /// plus the marking of the refined and changed pixels. The result does not depend on the thread count. (Unordered or repeated
-    /// pixels are sorted and taken once.)
-    pub fn shade_and_add<F>(&mut self, pixels: &[usize], shade: F, note: Note<'_>) -> (u64, f64)
-    where
-        F: Fn(usize, u32) -> ([f32; 3], u32) + Sync,
-    {
-        let sorted;
-        let pixels = if pixels.windows(2).all(|p| p[0] < p[1]) {
-            pixels
-        } else {
-            let mut copy = pixels.to_vec();
-            copy.sort_unstable();
-            copy.dedup();
-            sorted = copy;
-            &sorted
-        };
-        let slots = Slots {
-            start: 0,
-            sum: &mut self.sum,
-            sum_sq: &mut self.sum_sq,
-            count: &mut self.count,
-            accuracy: note.accuracy,
-            object: &note.maps.object,
-        };
-        let (rays, adding, second) = slots.shade_and_add(pixels, &shade);
-        let clock = std::time::Instant::now();
-        insert_sorted(pixels, note.refined, &mut note.changes.changed);
-        for i in second {
-            note.changes.few.remove(i);
-        }
-        let threads = rayon::current_num_threads().max(1) as f64;
-        (rays, adding / threads + clock.elapsed().as_secs_f64())
-    }
-
     /// Mean colour of pixel `i` (black without samples).
     pub fn mean(&self, i: usize) -> [f32; 3] {
         let n = self.count[i].max(1) as f32;
         self.sum[i].map(|s| s / n)
-    }
-}
-
-/// Pixels a thread takes at a time in [`Samples::shade_and_add`]: it reads their state,
-/// shades them, then adds their samples. Large enough for the reads' cache misses to
-/// overlap and for the bookkeeping to be timed once per unit; small enough to balance
-/// the threads' work.
-const SHADE_UNIT: usize = 64;
-
-/// A pixel of a unit of [`Slots::shade_and_add`]: its state, and its new sample.
-#[derive(Clone, Copy, Default)]
-struct Unit {
-    sum: [f32; 3],
-    sum_sq: [f32; 3],
-    count: u32,
-    object: u32,
-    colour: [f32; 3],
-}
-
-/// The per-pixel state of a range of pixels starting at `start`.
-struct Slots<'a> {
-    start: usize,
-    sum: &'a mut [[f32; 3]],
-    sum_sq: &'a mut [[f32; 3]],
-    count: &'a mut [u32],
-    accuracy: &'a mut [Accuracy],
-    object: &'a [u32],
-}
-
-impl Slots<'_> {
-    /// The pixels below `p`, and the rest.
-    fn split_at(self, p: usize) -> (Self, Self) {
-        let k = p - self.start;
-        let (sum, sum_b) = self.sum.split_at_mut(k);
-        let (sum_sq, sum_sq_b) = self.sum_sq.split_at_mut(k);
-        let (count, count_b) = self.count.split_at_mut(k);
-        let (accuracy, accuracy_b) = self.accuracy.split_at_mut(k);
-        let (object, object_b) = self.object.split_at(k);
-        (
-            Slots {
-                start: self.start,
-                sum,
-                sum_sq,
-                count,
-                accuracy,
-                object,
-            },
-            Slots {
-                start: p,
-                sum: sum_b,
-                sum_sq: sum_sq_b,
-                count: count_b,
-                accuracy: accuracy_b,
-                object: object_b,
-            },
-        )
-    }
-
-    /// Shades and adds `pixels` (ascending, within this range): halves in parallel down
-    /// to [`SHADE_UNIT`] pixels. Returns the rays, the thread-seconds spent adding, and
-    /// the pixels that now have their second sample.
-    fn shade_and_add<F>(self, pixels: &[usize], shade: &F) -> (u64, f64, Vec<usize>)
-    where
-        F: Fn(usize, u32) -> ([f32; 3], u32) + Sync,
-    {
-        if pixels.len() > SHADE_UNIT {
-            let mid = pixels.len() / 2;
-            let (a, b) = self.split_at(pixels[mid]);
-            let (mut x, y) = rayon::join(
-                || a.shade_and_add(&pixels[..mid], shade),
-                || b.shade_and_add(&pixels[mid..], shade),
-            );
-            x.2.extend(y.2);
-            return (x.0 + y.0, x.1 + y.1, x.2);
-        }
-        // The sample counts (each sample's index) first; after shading, the pixels'
-        // states are read in one go — independent loads whose cache misses overlap one
-        // another, where the tracer has meanwhile evicted them — then updated.
-        let clock = std::time::Instant::now();
-        let mut unit = [Unit::default(); SHADE_UNIT];
-        for (u, &i) in unit.iter_mut().zip(pixels) {
-            u.count = self.count[i - self.start];
-        }
-        let mut adding = clock.elapsed().as_secs_f64();
-        let mut rays = 0u64;
-        for (u, &i) in unit.iter_mut().zip(pixels) {
-            let (colour, n) = shade(i, u.count);
-            u.colour = colour;
-            rays += n as u64;
-        }
-        let clock = std::time::Instant::now();
-        for (u, &i) in unit.iter_mut().zip(pixels) {
-            let j = i - self.start;
-            u.sum = self.sum[j];
-            u.sum_sq = self.sum_sq[j];
-            u.object = self.object[j];
-        }
-        let mut second = Vec::new();
-        for (u, &i) in unit.iter_mut().zip(pixels) {
-            let j = i - self.start;
-            add_to(&mut u.sum, &mut u.sum_sq, &mut u.count, u.colour);
-            if u.count == 2 {
-                second.push(i);
-            }
-            self.sum[j] = u.sum;
-            self.sum_sq[j] = u.sum_sq;
-            self.count[j] = u.count;
-            if let Some(a) = own_estimate(u.object, &u.sum, &u.sum_sq, u.count) {
-                self.accuracy[j] = a;
-            }
-        }
-        adding += clock.elapsed().as_secs_f64();
-        (rays, adding, second)
     }
 }
 
@@ -462,8 +309,7 @@ pub struct Changes {
 
 impl Changes {
     /// Nothing changed yet, in a `width × height` image whose samples so far are `s`.
-    /// Samples added later must be noted ([`Samples::add_batch`],
-    /// [`Samples::shade_and_add`]).
+    /// Samples added later must be noted ([`Samples::add_batch`] with a [`Note`]).
     pub fn new(s: &Samples, width: usize, height: usize) -> Self {
         let mut few = PixelMask::new(width, height);
         for (i, &c) in s.count.iter().enumerate().take(width * height) {
@@ -691,11 +537,11 @@ mod tests {
         }
     }
 
-    /// Shading and adding fused gives what shading, then adding the batch, gives — on
-    /// one thread and on several, from a sorted list and from a shuffled one with
-    /// repeats.
+    /// What adding a batch with a note does, pixel by pixel: the sums, each pixel's own
+    /// error estimate once it has two samples, the refined and changed pixels, the pixels
+    /// left with at most one sample — whatever the batch's order or the thread count.
     #[test]
-    fn fused_shading_equals_adding_a_batch() {
+    fn adding_a_noted_batch_does_its_bookkeeping() {
         let (w, h) = (150usize, 40usize);
         let n = w * h;
         let maps = Maps {
@@ -714,70 +560,60 @@ mod tests {
         };
         let colour = |i: usize, k: u32| {
             let v = ((i * 7919 + k as usize * 104_729) % 1000) as f32 / 1000.0;
-            ([v, 0.5 * v, 1.0 - v], 1 + (i % 3) as u32)
+            [v, 0.5 * v, 1.0 - v]
         };
         let mut start = Samples::new(n);
         for i in 0..n {
             for k in 0..(i % 4) as u32 {
-                start.add(i, colour(i, k).0);
+                start.add(i, colour(i, k));
             }
         }
         let mut acc = Vec::new();
         relative_errors(&start, &maps, &vec![None; n], &mut acc);
         let list: Vec<usize> = (0..n).filter(|i| (i * 31) % 11 < 4).collect();
-        let state =
-            |s: Samples, a: Vec<Accuracy>, r: PixelMask, c: Changes| (s, a, r, c.changed, c.few);
-        let expected = {
-            let (mut s, mut a, mut r, mut c) = (
-                start.clone(),
-                acc.clone(),
-                PixelMask::new(w, h),
-                Changes::new(&start, w, h),
-            );
-            let mut batch: Vec<(usize, [f32; 3])> =
-                list.iter().map(|&i| (i, colour(i, s.count[i]).0)).collect();
-            let note = Note {
-                maps: &maps,
-                refined: &mut r,
-                accuracy: &mut a,
-                changes: &mut c,
-            };
-            s.add_batch(w, &mut batch, Some(note));
-            state(s, a, r, c)
-        };
-        let rays: u64 = list
-            .iter()
-            .map(|&i| colour(i, start.count[i]).1 as u64)
-            .sum();
-        let mut shuffled = list.clone();
-        shuffled.reverse();
-        shuffled.extend_from_slice(&list[..10]);
-        for threads in [1, 3] {
-            for pixels in [&list, &shuffled] {
-                let pool = rayon::ThreadPoolBuilder::new()
-                    .num_threads(threads)
-                    .build()
-                    .unwrap();
-                let got = pool.install(|| {
-                    let (mut s, mut a, mut r, mut c) = (
-                        start.clone(),
-                        acc.clone(),
-                        PixelMask::new(w, h),
-                        Changes::new(&start, w, h),
-                    );
-                    let note = Note {
-                        maps: &maps,
-                        refined: &mut r,
-                        accuracy: &mut a,
-                        changes: &mut c,
-                    };
-                    let (spent, adding) = s.shade_and_add(pixels, colour, note);
-                    assert_eq!(spent, rays);
-                    assert!(adding >= 0.0);
-                    state(s, a, r, c)
-                });
-                assert!(got == expected, "{threads} threads");
+        // Expected: each listed pixel's sample added one by one, its estimate redone.
+        let mut s = start.clone();
+        let mut a = acc.clone();
+        for &i in &list {
+            s.add(i, colour(i, start.count[i]));
+        }
+        own_errors(&s, &maps, &list, &mut a);
+        let mut marked = PixelMask::new(w, h);
+        let mut few = PixelMask::new(w, h);
+        for i in 0..n {
+            if list.contains(&i) {
+                marked.insert(i);
             }
+            if s.count[i] <= 1 {
+                few.insert(i);
+            }
+        }
+        let mut shuffled: Vec<(usize, [f32; 3])> = list
+            .iter()
+            .map(|&i| (i, colour(i, start.count[i])))
+            .collect();
+        shuffled.reverse();
+        for threads in [1, 3] {
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .unwrap();
+            let mut batch = shuffled.clone();
+            let (mut got, mut got_acc) = (start.clone(), acc.clone());
+            let mut refined = PixelMask::new(w, h);
+            let mut changes = Changes::new(&start, w, h);
+            pool.install(|| {
+                let note = Note {
+                    maps: &maps,
+                    refined: &mut refined,
+                    accuracy: &mut got_acc,
+                    changes: &mut changes,
+                };
+                got.add_batch(w, &mut batch, Some(note));
+            });
+            assert!(got == s && got_acc == a, "{threads} threads");
+            assert_eq!((&refined, &changes.changed), (&marked, &marked));
+            assert_eq!(changes.few, few);
         }
     }
 

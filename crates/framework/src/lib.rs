@@ -214,8 +214,7 @@ fn lap(seconds: &mut [f64; STAGES.len()], k: usize, clock: &mut Instant) {
 
 /// Shades one sample for each pixel of `pixels` (each at most once) the budget allows
 /// and adds them (see [`Samples::add_batch`] for `note`); returns the seconds spent
-/// adding them (the bookkeeping after the shading; when adding is fused with shading,
-/// [`Samples::shade_and_add`]'s estimate of it).
+/// adding them (the bookkeeping after the shading).
 fn shade_into(
     r: &dyn Renderer,
     s: &mut Samples,
@@ -227,27 +226,11 @@ fn shade_into(
     use rayon::prelude::*;
     let w = r.size()[0] as usize;
     let take = pixels.len().min(budget.left() as usize);
-    let shade = |i: usize, k: u32| {
-        let sh = r.shade((i % w) as u32, (i / w) as u32, k, q);
-        (sh.color, sh.rays)
-    };
-    // A list shaded in full, in pixel order: each pixel's sample is added by the thread
-    // that shaded it.
-    let whole = budget.ray_limit.is_none() && take == pixels.len();
-    let note = match note {
-        Some(note) if whole && pixels.windows(2).all(|p| p[0] < p[1]) => {
-            let (rays, adding) = s.shade_and_add(pixels, shade, note);
-            budget.rays += rays;
-            budget.used += take as u64;
-            return adding;
-        }
-        note => note,
-    };
     let (mut batch, rays): (Vec<(usize, [f32; 3])>, Vec<u32>) = pixels[..take]
         .par_iter()
         .map(|&i| {
-            let (colour, rays) = shade(i, s.count[i]);
-            ((i, colour), rays)
+            let sh = r.shade((i % w) as u32, (i / w) as u32, s.count[i], q);
+            ((i, sh.color), sh.rays)
         })
         .unzip();
     let clock = Instant::now();
