@@ -375,6 +375,8 @@ struct Fixed {
     motion: [f32; 2],
     /// Pixels.
     pixels: f32,
+    /// Pixels of importance above 0.
+    important: f32,
     /// Largest saliency.
     sal: f32,
 }
@@ -402,6 +404,7 @@ impl Pooled for Fixed {
         self.motion[0] += o.motion[0];
         self.motion[1] += o.motion[1];
         self.pixels += o.pixels;
+        self.important += o.important;
         // A comparison, not f32::max: the NaN handling of max() costs here, and
         // saliencies are never NaN.
         if o.sal > self.sal {
@@ -570,12 +573,15 @@ struct Px {
     accuracy: Accuracy,
 }
 
-/// Adds one pixel's motion and saliency to a node's pooled statistics.
+/// Adds one pixel's motion, importance and saliency to a node's pooled statistics.
 #[inline(always)]
-fn add_fixed(f: &mut Fixed, motion: [f32; 2], sal: f32) {
+fn add_fixed(f: &mut Fixed, motion: [f32; 2], importance: f32, sal: f32) {
     f.motion[0] += motion[0];
     f.motion[1] += motion[1];
     f.pixels += 1.0;
+    if importance > 0.0 {
+        f.important += 1.0;
+    }
     if sal > f.sal {
         f.sal = sal;
     }
@@ -757,9 +763,12 @@ impl Ctx<'_> {
         let b = self.b;
         if fresh {
             let fixed = &mut ct.fixed[first..];
-            let inputs = b.motion[r.clone()].iter().zip(&self.sal[r.clone()]);
-            for (&px, (&m, &sal)) in shape.x_parent.iter().zip(inputs) {
-                add_fixed(&mut fixed[px as usize], m, sal);
+            let inputs = b.motion[r.clone()]
+                .iter()
+                .zip(&b.importance[r.clone()])
+                .zip(&self.sal[r.clone()]);
+            for (&px, ((&m, &imp), &sal)) in shape.x_parent.iter().zip(inputs) {
+                add_fixed(&mut fixed[px as usize], m, imp, sal);
             }
         }
         let nodes = &mut ct.agg[first..];
@@ -787,32 +796,23 @@ impl Ctx<'_> {
     }
 
     /// Pools what stays the same within the frame over the upper nodes of a fresh cell,
-    /// whose base nodes [`Ctx::pool_row`] pooled, and keeps each node's [`NodeConst`].
-    fn fix_nodes(
-        &self,
-        shape: &CellShape,
-        (x0, y0): (usize, usize),
-        ct: &mut CellTree,
-        cache: &mut CsfCache,
-    ) {
-        let (w, imp) = (self.b.width, self.b.importance);
+    /// whose base nodes [`Ctx::pool_row`] pooled, and keeps each node's [`NodeConst`] and
+    /// each base node's [`Importance`].
+    fn fix_nodes(&self, shape: &CellShape, ct: &mut CellTree, cache: &mut CsfCache) {
         let base = shape.base;
         let (xs, ys) = (&shape.x.intervals[base], &shape.y.intervals[base]);
         let boff = shape.offsets[base];
-        for (j, &(sy, lh)) in ys.iter().enumerate() {
-            for (i, &(sx, lw)) in xs.iter().enumerate() {
+        for (j, &(_, lh)) in ys.iter().enumerate() {
+            for (i, &(_, lw)) in xs.iter().enumerate() {
                 let k = j * xs.len() + i;
-                ct.node[boff + k] = self.node_const(&ct.fixed[boff + k], lw, lh, cache);
-                let pixels = (sy..sy + lh).flat_map(|ly| {
-                    let row = &imp[(y0 + ly as usize) * w + x0..];
-                    row[sx as usize..(sx + lw) as usize].iter()
-                });
-                let (some, all) =
-                    pixels.fold((false, true), |(s, a), &v| (s || v > 0.0, a && v > 0.0));
-                ct.important[k] = match (some, all) {
-                    (_, true) => Importance::All,
-                    (true, false) => Importance::Some,
-                    (false, false) => Importance::None,
+                let f = &ct.fixed[boff + k];
+                ct.node[boff + k] = self.node_const(f, lw, lh, cache);
+                ct.important[k] = if f.important == f.pixels {
+                    Importance::All
+                } else if f.important > 0.0 {
+                    Importance::Some
+                } else {
+                    Importance::None
                 };
             }
         }
@@ -855,7 +855,7 @@ impl Ctx<'_> {
         let w = self.b.width;
         let base = shape.base;
         if fresh {
-            self.fix_nodes(shape, (x0, y0), ct, cache);
+            self.fix_nodes(shape, ct, cache);
         }
         let (xs, ys) = (&shape.x.intervals[base], &shape.y.intervals[base]);
         let (bnx, nb) = (xs.len(), shape.base_nodes());
@@ -1006,7 +1006,7 @@ impl Ctx<'_> {
     fn pixel_ec(&self, i: usize, cache: &mut CsfCache) -> f32 {
         let (mut a, mut f) = (Agg::default(), Fixed::default());
         self.add_pixel(&mut a, i);
-        add_fixed(&mut f, self.b.motion[i], self.sal[i]);
+        add_fixed(&mut f, self.b.motion[i], self.b.importance[i], self.sal[i]);
         self.node_ec_from(&a, self.node_const(&f, 1, 1, cache))
     }
 }
