@@ -3,12 +3,8 @@
 
 use attend_framework::{FrameSettings, Primary, Quality, Renderer, Shaded, render_frame};
 
-fn hash(mut x: u64) -> f32 {
-    x ^= x >> 33;
-    x = x.wrapping_mul(0xff51_afd7_ed55_8ccd);
-    x ^= x >> 33;
-    (x >> 40) as f32 / (1u64 << 24) as f32
-}
+mod support;
+use support::hash;
 
 /// Two objects split at column `split`; constant depth and colour per object, uniform
 /// noise; a fixed reported motion.
@@ -55,6 +51,20 @@ fn settings() -> FrameSettings {
     }
 }
 
+/// A previous frame rendered at 16 samples per pixel, four times the current budget: its
+/// pixels' errors are about half the current frame's first-order estimates' (so the
+/// 15 % test passes with near certainty, where at equal budgets the noise of both
+/// estimates decides for about a fifth of the pixels), and its means agree with any
+/// current sample within the 32 % colour tolerance (±20 % noise around means within
+/// ±2.5 % of each other).
+fn previous(renderer: &Scripted) -> attend_framework::Previous {
+    let settings = FrameSettings {
+        samples: (W * H * 16) as u64,
+        ..FrameSettings::default()
+    };
+    render_frame(renderer, &[1.0, 1.0], &settings, None).into_previous()
+}
+
 fn still(frame: u64) -> Scripted {
     Scripted {
         split: 32,
@@ -74,7 +84,7 @@ fn a_static_view_reuses_nearly_every_pixel() {
         &still(1),
         &[1.0, 1.0],
         &settings(),
-        Some(&first.clone().into_previous()),
+        Some(&previous(&still(0))),
     );
     // All but the two boundary columns are candidates.
     assert!(
@@ -83,7 +93,7 @@ fn a_static_view_reuses_nearly_every_pixel() {
         second.stats.reused_share
     );
     // Reused samples are free: the budget still buys as many fresh samples.
-    assert_eq!(second.stats.samples, first.stats.samples);
+    assert_eq!(second.stats.samples, settings().samples);
     let total: u64 = second.samples.count.iter().map(|&c| c as u64).sum();
     assert!(total > second.stats.samples);
 }
@@ -147,7 +157,7 @@ fn no_reuse_across_a_depth_discontinuity() {
 
 #[test]
 fn a_dolly_reuses_through_the_previous_depth() {
-    let first = render_frame(&still(0), &[1.0, 1.0], &settings(), None);
+    let first = previous(&still(0));
     // The camera moved 10 % closer: every depth shrank beyond the 3 % tolerance, but the
     // renderer reports where each point was before, at the depth the last frame stored.
     let closer = Scripted {
@@ -155,12 +165,7 @@ fn a_dolly_reuses_through_the_previous_depth() {
         previous_depth: Some([2.0, 2.0]),
         ..still(1)
     };
-    let f = render_frame(
-        &closer,
-        &[1.0, 1.0],
-        &settings(),
-        Some(&first.clone().into_previous()),
-    );
+    let f = render_frame(&closer, &[1.0, 1.0], &settings(), Some(&first));
     assert!(
         f.stats.reused_share > 0.9,
         "the same surfaces are reused: {}",
@@ -171,12 +176,7 @@ fn a_dolly_reuses_through_the_previous_depth() {
         previous_depth: None,
         ..closer
     };
-    let f = render_frame(
-        &unreported,
-        &[1.0, 1.0],
-        &settings(),
-        Some(&first.into_previous()),
-    );
+    let f = render_frame(&unreported, &[1.0, 1.0], &settings(), Some(&first));
     assert_eq!(f.stats.reused_share, 0.0);
 }
 
