@@ -401,10 +401,17 @@ fn frame_on_worker(
                  top: Option<usize>,
                  exact: bool|
      -> Vec<usize> {
+        let takes_part =
+            |i: usize| accuracy[i] != Accuracy::Exact && !(only_unsampled && samples.count[i] > 0);
+        if top.is_none() && !exact {
+            // Every pixel that takes part, in pixel order: no keys needed.
+            use rayon::prelude::*;
+            return (0..n).into_par_iter().filter(|&i| takes_part(i)).collect();
+        }
         let task = settings.mode == Mode::Task;
         let keys = schedule::top_keys(n, top, task.then_some(&ec.ec[..]), |i| {
             let count = samples.count[i];
-            if accuracy[i] == Accuracy::Exact || (only_unsampled && count > 0) {
+            if !takes_part(i) {
                 return None;
             }
             let c = if task { ec.ec[i] } else { 0.0 };
