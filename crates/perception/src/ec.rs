@@ -371,12 +371,9 @@ struct Agg {
 /// Pooled statistics of a quadtree node that stay the same within a frame.
 #[derive(Clone, Copy, Default)]
 struct Fixed {
-    /// Σ motion x, Σ motion y.
-    motion: [f32; 2],
-    /// Pixels.
-    pixels: f32,
-    /// Pixels of importance above 0.
-    important: f32,
+    /// Σ motion x, Σ motion y, pixels, pixels of importance above 0 (lanes added as a
+    /// vector).
+    lanes: [f32; 4],
     /// Largest saliency.
     sal: f32,
 }
@@ -401,10 +398,9 @@ impl Pooled for Agg {
 impl Pooled for Fixed {
     #[inline(always)]
     fn merge(&mut self, o: &Fixed) {
-        self.motion[0] += o.motion[0];
-        self.motion[1] += o.motion[1];
-        self.pixels += o.pixels;
-        self.important += o.important;
+        for (a, b) in self.lanes.iter_mut().zip(&o.lanes) {
+            *a += b;
+        }
         // A comparison, not f32::max: the NaN handling of max() costs here, and
         // saliencies are never NaN.
         if o.sal > self.sal {
@@ -576,11 +572,13 @@ struct Px {
 /// Adds one pixel's motion, importance and saliency to a node's pooled statistics.
 #[inline(always)]
 fn add_fixed(f: &mut Fixed, motion: [f32; 2], importance: f32, sal: f32) {
-    f.motion[0] += motion[0];
-    f.motion[1] += motion[1];
-    f.pixels += 1.0;
-    if importance > 0.0 {
-        f.important += 1.0;
+    let important = if importance > 0.0 { 1.0 } else { 0.0 };
+    for (a, v) in f
+        .lanes
+        .iter_mut()
+        .zip([motion[0], motion[1], 1.0, important])
+    {
+        *a += v;
     }
     if sal > f.sal {
         f.sal = sal;
@@ -666,8 +664,8 @@ impl Ctx<'_> {
         if rho > self.p.max_cpd {
             return never;
         }
-        let inv_px = 1.0 / f.pixels as f64;
-        let (mx, my) = (f.motion[0] as f64 * inv_px, f.motion[1] as f64 * inv_px);
+        let inv_px = 1.0 / f.lanes[2] as f64;
+        let (mx, my) = (f.lanes[0] as f64 * inv_px, f.lanes[1] as f64 * inv_px);
         let speed = (mx * mx + my * my).sqrt();
         let streak = self.p.shutter * speed;
         if self.p.shutter > 0.0 && streak * streak >= 4.0 * rad2 {
@@ -761,74 +759,37 @@ impl Ctx<'_> {
         let r = row..row + cw;
         // Row slices zipped: no per-array bounds checks per pixel.
         let b = self.b;
-        if fresh {
-            let fixed = &mut ct.fixed[first..];
-            let inputs = b.motion[r.clone()]
-                .iter()
-                .zip(&b.importance[r.clone()])
-                .zip(&self.sal[r.clone()]);
-            for (&px, ((&m, &imp), &sal)) in shape.x_parent.iter().zip(inputs) {
-                add_fixed(&mut fixed[px as usize], m, imp, sal);
-            }
-        }
         let nodes = &mut ct.agg[first..];
         let inputs = b.sum[r.clone()]
             .iter()
             .zip(&b.sum_sq[r.clone()])
             .zip(&b.count[r.clone()])
-            .zip(&b.accuracy[r]);
-        for (&px, (((&sum, &sum_sq), &count), &accuracy)) in shape.x_parent.iter().zip(inputs) {
-            add_values(
-                &mut nodes[px as usize],
-                Px {
-                    sum,
-                    sum_sq,
-                    count,
-                    accuracy,
-                },
-            );
+            .zip(&b.accuracy[r.clone()]);
+        let px = |(((&sum, &sum_sq), &count), &accuracy)| Px {
+            sum,
+            sum_sq,
+            count,
+            accuracy,
+        };
+        if fresh {
+            // One pass over all seven inputs.
+            let fixed = &mut ct.fixed[first..];
+            let more = b.motion[r.clone()]
+                .iter()
+                .zip(&b.importance[r.clone()])
+                .zip(&self.sal[r]);
+            for ((&p, i), ((&m, &imp), &sal)) in shape.x_parent.iter().zip(inputs).zip(more) {
+                add_fixed(&mut fixed[p as usize], m, imp, sal);
+                add_values(&mut nodes[p as usize], px(i));
+            }
+        } else {
+            for (&p, i) in shape.x_parent.iter().zip(inputs) {
+                add_values(&mut nodes[p as usize], px(i));
+            }
         }
         if !self.leaf_beyond_cutoff {
             for lx in 0..cw {
                 pix_ec[ly * w + x0 + lx] = self.pixel_ec(row + lx, cache);
-            }
-        }
-    }
-
-    /// Pools what stays the same within the frame over the upper nodes of a fresh cell,
-    /// whose base nodes [`Ctx::pool_row`] pooled, and keeps each node's [`NodeConst`] and
-    /// each base node's [`Importance`].
-    fn fix_nodes(&self, shape: &CellShape, ct: &mut CellTree, cache: &mut CsfCache) {
-        let base = shape.base;
-        let (xs, ys) = (&shape.x.intervals[base], &shape.y.intervals[base]);
-        let boff = shape.offsets[base];
-        for (j, &(_, lh)) in ys.iter().enumerate() {
-            for (i, &(_, lw)) in xs.iter().enumerate() {
-                let k = j * xs.len() + i;
-                let f = &ct.fixed[boff + k];
-                ct.node[boff + k] = self.node_const(f, lw, lh, cache);
-                ct.important[k] = if f.important == f.pixels {
-                    Importance::All
-                } else if f.important > 0.0 {
-                    Importance::Some
-                } else {
-                    Importance::None
-                };
-            }
-        }
-        let fixed = &mut ct.fixed;
-        for d in (0..base).rev() {
-            let (xs, ys) = (&shape.x.intervals[d], &shape.y.intervals[d]);
-            let (xc, yc) = (&shape.x.children[d], &shape.y.children[d]);
-            let (off, child_off) = (shape.offsets[d], shape.offsets[d + 1]);
-            let child_nx = shape.x.intervals[d + 1].len();
-            let (lower, upper) = fixed.split_at_mut(child_off);
-            for (j, &(_, lh)) in ys.iter().enumerate() {
-                for (i, &(_, lw)) in xs.iter().enumerate() {
-                    let k = off + j * xs.len() + i;
-                    lower[k] = pool(upper, child_nx, xc[i], yc[j]);
-                    ct.node[k] = self.node_const(&lower[k], lw, lh, cache);
-                }
             }
         }
     }
@@ -854,9 +815,6 @@ impl Ctx<'_> {
     ) {
         let w = self.b.width;
         let base = shape.base;
-        if fresh {
-            self.fix_nodes(shape, ct, cache);
-        }
         let (xs, ys) = (&shape.x.intervals[base], &shape.y.intervals[base]);
         let (bnx, nb) = (xs.len(), shape.base_nodes());
         let boff = shape.offsets[base];
@@ -883,9 +841,29 @@ impl Ctx<'_> {
                 }
             }
         }
-        for k in boff..boff + nb {
-            if ct.dirty[k] {
-                ct.ec[k] = self.node_ec_from(&ct.agg[k], ct.node[k]);
+        if fresh {
+            // What stays the same all frame long, from what `pool_row` pooled of it.
+            for (j, &(_, lh)) in ys.iter().enumerate() {
+                for (i, &(_, lw)) in xs.iter().enumerate() {
+                    let k = j * bnx + i;
+                    let f = &ct.fixed[boff + k];
+                    let c = self.node_const(f, lw, lh, cache);
+                    ct.node[boff + k] = c;
+                    ct.important[k] = if f.lanes[3] == f.lanes[2] {
+                        Importance::All
+                    } else if f.lanes[3] > 0.0 {
+                        Importance::Some
+                    } else {
+                        Importance::None
+                    };
+                    ct.ec[boff + k] = self.node_ec_from(&ct.agg[boff + k], c);
+                }
+            }
+        } else {
+            for k in boff..boff + nb {
+                if ct.dirty[k] {
+                    ct.ec[k] = self.node_ec_from(&ct.agg[k], ct.node[k]);
+                }
             }
         }
         // Upper levels, bottom-up: a node changes when one of its children did.
@@ -893,8 +871,10 @@ impl Ctx<'_> {
             let (xc, yc) = (&shape.x.children[d], &shape.y.children[d]);
             let (off, child_off) = (shape.offsets[d], shape.offsets[d + 1]);
             let child_nx = shape.x.intervals[d + 1].len();
+            let (xs, ys) = (&shape.x.intervals[d], &shape.y.intervals[d]);
             // Level d lies before level d + 1.
             let (lower, upper) = ct.agg.split_at_mut(child_off);
+            let (fixed, fixed_children) = ct.fixed.split_at_mut(child_off);
             for (j, &(fy, ny)) in yc.iter().enumerate() {
                 for (i, &(fx, nx)) in xc.iter().enumerate() {
                     // (Everything changed in a fresh tree.)
@@ -908,6 +888,11 @@ impl Ctx<'_> {
                     }
                     let a = pool(upper, child_nx, (fx, nx), (fy, ny));
                     let k = off + j * xc.len() + i;
+                    if fresh {
+                        let f = pool(fixed_children, child_nx, (fx, nx), (fy, ny));
+                        ct.node[k] = self.node_const(&f, xs[i].1, ys[j].1, cache);
+                        fixed[k] = f;
+                    }
                     ct.ec[k] = self.node_ec_from(&a, ct.node[k]);
                     lower[k] = a;
                     ct.dirty[k] = true;
@@ -950,12 +935,13 @@ impl Ctx<'_> {
         if repool == Repool::Rows {
             for (ly, &py) in shape.y_parent.iter().enumerate() {
                 let row = ly * w + x0;
-                let first = py as usize * bnx;
-                let (node_row, classes) = (&down[first..], &ct.important[first..]);
+                let node_row = &down[py as usize * bnx..];
                 let imp = &imp[(y0 + ly) * w + x0..][..cw];
                 let o = &mut out[row..row + cw];
+                // The importance streams in with the row: read it for every pixel.
                 for ((o, &px), &own) in o.iter_mut().zip(&shape.x_parent).zip(imp) {
-                    *o = shown(node_row[px as usize], classes[px as usize], own);
+                    let e = node_row[px as usize];
+                    *o = if (own > 0.0) & (e >= floor) { e } else { 0.0 };
                 }
                 if leaf {
                     let p = &pix_ec[row..row + cw];
