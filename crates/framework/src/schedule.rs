@@ -93,7 +93,10 @@ impl Priority {
 }
 
 /// Keys of a strided sample taken to estimate the selection threshold: one in this many.
-const THRESHOLD_SAMPLE_STRIDE: usize = 128;
+/// A prime, so that the sampled pixels do not fall in the same few columns of every row
+/// (as one in 128 would on a frame 640 or 1920 pixels wide), which would miss a small
+/// task object and leave the estimate far too loose.
+const THRESHOLD_SAMPLE_STRIDE: usize = 131;
 
 /// Pixels per parallel task when collecting keys.
 const KEY_BAND: usize = 16384;
@@ -173,20 +176,7 @@ where
     let Some(k) = k else {
         return collect(u128::MAX);
     };
-    let mut threshold = u128::MAX;
-    let mut sample: Vec<u128> = (0..n)
-        .step_by(THRESHOLD_SAMPLE_STRIDE)
-        .filter_map(&key)
-        .collect();
-    if sample.len() >= 16 {
-        // The sample stands for about `stride` times as many keys.
-        let expected = (k as f64 / THRESHOLD_SAMPLE_STRIDE as f64).ceil();
-        let margin = 4.0 * expected.sqrt() + 4.0;
-        let index = (expected + margin) as usize;
-        if index < sample.len() {
-            threshold = *sample.select_nth_unstable(index).1;
-        }
-    }
+    let threshold = sampled_threshold(n, k, &key);
     let mut pool = collect(threshold);
     if pool.len() < k && threshold != u128::MAX {
         pool = collect(u128::MAX);
@@ -198,6 +188,30 @@ where
         pool.retain(|&x| x <= kth);
     }
     pool
+}
+
+/// An estimate, from a strided sample, of a key that a few more than the `k` smallest
+/// keys do not exceed (`u128::MAX` when the sample is too small to tell).
+fn sampled_threshold<F>(n: usize, k: usize, key: &F) -> u128
+where
+    F: Fn(usize) -> Option<u128>,
+{
+    let mut sample: Vec<u128> = (0..n)
+        .step_by(THRESHOLD_SAMPLE_STRIDE)
+        .filter_map(key)
+        .collect();
+    if sample.len() < 16 {
+        return u128::MAX;
+    }
+    // The sample stands for about `stride` times as many keys.
+    let expected = (k as f64 / THRESHOLD_SAMPLE_STRIDE as f64).ceil();
+    let margin = 4.0 * expected.sqrt() + 4.0;
+    let index = (expected + margin) as usize;
+    if index < sample.len() {
+        *sample.select_nth_unstable(index).1
+    } else {
+        u128::MAX
+    }
 }
 
 /// The pixels of `keys` in refinement order (SPEC §6).
@@ -217,6 +231,37 @@ pub fn pixels_of(keys: &[u128]) -> Vec<usize> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The sampled threshold stays tight when the best keys lie in a few columns of a
+    /// 640-pixel-wide frame (a small task object): no more than 1.5 k keys pass it. (A
+    /// sample of every 128th pixel sees only columns 0, 128, … and misses them all.)
+    #[test]
+    fn the_threshold_sample_sees_every_column() {
+        let (w, h) = (640usize, 480usize);
+        let n = w * h;
+        let k = n / 8;
+        // Columns 1..=80 hold the highest EC (the smallest keys).
+        let key = |i: usize| {
+            let (x, y) = (i % w, i / w);
+            let ec = if (1..=80).contains(&x) { 10.0 } else { 1.0 };
+            let error = ((x * 7 + y * 13) % 101) as f32 / 100.0;
+            Some(
+                Priority {
+                    ec,
+                    error,
+                    count: 1,
+                    pixel: i as u32,
+                }
+                .packed(),
+            )
+        };
+        let threshold = sampled_threshold(n, k, &key);
+        let passing = (0..n).filter(|&i| key(i).unwrap() <= threshold).count();
+        assert!(
+            passing >= k && passing <= k * 3 / 2,
+            "{passing} keys pass for k = {k}"
+        );
+    }
 
     #[test]
     fn patterns_have_their_densities() {
