@@ -105,28 +105,39 @@ impl Samples {
         };
         let object = &note.maps.object;
         let words = note.changes.few.words_per_row();
+        let band_words = BATCH_BAND_ROWS * words;
+        let masks = note
+            .refined
+            .words_mut()
+            .par_chunks_mut(band_words)
+            .zip(note.changes.changed.words_mut().par_chunks_mut(band_words))
+            .zip(note.changes.few.words_mut().par_chunks_mut(band_words));
         sums.zip(note.accuracy.par_chunks_mut(bp))
-            .zip(
-                note.changes
-                    .few
-                    .words_mut()
-                    .par_chunks_mut(BATCH_BAND_ROWS * words),
-            )
-            .for_each(|(((b, ((sum, sq), count)), accuracy), few)| {
-                for &(i, c) in &batch[starts[b]..starts[b + 1]] {
-                    let j = i - b * bp;
-                    add_to(&mut sum[j], &mut sq[j], &mut count[j], c);
-                    if let Some(a) = own_estimate(object[i], &sum[j], &sq[j], count[j]) {
-                        accuracy[j] = a;
+            .zip(masks)
+            .for_each(
+                |(((b, ((sum, sq), count)), accuracy), ((refined, changed), few))| {
+                    // The batch is in pixel order: the row is followed, not divided out.
+                    let (mut row, mut row_start) = (0, 0);
+                    for &(i, c) in &batch[starts[b]..starts[b + 1]] {
+                        let j = i - b * bp;
+                        add_to(&mut sum[j], &mut sq[j], &mut count[j], c);
+                        if let Some(a) = own_estimate(object[i], &sum[j], &sq[j], count[j]) {
+                            accuracy[j] = a;
+                        }
+                        while j >= row_start + width {
+                            row += 1;
+                            row_start += width;
+                        }
+                        let x = j - row_start;
+                        let (word, bit) = (row * words + x / 64, 1u64 << (x % 64));
+                        refined[word] |= bit;
+                        changed[word] |= bit;
+                        if count[j] == 2 {
+                            few[word] &= !bit;
+                        }
                     }
-                    if count[j] == 2 {
-                        let (x, row) = (j % width, j / width);
-                        few[row * words + x / 64] &= !(1 << (x % 64));
-                    }
-                }
-            });
-        let pixels: Vec<usize> = batch.iter().map(|p| p.0).collect();
-        insert_sorted(&pixels, note.refined, &mut note.changes.changed);
+                },
+            );
     }
 
     /// Mean colour of pixel `i` (black without samples).
@@ -134,35 +145,6 @@ impl Samples {
         let n = self.count[i].max(1) as f32;
         self.sum[i].map(|s| s / n)
     }
-}
-
-/// Inserts `pixels` (ascending) into both masks (of the same size), in parallel over
-/// bands of rows.
-fn insert_sorted(pixels: &[usize], a: &mut PixelMask, b: &mut PixelMask) {
-    use rayon::prelude::*;
-    let (w, words) = (a.width(), a.words_per_row());
-    if pixels.is_empty() || words == 0 {
-        return;
-    }
-    let bp = BATCH_BAND_ROWS * w;
-    let bands = a.height().div_ceil(BATCH_BAND_ROWS);
-    let starts: Vec<usize> = (0..=bands)
-        .map(|k| pixels.partition_point(|&i| i < k * bp))
-        .collect();
-    let band_words = BATCH_BAND_ROWS * words;
-    a.words_mut()
-        .par_chunks_mut(band_words)
-        .zip(b.words_mut().par_chunks_mut(band_words))
-        .enumerate()
-        .for_each(|(k, (a, b))| {
-            for &i in &pixels[starts[k]..starts[k + 1]] {
-                let j = i - k * bp;
-                let word = j / w * words + j % w / 64;
-                let bit = 1u64 << (j % w % 64);
-                a[word] |= bit;
-                b[word] |= bit;
-            }
-        });
 }
 
 fn luminance(c: [f32; 3]) -> f64 {
