@@ -231,9 +231,9 @@ fn estimate_rows(
                 *slot = match s.count[i] == 1 {
                     true => match reused.get(i).copied().flatten() {
                         Some(e) => Accuracy::Estimated(e),
-                        None => pixel_error(s, maps, i, &mut near),
+                        None => pixel_error(s, maps, (x, y), &mut near),
                     },
-                    false => pixel_error(s, maps, i, &mut near),
+                    false => pixel_error(s, maps, (x, y), &mut near),
                 };
             };
             match dirty {
@@ -421,9 +421,15 @@ fn own_error(sum: &[f32; 3], sum_sq: &[f32; 3], n: u32) -> Accuracy {
     })
 }
 
-/// The relative error of pixel `i` (see [`relative_errors`]); `near` is scratch space.
-fn pixel_error(s: &Samples, maps: &Maps, i: usize, near: &mut Vec<(i32, usize)>) -> Accuracy {
+/// The relative error of pixel (x, y) (see [`relative_errors`]); `near` is scratch space.
+fn pixel_error(
+    s: &Samples,
+    maps: &Maps,
+    (x, y): (usize, usize),
+    near: &mut Vec<(i32, usize)>,
+) -> Accuracy {
     let (w, h) = (maps.width, maps.height);
+    let i = y * w + x;
     let n = s.count[i];
     if maps.object[i] == NO_OBJECT {
         return if n >= 1 {
@@ -437,7 +443,7 @@ fn pixel_error(s: &Samples, maps: &Maps, i: usize, near: &mut Vec<(i32, usize)>)
     }
     // Nearest sampled same-object neighbours in the 7×7 window, scanning offsets by
     // increasing distance (ties: row, then column) and stopping at the fifth.
-    let (x, y) = ((i % w) as i32, (i / w) as i32);
+    let (x, y) = (x as i32, y as i32);
     near.clear();
     for &(d2, dx, dy) in window_offsets() {
         let (nx, ny) = (x + dx, y + dy);
