@@ -98,8 +98,9 @@ impl Priority {
 /// task object and leave the estimate far too loose.
 const THRESHOLD_SAMPLE_STRIDE: usize = 131;
 
-/// Pixels per parallel task when collecting keys.
-const KEY_BAND: usize = 16384;
+/// Pixels per parallel task when collecting keys: small enough for the threads to share
+/// the work when the candidates crowd into a few rows (a small task object).
+const KEY_BAND: usize = 4096;
 
 /// [`Priority::packed_prefix`] inverted: ascending in `x` as f32::total_cmp orders, and
 /// without branches, so that a scan over many pixels vectorises.
