@@ -559,6 +559,9 @@ struct Ctx<'a> {
     cell: u32,
     /// ρ = ppd / √((w² + h²) / 8) for node sizes w, h ≤ cell, at `w · (cell + 1) + h`.
     rho: &'a [f64],
+    /// Whether the trees are kept for updates (which alone need the base nodes'
+    /// [`Importance`]).
+    keep: bool,
 }
 
 /// One pixel's inputs to the EC map that change as samples are added.
@@ -569,10 +572,10 @@ struct Px {
     accuracy: Accuracy,
 }
 
-/// Adds one pixel's motion, importance and saliency to a node's pooled statistics.
+/// Adds one pixel's motion and saliency to a node's pooled statistics, and `important`
+/// (1 for a pixel of importance above 0, else 0) to its count of such pixels.
 #[inline(always)]
-fn add_fixed(f: &mut Fixed, motion: [f32; 2], importance: f32, sal: f32) {
-    let important = if importance > 0.0 { 1.0 } else { 0.0 };
+fn add_fixed(f: &mut Fixed, motion: [f32; 2], important: f32, sal: f32) {
     for (a, v) in f
         .lanes
         .iter_mut()
@@ -771,7 +774,7 @@ impl Ctx<'_> {
             count,
             accuracy,
         };
-        if fresh {
+        if fresh && self.keep {
             // One pass over all seven inputs.
             let fixed = &mut ct.fixed[first..];
             let more = b.motion[r.clone()]
@@ -779,7 +782,16 @@ impl Ctx<'_> {
                 .zip(&b.importance[r.clone()])
                 .zip(&self.sal[r]);
             for ((&p, i), ((&m, &imp), &sal)) in shape.x_parent.iter().zip(inputs).zip(more) {
-                add_fixed(&mut fixed[p as usize], m, imp, sal);
+                let important = if imp > 0.0 { 1.0 } else { 0.0 };
+                add_fixed(&mut fixed[p as usize], m, important, sal);
+                add_values(&mut nodes[p as usize], px(i));
+            }
+        } else if fresh {
+            // A map that keeps no trees: no importance classes to count.
+            let fixed = &mut ct.fixed[first..];
+            let more = b.motion[r.clone()].iter().zip(&self.sal[r]);
+            for ((&p, i), (&m, &sal)) in shape.x_parent.iter().zip(inputs).zip(more) {
+                add_fixed(&mut fixed[p as usize], m, 0.0, sal);
                 add_values(&mut nodes[p as usize], px(i));
             }
         } else {
@@ -849,13 +861,15 @@ impl Ctx<'_> {
                     let f = &ct.fixed[boff + k];
                     let c = self.node_const(f, lw, lh, cache);
                     ct.node[boff + k] = c;
-                    ct.important[k] = if f.lanes[3] == f.lanes[2] {
-                        Importance::All
-                    } else if f.lanes[3] > 0.0 {
-                        Importance::Some
-                    } else {
-                        Importance::None
-                    };
+                    if self.keep {
+                        ct.important[k] = if f.lanes[3] == f.lanes[2] {
+                            Importance::All
+                        } else if f.lanes[3] > 0.0 {
+                            Importance::Some
+                        } else {
+                            Importance::None
+                        };
+                    }
                     ct.ec[boff + k] = self.node_ec_from(&ct.agg[boff + k], c);
                 }
             }
@@ -992,7 +1006,7 @@ impl Ctx<'_> {
     fn pixel_ec(&self, i: usize, cache: &mut CsfCache) -> f32 {
         let (mut a, mut f) = (Agg::default(), Fixed::default());
         self.add_pixel(&mut a, i);
-        add_fixed(&mut f, self.b.motion[i], self.b.importance[i], self.sal[i]);
+        add_fixed(&mut f, self.b.motion[i], 0.0, self.sal[i]);
         self.node_ec_from(&a, self.node_const(&f, 1, 1, cache))
     }
 }
@@ -1237,6 +1251,7 @@ fn compute(
         deg_s_per_px_frame: params.fps / ppd,
         cell: cell as u32,
         rho: &map.tree.rho,
+        keep,
     };
     let shapes = &map.tree.shapes;
     let cells_x = w.div_ceil(cell);
