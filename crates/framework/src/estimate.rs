@@ -532,20 +532,16 @@ mod tests {
     fn adding_a_noted_batch_does_its_bookkeeping() {
         let (w, h) = (150usize, 40usize);
         let n = w * h;
-        let maps = Maps {
-            width: w,
-            height: h,
-            object: (0..n)
-                .map(|i| {
-                    if i % 7 == 0 {
-                        NO_OBJECT
-                    } else {
-                        (i % w / 50) as u32
-                    }
-                })
-                .collect(),
-            ..Maps::default()
-        };
+        let object = (0..n)
+            .map(|i| {
+                if i % 7 == 0 {
+                    NO_OBJECT
+                } else {
+                    (i % w / 50) as u32
+                }
+            })
+            .collect();
+        let maps = Maps::flat(w, h, object);
         let colour = |i: usize, k: u32| {
             let v = ((i * 7919 + k as usize * 104_729) % 1000) as f32 / 1000.0;
             [v, 0.5 * v, 1.0 - v]
@@ -609,27 +605,18 @@ mod tests {
     fn incremental_update_equals_a_full_recompute() {
         let (w, h) = (40usize, 30usize);
         let n = w * h;
-        let maps = Maps {
-            width: w,
-            height: h,
-            object: (0..n)
-                .map(|i| {
-                    if i % w < 25 {
-                        0
-                    } else if i % w < 35 {
-                        1
-                    } else {
-                        NO_OBJECT
-                    }
-                })
-                .collect(),
-            depth: vec![1.0; n],
-            motion: vec![[0.0; 2]; n],
-            motion_known: vec![true; n],
-            previous_depth: vec![Some(1.0); n],
-            task: vec![1.0; n],
-            boundary: vec![false; n],
-        };
+        let object = (0..n)
+            .map(|i| {
+                if i % w < 25 {
+                    0
+                } else if i % w < 35 {
+                    1
+                } else {
+                    NO_OBJECT
+                }
+            })
+            .collect();
+        let maps = Maps::flat(w, h, object);
         let mut s = Samples::new(n);
         let mut state = 7u64;
         let mut rnd = || {

@@ -154,17 +154,7 @@ mod tests {
     fn reused_pixels_do_not_vouch_for_their_neighbours() {
         let (w, h) = (12usize, 1usize);
         let n = w * h;
-        let maps = Maps {
-            width: w,
-            height: h,
-            object: vec![0; n],
-            depth: vec![1.0; n],
-            motion: vec![[0.0; 2]; n],
-            motion_known: vec![true; n],
-            previous_depth: vec![Some(1.0); n],
-            task: vec![1.0; n],
-            boundary: vec![false; n],
-        };
+        let maps = Maps::flat(w, h, vec![0; n]);
         let (grey, dark) = ([0.5f32; 3], [0.1f32; 3]);
         let mut old = Samples::new(n);
         for i in 0..n {

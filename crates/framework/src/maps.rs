@@ -80,3 +80,23 @@ impl Maps {
         self.task.iter().copied().fold(0.0, f32::max)
     }
 }
+
+#[cfg(test)]
+impl Maps {
+    /// Maps for unit tests: `object` ids on a still surface at depth 1, every pixel's
+    /// motion known and zero, importance 1, no boundaries.
+    pub(crate) fn flat(width: usize, height: usize, object: Vec<u32>) -> Self {
+        let n = width * height;
+        Self {
+            width,
+            height,
+            object,
+            depth: vec![1.0; n],
+            motion: vec![[0.0; 2]; n],
+            motion_known: vec![true; n],
+            previous_depth: vec![Some(1.0); n],
+            task: vec![1.0; n],
+            boundary: vec![false; n],
+        }
+    }
+}

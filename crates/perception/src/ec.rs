@@ -559,9 +559,6 @@ struct Ctx<'a> {
     cell: u32,
     /// ρ = ppd / √((w² + h²) / 8) for node sizes w, h ≤ cell, at `w · (cell + 1) + h`.
     rho: &'a [f64],
-    /// Whether the trees are kept for updates (which alone need the base nodes'
-    /// [`Importance`]).
-    keep: bool,
 }
 
 /// One pixel's inputs to the EC map that change as samples are added.
@@ -774,7 +771,7 @@ impl Ctx<'_> {
             count,
             accuracy,
         };
-        if fresh && self.keep {
+        if fresh {
             // One pass over all seven inputs.
             let fixed = &mut ct.fixed[first..];
             let more = b.motion[r.clone()]
@@ -784,14 +781,6 @@ impl Ctx<'_> {
             for ((&p, i), ((&m, &imp), &sal)) in shape.x_parent.iter().zip(inputs).zip(more) {
                 let important = if imp > 0.0 { 1.0 } else { 0.0 };
                 add_fixed(&mut fixed[p as usize], m, important, sal);
-                add_values(&mut nodes[p as usize], px(i));
-            }
-        } else if fresh {
-            // A map that keeps no trees: no importance classes to count.
-            let fixed = &mut ct.fixed[first..];
-            let more = b.motion[r.clone()].iter().zip(&self.sal[r]);
-            for ((&p, i), (&m, &sal)) in shape.x_parent.iter().zip(inputs).zip(more) {
-                add_fixed(&mut fixed[p as usize], m, 0.0, sal);
                 add_values(&mut nodes[p as usize], px(i));
             }
         } else {
@@ -861,15 +850,13 @@ impl Ctx<'_> {
                     let f = &ct.fixed[boff + k];
                     let c = self.node_const(f, lw, lh, cache);
                     ct.node[boff + k] = c;
-                    if self.keep {
-                        ct.important[k] = if f.lanes[3] == f.lanes[2] {
-                            Importance::All
-                        } else if f.lanes[3] > 0.0 {
-                            Importance::Some
-                        } else {
-                            Importance::None
-                        };
-                    }
+                    ct.important[k] = if f.lanes[3] == f.lanes[2] {
+                        Importance::All
+                    } else if f.lanes[3] > 0.0 {
+                        Importance::Some
+                    } else {
+                        Importance::None
+                    };
                     ct.ec[boff + k] = self.node_ec_from(&ct.agg[boff + k], c);
                 }
             }
@@ -1251,7 +1238,6 @@ fn compute(
         deg_s_per_px_frame: params.fps / ppd,
         cell: cell as u32,
         rho: &map.tree.rho,
-        keep,
     };
     let shapes = &map.tree.shapes;
     let cells_x = w.div_ceil(cell);

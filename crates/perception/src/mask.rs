@@ -7,7 +7,7 @@
 //! let mut m = PixelMask::new(100, 3);
 //! m.insert(2 * 100 + 70);
 //! assert!(m.contains(270) && !m.contains(269));
-//! assert_eq!(m.row_pixels(2).collect::<Vec<_>>(), [70]);
+//! assert_eq!(m.len(), 1);
 //! m.clear();
 //! assert!(!m.contains(270));
 //! ```
@@ -56,12 +56,6 @@ impl PixelMask {
         self.bits[y * self.words + x / 64] |= 1 << (x % 64);
     }
 
-    /// Removes pixel `i`.
-    pub fn remove(&mut self, i: usize) {
-        let (x, y) = (i % self.width, i / self.width);
-        self.bits[y * self.words + x / 64] &= !(1 << (x % 64));
-    }
-
     /// Whether pixel `i` is in the set.
     pub fn contains(&self, i: usize) -> bool {
         let (x, y) = (i % self.width, i / self.width);
@@ -91,11 +85,6 @@ impl PixelMask {
     /// The words, all rows, in order (for parallel iteration over bands of rows).
     pub fn words_mut(&mut self) -> &mut [u64] {
         &mut self.bits
-    }
-
-    /// The x of every pixel of row `y` in the set, ascending.
-    pub fn row_pixels(&self, y: usize) -> impl Iterator<Item = usize> + '_ {
-        bits_of(self.row(y), 0..self.width)
     }
 }
 
@@ -141,14 +130,8 @@ mod tests {
             let mut set = std::collections::BTreeSet::new();
             for p in picks {
                 let i = p as usize % n;
-                // One pick in four takes a pixel out instead.
-                if p % 4 == 0 {
-                    m.remove(i);
-                    set.remove(&i);
-                } else {
-                    m.insert(i);
-                    set.insert(i);
-                }
+                m.insert(i);
+                set.insert(i);
             }
             for i in 0..n {
                 prop_assert_eq!(m.contains(i), set.contains(&i));
@@ -156,7 +139,7 @@ mod tests {
             let (a, b) = (a.min(w), (a + len).min(w));
             for y in 0..h {
                 let expect: Vec<usize> = set.iter().filter(|&&i| i / w == y).map(|&i| i % w).collect();
-                prop_assert_eq!(m.row_pixels(y).collect::<Vec<_>>(), expect.clone());
+                prop_assert_eq!(bits_of(m.row(y), 0..w).collect::<Vec<_>>(), expect.clone());
                 let inside: Vec<usize> = expect.iter().copied().filter(|x| (a..b).contains(x)).collect();
                 prop_assert_eq!(bits_of(m.row(y), a..b).collect::<Vec<_>>(), inside);
             }
