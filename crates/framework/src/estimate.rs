@@ -15,12 +15,20 @@ pub const NEIGHBOUR_RADIUS: i32 = 3;
 /// Rows per parallel task when adding a batch of samples.
 const BATCH_BAND_ROWS: usize = 8;
 
-fn add_to(sum: &mut [f32; 3], sum_sq: &mut [f32; 3], count: &mut u32, c: [f32; 3]) {
-    for ((s, q), v) in sum.iter_mut().zip(sum_sq.iter_mut()).zip(c) {
-        *s += v;
-        *q += v * v;
-    }
-    *count += 1;
+/// The sums of a pixel with sample `c` added. (By value: the sums then stay in
+/// registers for the estimate that follows, where reading back what was just stored
+/// channel by channel stalls on store forwarding.)
+#[inline(always)]
+fn added(sum: [f32; 3], sum_sq: [f32; 3], count: u32, c: [f32; 3]) -> ([f32; 3], [f32; 3], u32) {
+    (
+        [sum[0] + c[0], sum[1] + c[1], sum[2] + c[2]],
+        [
+            sum_sq[0] + c[0] * c[0],
+            sum_sq[1] + c[1] * c[1],
+            sum_sq[2] + c[2] * c[2],
+        ],
+        count + 1,
+    )
 }
 
 /// What [`Samples::add_batch`] notes of each pixel it adds to.
@@ -60,7 +68,8 @@ impl Samples {
 
     /// Adds one sample to pixel `i`.
     pub fn add(&mut self, i: usize, c: [f32; 3]) {
-        add_to(&mut self.sum[i], &mut self.sum_sq[i], &mut self.count[i], c);
+        (self.sum[i], self.sum_sq[i], self.count[i]) =
+            added(self.sum[i], self.sum_sq[i], self.count[i], c);
     }
 
     /// Adds a batch of samples — (pixel, colour), each pixel at most once — in parallel
@@ -98,7 +107,7 @@ impl Samples {
             sums.for_each(|(b, ((sum, sq), count))| {
                 for &(i, c) in &batch[starts[b]..starts[b + 1]] {
                     let j = i - b * bp;
-                    add_to(&mut sum[j], &mut sq[j], &mut count[j], c);
+                    (sum[j], sq[j], count[j]) = added(sum[j], sq[j], count[j], c);
                 }
             });
             return;
@@ -120,8 +129,9 @@ impl Samples {
                     let (mut row, mut row_start) = (0, 0);
                     for &(i, c) in &batch[starts[b]..starts[b + 1]] {
                         let j = i - b * bp;
-                        add_to(&mut sum[j], &mut sq[j], &mut count[j], c);
-                        if let Some(a) = own_estimate(object[i], &sum[j], &sq[j], count[j]) {
+                        let (s, q, n) = added(sum[j], sq[j], count[j], c);
+                        (sum[j], sq[j], count[j]) = (s, q, n);
+                        if let Some(a) = own_estimate(object[i], &s, &q, n) {
                             accuracy[j] = a;
                         }
                         while j >= row_start + width {
@@ -403,21 +413,21 @@ fn window_offsets() -> &'static [(i32, i32, i32)] {
 /// The relative error of an object pixel with two samples or more: the standard error of
 /// its mean over its mean luminance (largest channel variance).
 fn own_error(sum: &[f32; 3], sum_sq: &[f32; 3], n: u32) -> Accuracy {
-    // Per channel Σ(c − mean)² = Σc² − (Σc)²/n; the largest, over the luminance of
-    // the sums: SEM / mean luminance = √(ss_max / (n (n − 1))) / (Σlum / n).
+    // Per channel n Σ(c − mean)² = n Σc² − (Σc)²; with M the largest of these over the
+    // channels and L = Σ luminance, SEM / mean luminance = √(M / (n − 1)) / L, computed
+    // with one division (the floor test, mean luminance L / n < floor, multiplied out).
     let nf = n as f64;
-    let inv_n = 1.0 / nf;
-    let mut max_ss = 0.0f64;
+    let mut m = 0.0f64;
     let mut lum_sum = 0.0;
     for ((&sum, &sum_sq), wt) in sum.iter().zip(sum_sq).zip(LUMINANCE_WEIGHTS) {
         let (sum, sum_sq) = (sum as f64, sum_sq as f64);
-        max_ss = max_ss.max(sum_sq - sum * sum * inv_n);
+        m = m.max(nf * sum_sq - sum * sum);
         lum_sum += wt * sum;
     }
-    Accuracy::Estimated(if lum_sum * inv_n < LUMINANCE_FLOOR {
+    Accuracy::Estimated(if lum_sum < LUMINANCE_FLOOR * nf {
         1.0
     } else {
-        ((max_ss * nf / (nf - 1.0)).sqrt() / lum_sum) as f32
+        ((m / ((nf - 1.0) * lum_sum * lum_sum)) as f32).sqrt()
     })
 }
 
@@ -476,6 +486,33 @@ fn pixel_error(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A pixel's own estimate is the textbook standard error of its mean over its mean
+    /// luminance, taking the channel that varies most. Expected values by hand:
+    /// * samples 0.4 and 0.6 in every channel: mean 0.5, sample variance
+    ///   (0.1² + 0.1²) / 1 = 0.02, SEM √(0.02 / 2) = 0.1, relative 0.1 / 0.5 = 0.2;
+    /// * red 0.2, 0.5, 0.8 with green and blue 0.5: red's sample variance 0.09 is the
+    ///   largest, SEM √(0.09 / 3) = 0.173205, mean luminance 0.5 (the Rec. 709 weights
+    ///   sum to 1), relative 0.346410;
+    /// * a black pixel (mean luminance under the floor) counts as 100 % error.
+    #[test]
+    fn own_error_is_the_relative_standard_error_of_the_mean() {
+        let estimate = |samples: &[[f32; 3]]| {
+            let mut s = Samples::new(1);
+            for &c in samples {
+                s.add(0, c);
+            }
+            match own_error(&s.sum[0], &s.sum_sq[0], s.count[0]) {
+                Accuracy::Estimated(e) => e as f64,
+                other => panic!("{other:?}"),
+            }
+        };
+        let two = estimate(&[[0.4; 3], [0.6; 3]]);
+        assert!((two - 0.2).abs() < 1e-6, "{two}");
+        let three = estimate(&[[0.2, 0.5, 0.5], [0.5, 0.5, 0.5], [0.8, 0.5, 0.5]]);
+        assert!((three - 0.346_410).abs() < 1e-5, "{three}");
+        assert_eq!(estimate(&[[0.0; 3], [0.0; 3]]), 1.0);
+    }
 
     /// The gathered marking equals marking each changed pixel's 7×7 window directly.
     #[test]
