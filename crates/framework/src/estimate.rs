@@ -12,6 +12,11 @@ pub const NEIGHBOURS: usize = 5;
 /// Half width of the neighbour window (7×7, SPEC §3).
 pub const NEIGHBOUR_RADIUS: i32 = 3;
 
+/// How many samples ahead [`Samples::add_batch`] asks for a pixel's sums to be fetched
+/// into the cache: the renderer has evicted them since the last round, and waiting for
+/// each in turn cost a fifth of the adding (16–32 measured best on the overhead bench).
+const PREFETCH_AHEAD: usize = 16;
+
 /// Rows per parallel task when adding a batch of samples.
 const BATCH_BAND_ROWS: usize = 8;
 
@@ -29,6 +34,21 @@ fn added(sum: [f32; 3], sum_sq: [f32; 3], count: u32, c: [f32; 3]) -> ([f32; 3],
         ],
         count + 1,
     )
+}
+
+/// Asks for the cache line holding `x` to be fetched (a hint; nothing on targets other
+/// than x86-64).
+#[inline(always)]
+fn prefetch<T>(x: &T) {
+    #[cfg(target_arch = "x86_64")]
+    // SAFETY: a prefetch only hints the cache; it reads nothing and cannot fault.
+    unsafe {
+        std::arch::x86_64::_mm_prefetch::<{ std::arch::x86_64::_MM_HINT_T0 }>(
+            x as *const T as *const i8,
+        );
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    let _ = x;
 }
 
 /// What [`Samples::add_batch`] notes of each pixel it adds to.
@@ -127,8 +147,18 @@ impl Samples {
                 |(((b, ((sum, sq), count)), accuracy), ((refined, changed), few))| {
                     // The batch is in pixel order: the row is followed, not divided out.
                     let (mut row, mut row_start) = (0, 0);
-                    for &(i, c) in &batch[starts[b]..starts[b + 1]] {
+                    let mine = &batch[starts[b]..starts[b + 1]];
+                    for (t, &(i, c)) in mine.iter().enumerate() {
                         let j = i - b * bp;
+                        if let Some(&(ia, _)) = mine.get(t + PREFETCH_AHEAD) {
+                            // What the sample that many ahead will read and write.
+                            let ja = ia - b * bp;
+                            prefetch(&sum[ja]);
+                            prefetch(&sq[ja]);
+                            prefetch(&count[ja]);
+                            prefetch(&accuracy[ja]);
+                            prefetch(&object[ia]);
+                        }
                         let (s, q, n) = added(sum[j], sq[j], count[j], c);
                         (sum[j], sq[j], count[j]) = (s, q, n);
                         if let Some(a) = own_estimate(object[i], &s, &q, n) {

@@ -391,36 +391,33 @@ fn frame_on_worker(
         result.expect("the framework's buffers are consistent");
         seconds[STAGE_EC] += t.elapsed().as_secs_f64();
     };
-    // The refinement order (SPEC §6); with `top`, only the first `top` pixels. With
-    // `exact`, in that order; else (a batch the budget lets be shaded in full, where the
-    // order cannot change the frame) in pixel order.
+    // The refinement order (SPEC §6). Without `top`: the first full pass, every pixel
+    // without samples that is not exact. With `top` (k, part): the first k of the pixels
+    // of `part`. With `exact`, in that order; else (a batch the budget lets be shaded in
+    // full, where the order cannot change the frame) in pixel order.
     let order = |samples: &Samples,
                  accuracy: &[Accuracy],
                  ec: &EcMap,
-                 only_unsampled: bool,
-                 top: Option<usize>,
+                 top: Option<(usize, &PixelMask)>,
                  exact: bool|
      -> Vec<usize> {
-        let takes_part =
-            |i: usize| accuracy[i] != Accuracy::Exact && !(only_unsampled && samples.count[i] > 0);
-        if top.is_none() && !exact {
-            // Every pixel that takes part, in pixel order: no keys needed.
-            use rayon::prelude::*;
-            return (0..n).into_par_iter().filter(|&i| takes_part(i)).collect();
-        }
+        use rayon::prelude::*;
         let task = settings.mode == Mode::Task;
-        let keys = schedule::top_keys(n, top, task.then_some(&ec.ec[..]), |i| {
-            let count = samples.count[i];
-            if !takes_part(i) {
-                return None;
-            }
+        let key = |i: usize| {
             let c = if task { ec.ec[i] } else { 0.0 };
-            Some(Priority::new(i, c, accuracy[i], count).packed())
-        });
+            Priority::new(i, c, accuracy[i], samples.count[i]).packed()
+        };
+        let pixels = match top {
+            None => (0..n)
+                .into_par_iter()
+                .filter(|&i| accuracy[i] != Accuracy::Exact && samples.count[i] == 0)
+                .collect(),
+            Some((k, part)) => schedule::top_pixels(Some(k), task.then_some(&ec.ec[..]), part, key),
+        };
         if exact {
-            schedule::in_rank_order(keys)
+            schedule::in_rank_order(&pixels, key)
         } else {
-            schedule::pixels_of(&keys)
+            pixels
         }
     };
     // Image-based reuse: take better pixels from the previous frame.
@@ -481,14 +478,7 @@ fn frame_on_worker(
     if settings.until_invisible && ec.is_zero() {
         stop = Stop::Invisible;
     } else {
-        let list = order(
-            &samples,
-            &accuracy,
-            &ec,
-            true,
-            None,
-            budget.may_end_within(n),
-        );
+        let list = order(&samples, &accuracy, &ec, None, budget.may_end_within(n));
         lap(&mut seconds, STAGE_ORDER, &mut clock);
         refine(
             &mut samples,
@@ -503,6 +493,10 @@ fn frame_on_worker(
         // Refinement rounds: re-estimate, re-sort, refine the top 1/8 — until the budget
         // is spent (the last estimate then describes the finished frame).
         let batch = (n / REFINE_FRACTION).max(1);
+        // The pixels refinement rounds choose from: those not exact. Background pixels
+        // are exact once sampled, and the first full pass has sampled every pixel when
+        // rounds follow it, so the set stays the same all rounds long.
+        let mut part: Option<PixelMask> = None;
         loop {
             evaluate(
                 &samples,
@@ -523,7 +517,10 @@ fn frame_on_worker(
                 break;
             }
             let exact = budget.may_end_within(batch);
-            let list = order(&samples, &accuracy, &ec, false, Some(batch), exact);
+            let not_exact = |i: usize| accuracy[i] != Accuracy::Exact;
+            let part = part.get_or_insert_with(|| PixelMask::from_fn(w, h, not_exact));
+            debug_assert_eq!(*part, PixelMask::from_fn(w, h, not_exact));
+            let list = order(&samples, &accuracy, &ec, Some((batch, part)), exact);
             lap(&mut seconds, STAGE_ORDER, &mut clock);
             if list.is_empty() {
                 break;

@@ -1,6 +1,6 @@
 //! Where samples go: the first-order pattern (SPEC §3) and the refinement order (SPEC §6).
 
-use attend_perception::Accuracy;
+use attend_perception::{Accuracy, PixelMask};
 
 /// Which pixels the first-order pass shades.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
@@ -92,15 +92,16 @@ impl Priority {
     }
 }
 
-/// Keys of a strided sample taken to estimate the selection threshold: one in this many.
-/// A prime, so that the sampled pixels do not fall in the same few columns of every row
-/// (as one in 128 would on a frame 640 or 1920 pixels wide), which would miss a small
+/// Pixels of a strided sample taken to estimate the selection threshold: one in this
+/// many. A prime, so that the sampled pixels do not fall in the same few columns of every
+/// row (as one in 128 would on a frame 640 or 1920 pixels wide), which would miss a small
 /// task object and leave the estimate far too loose.
 const THRESHOLD_SAMPLE_STRIDE: usize = 131;
 
-/// Pixels per parallel task when collecting keys: small enough for the threads to share
-/// the work when the candidates crowd into a few rows (a small task object).
-const KEY_BAND: usize = 4096;
+/// Pixels per parallel task when collecting candidates (whole rows, at least one): small
+/// enough for the threads to share the work when the candidates crowd into a few rows (a
+/// small task object).
+const CANDIDATE_BAND_PIXELS: usize = 4096;
 
 /// [`Priority::packed_prefix`] inverted: ascending in `x` as f32::total_cmp orders, and
 /// without branches, so that a scan over many pixels vectorises.
@@ -111,122 +112,331 @@ fn ascending(x: f32) -> u32 {
     b ^ (((b as i32) >> 31) as u32 | 0x8000_0000)
 }
 
-/// The `k` smallest keys (all of them with `None`) of the pixels `0..n`, in pixel order;
-/// `key(i)` is pixel i's packed key, or None when it takes no part. Keys are distinct
-/// (each holds its pixel).
-///
-/// Writing a key for every pixel would cost more than choosing among them, so a strided
-/// sample first estimates the k-th key, with a safety margin; only keys up to that
-/// estimate — a few more than `k` — are collected, in parallel, and the `k` smallest of
-/// them kept. If the estimate falls short, every key is collected. Either way the result
-/// is exactly the `k` smallest keys.
-///
-/// `ec`, when given, holds each pixel's error conspicuity — the top 32 bits of its key,
-/// [`Priority::packed_prefix`] — cheaper to scan than the keys: a pixel whose EC ranks
-/// below the estimate's is passed over without its key. `None`: the top bits are the
-/// same for every pixel.
-pub fn top_keys<F>(n: usize, k: Option<usize>, ec: Option<&[f32]>, key: F) -> Vec<u128>
-where
-    F: Fn(usize) -> Option<u128> + Sync,
-{
-    use rayon::prelude::*;
-    let collect = |threshold: u128| -> Vec<u128> {
-        // A pixel can rank within the threshold only if its EC does.
-        let least = !((threshold >> 96) as u32);
-        let bands: Vec<Vec<u128>> = (0..n.div_ceil(KEY_BAND))
-            .into_par_iter()
-            .map(|b| {
-                let range = b * KEY_BAND..((b + 1) * KEY_BAND).min(n);
-                let mut out = Vec::new();
-                let mut take = |i: usize| {
-                    if let Some(x) = key(i).filter(|&x| x <= threshold) {
-                        out.push(x);
-                    }
-                };
-                match ec {
-                    Some(ec) => {
-                        // 64 pixels at a time: a mask of those whose EC ranks high
-                        // enough, then only those.
-                        for (c, chunk) in ec[range.clone()].chunks(64).enumerate() {
-                            // Most chunks hold no candidate: a reduction without early
-                            // exit, which vectorises, says so first.
-                            if !chunk
-                                .iter()
-                                .fold(false, |a, &e| a | (ascending(e) >= least))
-                            {
-                                continue;
-                            }
-                            let mut mask = 0u64;
-                            for (j, &e) in chunk.iter().enumerate() {
-                                mask |= ((ascending(e) >= least) as u64) << j;
-                            }
-                            while mask != 0 {
-                                let j = mask.trailing_zeros() as usize;
-                                mask &= mask - 1;
-                                take(range.start + c * 64 + j);
-                            }
-                        }
-                    }
-                    None => range.for_each(&mut take),
-                }
-                out
-            })
-            .collect();
-        bands.concat()
-    };
-    let Some(k) = k else {
-        return collect(u128::MAX);
-    };
-    let threshold = sampled_threshold(n, k, &key);
-    let mut pool = collect(threshold);
-    if pool.len() < k && threshold != u128::MAX {
-        pool = collect(u128::MAX);
-    }
-    if k < pool.len() {
-        // The k-th smallest key, found in a copy so that the pool keeps pixel order.
-        let mut copy = pool.clone();
-        let kth = *copy.select_nth_unstable(k - 1).1;
-        pool.retain(|&x| x <= kth);
-    }
-    pool
+/// Where the `k` smallest keys end, estimated from a strided sample with safety margins:
+/// keys up to `(prefix, key)` — a prefix (the top 32 bits, [`Priority::packed_prefix`]
+/// of the EC) below `prefix`, or equal to it and the whole key at most `key` — are a few
+/// more than `k`; keys of a prefix below `sure` a few fewer.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+struct Threshold {
+    prefix: u32,
+    key: u128,
+    sure: u32,
 }
 
-/// An estimate, from a strided sample, of a key that a few more than the `k` smallest
-/// keys do not exceed (`u128::MAX` when the sample is too small to tell).
-fn sampled_threshold<F>(n: usize, k: usize, key: &F) -> u128
+impl Threshold {
+    /// Every key, none of them sure.
+    const ALL: Self = Self {
+        prefix: u32::MAX,
+        key: u128::MAX,
+        sure: 0,
+    };
+}
+
+/// The pixels of the `k` smallest keys among the pixels of `part` (all of them with
+/// `None`), in pixel order. `key(i)` is the packed key ([`Priority::packed`]) of a pixel
+/// of `part`; keys are distinct (each holds its pixel).
+///
+/// `ec`, when given, holds each pixel's error conspicuity, whose
+/// [`Priority::packed_prefix`] is the top 32 bits of its key; `None`: the top bits are
+/// the same for every pixel. Most pixels then rank by their EC alone, which a scan over
+/// the EC map reads 64 pixels at a time: a pixel's whole key — its error estimate and
+/// sample count, read from memory the renderer has long since evicted from the caches —
+/// is built only where EC ties decide. So:
+///
+/// 1. a strided sample estimates where the `k`-th key lies, with a safety margin;
+/// 2. one parallel scan collects the candidates up to that estimate: by EC where the EC
+///    ranks strictly better, by whole key where it ties with the estimate's;
+/// 3. the `k`-th is found among them — by EC, then by whole key among the pixels that
+///    share the deciding EC — or, if the estimate fell short, among every pixel.
+///
+/// Either way the result is exactly the `k` smallest keys' pixels.
+pub fn top_pixels<F>(k: Option<usize>, ec: Option<&[f32]>, part: &PixelMask, key: F) -> Vec<usize>
 where
-    F: Fn(usize) -> Option<u128>,
+    F: Fn(usize) -> u128 + Sync,
 {
-    let mut sample: Vec<u128> = (0..n)
+    let (w, h) = (part.width(), part.height());
+    let prefix = |i: usize| ec.map_or(0, |ec| Priority::packed_prefix(ec[i]));
+    let Some(k) = k else {
+        return collect(w, h, ec, part, &key, Threshold::ALL).concat_pixels(None);
+    };
+    if k == 0 {
+        return Vec::new();
+    }
+    let mut threshold = sampled_threshold(w * h, k, part, &prefix, &key);
+    let mut pool = collect(w, h, ec, part, &key, threshold);
+    if pool.len() < k && threshold != Threshold::ALL {
+        threshold = Threshold::ALL;
+        pool = collect(w, h, ec, part, &key, threshold);
+    }
+    if pool.len() <= k {
+        return pool.concat_pixels(None);
+    }
+    let by_ec: usize = pool.bands.iter().map(|b| b.by_ec.len()).sum();
+    let cut = if by_ec >= k {
+        // The k-th ranks by its EC: find that EC among those not surely taken (unless
+        // more than k are), then break its ties by whole key.
+        let sure: usize = pool.bands.iter().map(|b| b.sure).sum();
+        let (sure, below) = if sure < k {
+            (sure, threshold.sure)
+        } else {
+            (0, 0)
+        };
+        let mut rest: Vec<u64> = pool
+            .bands
+            .iter()
+            .flat_map(|b| b.by_ec.iter().copied())
+            .filter(|&x| (x >> 32) as u32 >= below)
+            .collect();
+        let deciding = (*rest.select_nth_unstable(k - sure - 1).1 >> 32) as u32;
+        let mut better = sure;
+        let mut ties = Vec::new();
+        for &x in &rest {
+            let p = (x >> 32) as u32;
+            if p < deciding {
+                better += 1;
+            } else if p == deciding {
+                ties.push(key(x as u32 as usize));
+            }
+        }
+        let last = *ties.select_nth_unstable(k - better - 1).1;
+        let mut chosen: Vec<u32> = ties
+            .iter()
+            .filter(|&&t| t <= last)
+            .map(|&t| t as u32)
+            .collect();
+        chosen.sort_unstable();
+        Cut::ByEc { deciding, chosen }
+    } else {
+        // Every pixel collected by EC is taken, and the best of the rest by whole key.
+        let mut rest: Vec<u128> = pool
+            .bands
+            .iter()
+            .flat_map(|b| b.by_key.iter().copied())
+            .collect();
+        Cut::ByKey(*rest.select_nth_unstable(k - by_ec - 1).1)
+    };
+    pool.concat_pixels(Some(&cut))
+}
+
+/// Where [`top_pixels`] cuts its candidates.
+enum Cut {
+    /// Those of EC prefix below `deciding`, and of the pixels with that prefix the
+    /// `chosen` ones (ascending); none of those collected by whole key.
+    ByEc { deciding: u32, chosen: Vec<u32> },
+    /// All those collected by EC, and those collected by whole key up to this key.
+    ByKey(u128),
+}
+
+/// The candidates of one band of rows, each list in pixel order.
+#[derive(Default)]
+struct Candidates {
+    /// Pixels whose EC prefix ranks strictly within the threshold, as prefix << 32 | pixel.
+    by_ec: Vec<u64>,
+    /// How many of them have a prefix below the threshold's `sure`.
+    sure: usize,
+    /// Whole keys of the pixels whose EC prefix ties with the threshold's.
+    by_key: Vec<u128>,
+}
+
+/// Every band's candidates.
+struct Pool {
+    bands: Vec<Candidates>,
+}
+
+impl Pool {
+    fn len(&self) -> usize {
+        self.bands
+            .iter()
+            .map(|b| b.by_ec.len() + b.by_key.len())
+            .sum()
+    }
+
+    /// The candidates' pixels that `cut` keeps (all of them with None), in pixel order.
+    fn concat_pixels(&self, cut: Option<&Cut>) -> Vec<usize> {
+        use rayon::prelude::*;
+        let kept: Vec<Vec<usize>> = self
+            .bands
+            .par_iter()
+            .map(|b| match cut {
+                Some(Cut::ByEc { deciding, chosen }) => b
+                    .by_ec
+                    .iter()
+                    .filter(|&&x| {
+                        let p = (x >> 32) as u32;
+                        p < *deciding
+                            || (p == *deciding && chosen.binary_search(&(x as u32)).is_ok())
+                    })
+                    .map(|&x| x as u32 as usize)
+                    .collect(),
+                _ => {
+                    let last = match cut {
+                        Some(Cut::ByKey(last)) => *last,
+                        _ => u128::MAX,
+                    };
+                    merge(
+                        b.by_ec.iter().map(|&x| x as u32 as usize),
+                        b.by_key
+                            .iter()
+                            .filter(|&&x| x <= last)
+                            .map(|&x| Priority::pixel_of(x)),
+                    )
+                }
+            })
+            .collect();
+        kept.concat()
+    }
+}
+
+/// Two ascending lists of pixels merged into one.
+fn merge(a: impl Iterator<Item = usize>, b: impl Iterator<Item = usize>) -> Vec<usize> {
+    let (mut a, mut b) = (a.peekable(), b.peekable());
+    let mut out = Vec::new();
+    loop {
+        let next = match (a.peek(), b.peek()) {
+            (Some(&x), Some(&y)) => {
+                if x < y {
+                    a.next()
+                } else {
+                    b.next()
+                }
+            }
+            (Some(_), None) => a.next(),
+            (None, Some(_)) => b.next(),
+            (None, None) => return out,
+        };
+        out.extend(next);
+    }
+}
+
+/// The candidates up to `t`: the pixels of `part` whose EC prefix is below `t.prefix`
+/// (by EC), or equal to it with a key at most `t.key` (by key); in parallel over bands
+/// of rows.
+fn collect<F>(
+    w: usize,
+    h: usize,
+    ec: Option<&[f32]>,
+    part: &PixelMask,
+    key: &F,
+    t: Threshold,
+) -> Pool
+where
+    F: Fn(usize) -> u128 + Sync,
+{
+    use rayon::prelude::*;
+    let rows = (CANDIDATE_BAND_PIXELS / w.max(1)).max(1);
+    // In ascending order (see `ascending`): a pixel is a candidate if its EC is at least
+    // `least`; by EC if above it.
+    let least = !t.prefix;
+    let bands = (0..h.div_ceil(rows))
+        .into_par_iter()
+        .map(|b| {
+            let mut c = Candidates::default();
+            for y in b * rows..((b + 1) * rows).min(h) {
+                for (word, &bits) in part.row(y).iter().enumerate() {
+                    if bits == 0 {
+                        continue;
+                    }
+                    let start = y * w + word * 64;
+                    let len = (w - word * 64).min(64);
+                    let (mut above, mut equal) = (0u64, bits);
+                    if let Some(ec) = ec {
+                        let chunk = &ec[start..start + len];
+                        // Most words hold no candidate: a reduction without early exit,
+                        // which vectorises, says so first.
+                        if !chunk
+                            .iter()
+                            .fold(false, |a, &e| a | (ascending(e) >= least))
+                        {
+                            continue;
+                        }
+                        equal = 0;
+                        for (j, &e) in chunk.iter().enumerate() {
+                            let a = ascending(e);
+                            above |= ((a > least) as u64) << j;
+                            equal |= ((a == least) as u64) << j;
+                        }
+                        above &= bits;
+                        equal &= bits;
+                    }
+                    while above != 0 {
+                        let j = above.trailing_zeros() as usize;
+                        above &= above - 1;
+                        let i = start + j;
+                        let p = Priority::packed_prefix(ec.map_or(0.0, |ec| ec[i]));
+                        c.sure += (p < t.sure) as usize;
+                        c.by_ec.push((p as u64) << 32 | i as u64);
+                    }
+                    while equal != 0 {
+                        let j = equal.trailing_zeros() as usize;
+                        equal &= equal - 1;
+                        let x = key(start + j);
+                        if x <= t.key {
+                            c.by_key.push(x);
+                        }
+                    }
+                }
+            }
+            c
+        })
+        .collect();
+    Pool { bands }
+}
+
+/// An estimate, from a strided sample of the pixels of `part`, of a [`Threshold`] that a
+/// few more than the `k` smallest keys do not exceed ([`Threshold::ALL`] when the
+/// sample is too small to tell). Whole keys are built only for the sampled pixels whose
+/// EC ties with the estimate's.
+fn sampled_threshold<P, F>(n: usize, k: usize, part: &PixelMask, prefix: &P, key: &F) -> Threshold
+where
+    P: Fn(usize) -> u32,
+    F: Fn(usize) -> u128,
+{
+    let mut sample: Vec<(u32, usize)> = (0..n)
         .step_by(THRESHOLD_SAMPLE_STRIDE)
-        .filter_map(key)
+        .filter(|&i| part.contains(i))
+        .map(|i| (prefix(i), i))
         .collect();
     if sample.len() < 16 {
-        return u128::MAX;
+        return Threshold::ALL;
     }
     // The sample stands for about `stride` times as many keys.
     let expected = (k as f64 / THRESHOLD_SAMPLE_STRIDE as f64).ceil();
     let margin = 4.0 * expected.sqrt() + 4.0;
     let index = (expected + margin) as usize;
-    if index < sample.len() {
-        *sample.select_nth_unstable(index).1
+    if index >= sample.len() {
+        return Threshold::ALL;
+    }
+    let p = sample.select_nth_unstable(index).1.0;
+    let better = sample.iter().filter(|s| s.0 < p).count();
+    let mut ties: Vec<u128> = sample
+        .iter()
+        .filter(|s| s.0 == p)
+        .map(|s| key(s.1))
+        .collect();
+    // Fewer than k keys lie below the prefix as far under the estimate as the margin.
+    let sure = (expected - margin).floor();
+    let sure = if sure >= 1.0 {
+        // (The sample is partitioned around `index`: what lies below it, below.)
+        sample[..index].select_nth_unstable(sure as usize).1.0
     } else {
-        u128::MAX
+        0
+    };
+    Threshold {
+        prefix: p,
+        key: *ties.select_nth_unstable(index - better).1,
+        sure,
     }
 }
 
-/// The pixels of `keys` in refinement order (SPEC §6).
-pub fn in_rank_order(mut keys: Vec<u128>) -> Vec<usize> {
+/// `pixels` in refinement order (SPEC §6): by `key` ([`Priority::packed`]).
+pub fn in_rank_order<F>(pixels: &[usize], key: F) -> Vec<usize>
+where
+    F: Fn(usize) -> u128 + Sync,
+{
     use rayon::prelude::*;
+    let mut keys: Vec<u128> = pixels.par_iter().map(|&i| key(i)).collect();
     keys.par_sort_unstable();
     keys.into_iter().map(Priority::pixel_of).collect()
-}
-
-/// The pixels of `keys` in their order (for [`top_keys`]' result, pixel order: for a
-/// batch that is shaded in full, where the order cannot change the result, and
-/// neighbouring pixels shade faster together).
-pub fn pixels_of(keys: &[u128]) -> Vec<usize> {
-    keys.iter().map(|&k| Priority::pixel_of(k)).collect()
 }
 
 #[cfg(test)]
@@ -242,22 +452,29 @@ mod tests {
         let n = w * h;
         let k = n / 8;
         // Columns 1..=80 hold the highest EC (the smallest keys).
+        let ec = |i: usize| {
+            if (1..=80).contains(&(i % w)) {
+                10.0
+            } else {
+                1.0
+            }
+        };
         let key = |i: usize| {
             let (x, y) = (i % w, i / w);
-            let ec = if (1..=80).contains(&x) { 10.0 } else { 1.0 };
             let error = ((x * 7 + y * 13) % 101) as f32 / 100.0;
-            Some(
-                Priority {
-                    ec,
-                    error,
-                    count: 1,
-                    pixel: i as u32,
-                }
-                .packed(),
-            )
+            Priority {
+                ec: ec(i),
+                error,
+                count: 1,
+                pixel: i as u32,
+            }
+            .packed()
         };
-        let threshold = sampled_threshold(n, k, &key);
-        let passing = (0..n).filter(|&i| key(i).unwrap() <= threshold).count();
+        let all = PixelMask::from_fn(w, h, |_| true);
+        let prefix = |i: usize| Priority::packed_prefix(ec(i));
+        let threshold = sampled_threshold(n, k, &all, &prefix, &key);
+        assert_eq!((threshold.key >> 96) as u32, threshold.prefix);
+        let passing = (0..n).filter(|&i| key(i) <= threshold.key).count();
         assert!(
             passing >= k && passing <= k * 3 / 2,
             "{passing} keys pass for k = {k}"
@@ -303,38 +520,47 @@ mod tests {
             prop_assert_eq!(!ascending(p.ec), Priority::packed_prefix(p.ec));
         }
 
-        /// Selecting the top k then sorting gives the first k of a full sort.
+        /// Selecting the top k then sorting gives the first k of a full sort, on frames
+        /// of any width.
         #[test]
         fn top_selection_is_a_prefix_of_the_full_order(
             keys in proptest::collection::vec((0u32..5, 0u32..5, 0u32..3), 1..200),
             k in 1usize..50,
+            w in 1usize..20,
         ) {
+            let n = keys.len();
+            let h = n.div_ceil(w);
             let ps: Vec<Priority> = keys.iter().enumerate().map(|(i, &(e, r, c))| Priority {
                 ec: e as f32 * 0.5, error: r as f32, count: c, pixel: i as u32,
             }).collect();
             let mut sorted = ps.clone();
             sorted.sort_by(Priority::rank);
             let full: Vec<usize> = sorted.iter().map(|p| p.pixel as usize).collect();
-            let key = |i: usize| Some(ps[i].packed());
-            let ec: Vec<f32> = ps.iter().map(|p| p.ec).collect();
-            let top = in_rank_order(top_keys(ps.len(), Some(k), Some(&ec), key));
-            prop_assert_eq!(&top[..], &full[..k.min(full.len())]);
-            let mut by_pixel = full[..k.min(full.len())].to_vec();
+            let key = |i: usize| ps[i].packed();
+            let mut ec: Vec<f32> = ps.iter().map(|p| p.ec).collect();
+            ec.resize(w * h, f32::INFINITY);
+            let part = PixelMask::from_fn(w, h, |i| i < n);
+            let top = top_pixels(Some(k), Some(&ec), &part, key);
+            prop_assert_eq!(in_rank_order(&top, key), &full[..k.min(n)]);
+            let mut by_pixel = full[..k.min(n)].to_vec();
             by_pixel.sort_unstable();
-            let keys = top_keys(ps.len(), Some(k), Some(&ec), key);
-            prop_assert_eq!(pixels_of(&keys), by_pixel);
+            prop_assert_eq!(top, by_pixel);
         }
 
-        /// The sampled threshold never changes which keys are selected.
+        /// The sampled threshold and the cut by EC never change which pixels are
+        /// selected: the result is exactly the k smallest keys' pixels, in pixel order,
+        /// whatever the ties.
         #[test]
         fn sampled_threshold_selects_exactly(
             seed in any::<u64>(), n in 600usize..40000, k in 1usize..5000, zeros in 0usize..100,
+            run in 1usize..9, w in 1usize..700,
         ) {
-            // Many equal EC values (as in a converged region), a few distinct ones, and
-            // now and then a negative one (never made by the EC map, but ordered all the
-            // same).
+            // Many equal EC values (as in a converged region), runs of pixels sharing
+            // their EC (as the pixels of a quadtree node do), and now and then a
+            // negative one (never made by the EC map, but ordered all the same).
+            let hash = |i: usize| (i as u64 ^ seed).wrapping_mul(0x9E37_79B9_7F4A_7C15);
             let ecs: Vec<f32> = (0..n).map(|i| {
-                let h = (i as u64 ^ seed).wrapping_mul(0x9E37_79B9_7F4A_7C15);
+                let h = hash(i / run);
                 match h % 100 {
                     x if x < zeros as u64 => 0.0,
                     99 => -((h >> 40) as f32),
@@ -342,23 +568,23 @@ mod tests {
                 }
             }).collect();
             let ps: Vec<u128> = (0..n).map(|i| {
-                let h = (i as u64 ^ seed).wrapping_mul(0x9E37_79B9_7F4A_7C15);
+                let h = hash(i);
                 Priority { ec: ecs[i], error: (h >> 20 & 0xff) as f32, count: (h & 3) as u32, pixel: i as u32 }.packed()
             }).collect();
+            let h = n.div_ceil(w);
+            let mut ecs = ecs;
+            ecs.resize(w * h, 0.0);
             // Every third pixel takes no part.
-            let key = |i: usize| (i % 3 != 1).then_some(ps[i]);
-            let mut all: Vec<u128> = (0..n).filter_map(key).collect();
+            let part = PixelMask::from_fn(w, h, |i| i < n && i % 3 != 1);
+            let key = |i: usize| ps[i];
+            let mut all: Vec<u128> = (0..n).filter(|&i| part.contains(i)).map(key).collect();
             all.sort_unstable();
-            let top = top_keys(n, Some(k), Some(&ecs), key);
-            // In pixel order, and exactly the k smallest.
-            prop_assert!(top.windows(2).all(|p| Priority::pixel_of(p[0]) < Priority::pixel_of(p[1])));
-            let mut top = top;
-            top.sort_unstable();
-            prop_assert_eq!(&top[..], &all[..k.min(all.len())]);
-            let mut same_ec = top_keys(n, Some(k), None, key);
-            same_ec.sort_unstable();
-            prop_assert_eq!(&same_ec[..], &all[..k.min(all.len())]);
-            prop_assert_eq!(top_keys(n, None, Some(&ecs), key).len(), all.len());
+            let mut best: Vec<usize> = all[..k.min(all.len())].iter().map(|&x| Priority::pixel_of(x)).collect();
+            best.sort_unstable();
+            prop_assert_eq!(top_pixels(Some(k), Some(&ecs), &part, key), best.clone());
+            // Keys whose top bits differ although no EC is given: still exact.
+            prop_assert_eq!(top_pixels(Some(k), None, &part, key), best);
+            prop_assert_eq!(top_pixels(None, Some(&ecs), &part, key).len(), all.len());
         }
     }
 

@@ -35,6 +35,26 @@ impl PixelMask {
         }
     }
 
+    /// The set of the pixels `i` (row-major index) for which `f(i)` holds, rows in
+    /// parallel.
+    pub fn from_fn(width: usize, height: usize, f: impl Fn(usize) -> bool + Sync) -> Self {
+        use rayon::prelude::*;
+        let mut m = Self::new(width, height);
+        if m.words > 0 {
+            m.bits
+                .par_chunks_mut(m.words)
+                .enumerate()
+                .for_each(|(y, row)| {
+                    for x in 0..width {
+                        if f(y * width + x) {
+                            row[x / 64] |= 1 << (x % 64);
+                        }
+                    }
+                });
+        }
+        m
+    }
+
     /// Image width in pixels.
     pub fn width(&self) -> usize {
         self.width
