@@ -392,13 +392,13 @@ fn frame_on_worker(
         seconds[STAGE_EC] += t.elapsed().as_secs_f64();
     };
     // The refinement order (SPEC §6). Without `top`: the first full pass, every pixel
-    // without samples that is not exact. With `top` (k, part): the first k of the pixels
-    // of `part`. With `exact`, in that order; else (a batch the budget lets be shaded in
-    // full, where the order cannot change the frame) in pixel order.
+    // without samples that is not exact. With `top` (k, part, working memory): the first
+    // k of the pixels of `part`. With `exact`, in that order; else (a batch the budget
+    // lets be shaded in full, where the order cannot change the frame) in pixel order.
     let order = |samples: &Samples,
                  accuracy: &[Accuracy],
                  ec: &EcMap,
-                 top: Option<(usize, &PixelMask)>,
+                 top: Option<(usize, &PixelMask, &mut schedule::Pool)>,
                  exact: bool|
      -> Vec<usize> {
         use rayon::prelude::*;
@@ -412,7 +412,9 @@ fn frame_on_worker(
                 .into_par_iter()
                 .filter(|&i| accuracy[i] != Accuracy::Exact && samples.count[i] == 0)
                 .collect(),
-            Some((k, part)) => schedule::top_pixels(Some(k), task.then_some(&ec.ec[..]), part, key),
+            Some((k, part, pool)) => {
+                schedule::top_pixels(Some(k), task.then_some(&ec.ec[..]), part, key, pool)
+            }
         };
         if exact {
             schedule::in_rank_order(&pixels, key)
@@ -497,6 +499,7 @@ fn frame_on_worker(
         // are exact once sampled, and the first full pass has sampled every pixel when
         // rounds follow it, so the set stays the same all rounds long.
         let mut part: Option<PixelMask> = None;
+        let mut pool = schedule::Pool::default();
         loop {
             evaluate(
                 &samples,
@@ -520,7 +523,8 @@ fn frame_on_worker(
             let not_exact = |i: usize| accuracy[i] != Accuracy::Exact;
             let part = part.get_or_insert_with(|| PixelMask::from_fn(w, h, not_exact));
             debug_assert_eq!(*part, PixelMask::from_fn(w, h, not_exact));
-            let list = order(&samples, &accuracy, &ec, Some((batch, part)), exact);
+            let top = Some((batch, &*part, &mut pool));
+            let list = order(&samples, &accuracy, &ec, top, exact);
             lap(&mut seconds, STAGE_ORDER, &mut clock);
             if list.is_empty() {
                 break;

@@ -149,24 +149,32 @@ impl Threshold {
 /// 3. the `k`-th is found among them — by EC, then by whole key among the pixels that
 ///    share the deciding EC — or, if the estimate fell short, among every pixel.
 ///
-/// Either way the result is exactly the `k` smallest keys' pixels.
-pub fn top_pixels<F>(k: Option<usize>, ec: Option<&[f32]>, part: &PixelMask, key: F) -> Vec<usize>
+/// Either way the result is exactly the `k` smallest keys' pixels. `pool` is working
+/// memory, best kept from one call to the next.
+pub fn top_pixels<F>(
+    k: Option<usize>,
+    ec: Option<&[f32]>,
+    part: &PixelMask,
+    key: F,
+    pool: &mut Pool,
+) -> Vec<usize>
 where
     F: Fn(usize) -> u128 + Sync,
 {
     let (w, h) = (part.width(), part.height());
     let prefix = |i: usize| ec.map_or(0, |ec| Priority::packed_prefix(ec[i]));
     let Some(k) = k else {
-        return collect(w, h, ec, part, &key, Threshold::ALL).concat_pixels(None);
+        pool.collect(w, h, ec, part, &key, Threshold::ALL);
+        return pool.concat_pixels(None);
     };
     if k == 0 {
         return Vec::new();
     }
     let mut threshold = sampled_threshold(w * h, k, part, &prefix, &key);
-    let mut pool = collect(w, h, ec, part, &key, threshold);
+    pool.collect(w, h, ec, part, &key, threshold);
     if pool.len() < k && threshold != Threshold::ALL {
         threshold = Threshold::ALL;
-        pool = collect(w, h, ec, part, &key, threshold);
+        pool.collect(w, h, ec, part, &key, threshold);
     }
     if pool.len() <= k {
         return pool.concat_pixels(None);
@@ -181,12 +189,14 @@ where
         } else {
             (0, 0)
         };
-        let mut rest: Vec<u64> = pool
-            .bands
-            .iter()
-            .flat_map(|b| b.by_ec.iter().copied())
-            .filter(|&x| (x >> 32) as u32 >= below)
-            .collect();
+        let mut rest = std::mem::take(&mut pool.rest);
+        rest.clear();
+        rest.extend(
+            pool.bands
+                .iter()
+                .flat_map(|b| b.by_ec.iter().copied())
+                .filter(|&x| (x >> 32) as u32 >= below),
+        );
         let deciding = (*rest.select_nth_unstable(k - sure - 1).1 >> 32) as u32;
         let mut better = sure;
         let mut ties = Vec::new();
@@ -205,6 +215,7 @@ where
             .map(|&t| t as u32)
             .collect();
         chosen.sort_unstable();
+        pool.rest = rest;
         Cut::ByEc { deciding, chosen }
     } else {
         // Every pixel collected by EC is taken, and the best of the rest by whole key.
@@ -238,9 +249,14 @@ struct Candidates {
     by_key: Vec<u128>,
 }
 
-/// Every band's candidates.
-struct Pool {
+/// The working memory of [`top_pixels`]: every band's candidates. Kept from one call to
+/// the next, its lists stop growing after the first: growing them anew every round, from
+/// every thread at once, made the threads queue for the allocator.
+#[derive(Default)]
+pub struct Pool {
     bands: Vec<Candidates>,
+    /// The candidates among which the k-th is found.
+    rest: Vec<u64>,
 }
 
 impl Pool {
@@ -254,83 +270,91 @@ impl Pool {
     /// The candidates' pixels that `cut` keeps (all of them with None), in pixel order.
     fn concat_pixels(&self, cut: Option<&Cut>) -> Vec<usize> {
         use rayon::prelude::*;
-        let kept: Vec<Vec<usize>> = self
+        let keeps_ec = |x: u64| match cut {
+            Some(Cut::ByEc { deciding, chosen }) => {
+                let p = (x >> 32) as u32;
+                p < *deciding || (p == *deciding && chosen.binary_search(&(x as u32)).is_ok())
+            }
+            _ => true,
+        };
+        let keeps_key = |x: u128| match cut {
+            Some(Cut::ByEc { .. }) => false,
+            Some(Cut::ByKey(last)) => x <= *last,
+            None => true,
+        };
+        // How many each band keeps, then each band writes its own part of the list.
+        let kept: Vec<usize> = self
             .bands
             .par_iter()
-            .map(|b| match cut {
-                Some(Cut::ByEc { deciding, chosen }) => b
-                    .by_ec
-                    .iter()
-                    .filter(|&&x| {
-                        let p = (x >> 32) as u32;
-                        p < *deciding
-                            || (p == *deciding && chosen.binary_search(&(x as u32)).is_ok())
-                    })
-                    .map(|&x| x as u32 as usize)
-                    .collect(),
-                _ => {
-                    let last = match cut {
-                        Some(Cut::ByKey(last)) => *last,
-                        _ => u128::MAX,
-                    };
-                    merge(
-                        b.by_ec.iter().map(|&x| x as u32 as usize),
-                        b.by_key
-                            .iter()
-                            .filter(|&&x| x <= last)
-                            .map(|&x| Priority::pixel_of(x)),
-                    )
-                }
+            .map(|b| {
+                b.by_ec.iter().filter(|&&x| keeps_ec(x)).count()
+                    + b.by_key.iter().filter(|&&x| keeps_key(x)).count()
             })
             .collect();
-        kept.concat()
+        let mut out = vec![0; kept.iter().sum()];
+        let mut parts = Vec::with_capacity(kept.len());
+        let mut rest = &mut out[..];
+        for &n in &kept {
+            let (part, tail) = rest.split_at_mut(n);
+            parts.push(part);
+            rest = tail;
+        }
+        self.bands.par_iter().zip(parts).for_each(|(b, part)| {
+            let ec = b
+                .by_ec
+                .iter()
+                .filter(|&&x| keeps_ec(x))
+                .map(|&x| x as u32 as usize);
+            let key = b
+                .by_key
+                .iter()
+                .filter(|&&x| keeps_key(x))
+                .map(|&x| Priority::pixel_of(x));
+            merge_into(ec, key, part);
+        });
+        out
     }
 }
 
-/// Two ascending lists of pixels merged into one.
-fn merge(a: impl Iterator<Item = usize>, b: impl Iterator<Item = usize>) -> Vec<usize> {
+/// Two ascending lists of pixels merged into `out` (as long as both together).
+fn merge_into(a: impl Iterator<Item = usize>, b: impl Iterator<Item = usize>, out: &mut [usize]) {
     let (mut a, mut b) = (a.peekable(), b.peekable());
-    let mut out = Vec::new();
-    loop {
+    for o in out {
         let next = match (a.peek(), b.peek()) {
-            (Some(&x), Some(&y)) => {
-                if x < y {
-                    a.next()
-                } else {
-                    b.next()
-                }
-            }
-            (Some(_), None) => a.next(),
-            (None, Some(_)) => b.next(),
-            (None, None) => return out,
+            (Some(&x), Some(&y)) if y < x => b.next(),
+            (Some(_), _) => a.next(),
+            _ => b.next(),
         };
-        out.extend(next);
+        *o = next.expect("the lists hold as many pixels as the output");
     }
 }
 
-/// The candidates up to `t`: the pixels of `part` whose EC prefix is below `t.prefix`
-/// (by EC), or equal to it with a key at most `t.key` (by key); in parallel over bands
-/// of rows.
-fn collect<F>(
-    w: usize,
-    h: usize,
-    ec: Option<&[f32]>,
-    part: &PixelMask,
-    key: &F,
-    t: Threshold,
-) -> Pool
-where
-    F: Fn(usize) -> u128 + Sync,
-{
-    use rayon::prelude::*;
-    let rows = (CANDIDATE_BAND_PIXELS / w.max(1)).max(1);
-    // In ascending order (see `ascending`): a pixel is a candidate if its EC is at least
-    // `least`; by EC if above it.
-    let least = !t.prefix;
-    let bands = (0..h.div_ceil(rows))
-        .into_par_iter()
-        .map(|b| {
-            let mut c = Candidates::default();
+impl Pool {
+    /// Collects the candidates up to `t`: the pixels of `part` whose EC prefix is below
+    /// `t.prefix` (by EC), or equal to it with a key at most `t.key` (by key); in parallel
+    /// over bands of rows.
+    fn collect<F>(
+        &mut self,
+        w: usize,
+        h: usize,
+        ec: Option<&[f32]>,
+        part: &PixelMask,
+        key: &F,
+        t: Threshold,
+    ) where
+        F: Fn(usize) -> u128 + Sync,
+    {
+        use rayon::prelude::*;
+        let rows = (CANDIDATE_BAND_PIXELS / w.max(1)).max(1);
+        // In ascending order (see `ascending`): a pixel is a candidate if its EC is at least
+        // `least`; by EC if above it.
+        let least = !t.prefix;
+        self.bands
+            .resize_with(h.div_ceil(rows), Candidates::default);
+        self.bands.par_iter_mut().enumerate().for_each(|(b, c)| {
+            c.by_ec.clear();
+            c.by_key.clear();
+            c.sure = 0;
             for y in b * rows..((b + 1) * rows).min(h) {
                 for (word, &bits) in part.row(y).iter().enumerate() {
                     if bits == 0 {
@@ -376,10 +400,8 @@ where
                     }
                 }
             }
-            c
-        })
-        .collect();
-    Pool { bands }
+        });
+    }
 }
 
 /// An estimate, from a strided sample of the pixels of `part`, of a [`Threshold`] that a
@@ -540,7 +562,7 @@ mod tests {
             let mut ec: Vec<f32> = ps.iter().map(|p| p.ec).collect();
             ec.resize(w * h, f32::INFINITY);
             let part = PixelMask::from_fn(w, h, |i| i < n);
-            let top = top_pixels(Some(k), Some(&ec), &part, key);
+            let top = top_pixels(Some(k), Some(&ec), &part, key, &mut Pool::default());
             prop_assert_eq!(in_rank_order(&top, key), &full[..k.min(n)]);
             let mut by_pixel = full[..k.min(n)].to_vec();
             by_pixel.sort_unstable();
@@ -581,10 +603,13 @@ mod tests {
             all.sort_unstable();
             let mut best: Vec<usize> = all[..k.min(all.len())].iter().map(|&x| Priority::pixel_of(x)).collect();
             best.sort_unstable();
-            prop_assert_eq!(top_pixels(Some(k), Some(&ecs), &part, key), best.clone());
+            // One pool for all calls: what an earlier call left in it changes nothing.
+            let mut pool = Pool::default();
+            prop_assert_eq!(top_pixels(Some(k), Some(&ecs), &part, key, &mut pool), best.clone());
             // Keys whose top bits differ although no EC is given: still exact.
-            prop_assert_eq!(top_pixels(Some(k), None, &part, key), best);
-            prop_assert_eq!(top_pixels(None, Some(&ecs), &part, key).len(), all.len());
+            prop_assert_eq!(top_pixels(Some(k), None, &part, key, &mut pool), best.clone());
+            prop_assert_eq!(top_pixels(None, Some(&ecs), &part, key, &mut pool).len(), all.len());
+            prop_assert_eq!(top_pixels(Some(k), Some(&ecs), &part, key, &mut pool), best);
         }
     }
 
