@@ -333,15 +333,9 @@ impl Changes {
     /// Nothing changed yet, in a `width × height` image whose samples so far are `s`.
     /// Samples added later must be noted ([`Samples::add_batch`] with a [`Note`]).
     pub fn new(s: &Samples, width: usize, height: usize) -> Self {
-        let mut few = PixelMask::new(width, height);
-        for (i, &c) in s.count.iter().enumerate().take(width * height) {
-            if c <= 1 {
-                few.insert(i);
-            }
-        }
         Self {
             changed: PixelMask::new(width, height),
-            few,
+            few: PixelMask::from_fn(width, height, |i| s.count[i] <= 1),
             across: PixelMask::new(width, height),
         }
     }

@@ -214,7 +214,8 @@ fn lap(seconds: &mut [f64; STAGES.len()], k: usize, clock: &mut Instant) {
 
 /// Shades one sample for each pixel of `pixels` (each at most once) the budget allows
 /// and adds them (see [`Samples::add_batch`] for `note`); returns the seconds spent
-/// adding them (the bookkeeping after the shading).
+/// adding them (the bookkeeping after the shading) and how many were shaded: the first
+/// ones of `pixels`.
 fn shade_into(
     r: &dyn Renderer,
     s: &mut Samples,
@@ -222,7 +223,7 @@ fn shade_into(
     pixels: &[usize],
     q: Quality,
     note: Option<estimate::Note<'_>>,
-) -> f64 {
+) -> (f64, usize) {
     use rayon::prelude::*;
     let w = r.size()[0] as usize;
     let take = pixels.len().min(budget.left() as usize);
@@ -253,7 +254,7 @@ fn shade_into(
     budget.rays += spent;
     budget.used += kept as u64;
     s.add_batch(w, &mut batch, note);
-    clock.elapsed().as_secs_f64()
+    (clock.elapsed().as_secs_f64(), kept)
 }
 
 impl Frame {
@@ -278,12 +279,17 @@ pub struct Progress<'a> {
     /// Refinement rounds done (the first full pass counts as round 1).
     pub round: u32,
     /// The latest EC map (its [`EcMap::max`] costs a pass: only a listener that shows it
-    /// pays for it).
+    /// pays for it). After the first-order pass it is empty when the first full pass
+    /// needs no estimates (see [`render_frame`]).
     pub ec: &'a EcMap,
 }
 
 /// Renders one frame as Figure 9: `importance` is the entity ranking (task importance
 /// per object id, ids beyond it count as 1).
+///
+/// The first full pass gives every pixel without samples one; when the budget covers it
+/// whole and the frame does not stop on invisibility, its order cannot matter, so no
+/// estimate is made before it (the EC map of the first [`Progress`] is then empty).
 pub fn render_frame(
     renderer: &dyn Renderer,
     importance: &[f32],
@@ -356,7 +362,9 @@ fn frame_on_worker(
     let mut reused: Vec<Option<f32>> = vec![None; n];
     // `changes`: the pixels whose samples or error estimates may have changed since the
     // last evaluation (None: evaluate everything). Both the error estimate and the EC
-    // map are then updated only there, with results equal to a full recomputation.
+    // map are then updated only there, with results equal to a full recomputation —
+    // computed in full where there is none yet (the EC map's first update keeps its
+    // trees for the next).
     let evaluate = |samples: &Samples,
                     reused: &[Option<f32>],
                     accuracy: &mut Vec<Accuracy>,
@@ -365,8 +373,10 @@ fn frame_on_worker(
                     changes: Option<&mut estimate::Changes>| {
         let t = Instant::now();
         match &changes {
-            Some(c) => estimate::update_errors(samples, &maps, reused, accuracy, c),
-            None => estimate::relative_errors(samples, &maps, reused, accuracy),
+            Some(c) if accuracy.len() == n => {
+                estimate::update_errors(samples, &maps, reused, accuracy, c)
+            }
+            _ => estimate::relative_errors(samples, &maps, reused, accuracy),
         }
         seconds[STAGE_ERROR] += t.elapsed().as_secs_f64();
         let t = Instant::now();
@@ -392,7 +402,7 @@ fn frame_on_worker(
         seconds[STAGE_EC] += t.elapsed().as_secs_f64();
     };
     // The refinement order (SPEC §6). Without `top`: the first full pass, every pixel
-    // without samples that is not exact. With `top` (k, part, working memory): the first
+    // without samples. With `top` (k, part, working memory): the first
     // k of the pixels of `part`. With `exact`, in that order; else (a batch the budget
     // lets be shaded in full, where the order cannot change the frame) in pixel order.
     let order = |samples: &Samples,
@@ -410,7 +420,8 @@ fn frame_on_worker(
         let pixels = match top {
             None => (0..n)
                 .into_par_iter()
-                .filter(|&i| accuracy[i] != Accuracy::Exact && samples.count[i] == 0)
+                // (A pixel without samples is never exact.)
+                .filter(|&i| samples.count[i] == 0)
                 .collect(),
             Some((k, part, pool)) => {
                 schedule::top_pixels(Some(k), task.then_some(&ec.ec[..]), part, key, pool)
@@ -430,19 +441,27 @@ fn frame_on_worker(
         reused_pixels = ibr::reuse(prev, &maps, &mut samples, &accuracy, &mut reused);
         lap(&mut seconds, STAGE_IBR, &mut clock);
     }
-    evaluate(
-        &samples,
-        &reused,
-        &mut accuracy,
-        &mut ec,
-        &mut seconds,
-        None,
-    );
+    // The first full pass needs no estimates before it when the budget covers it whole
+    // and no stop on invisibility asks for the map: it then shades every pixel without
+    // samples (such a pixel is never exact), in any order. The estimates start after it.
+    let whole_first_pass = !budget.may_end_within(n) && !settings.until_invisible;
+    if !whole_first_pass {
+        evaluate(
+            &samples,
+            &reused,
+            &mut accuracy,
+            &mut ec,
+            &mut seconds,
+            None,
+        );
+    }
     clock = Instant::now();
     // One full-quality sample for each pixel of `list` the budget allows. The shading is
     // timed as refinement; adding the samples — with remembering which pixels were
     // refined, re-estimating those whose estimate rests on their own samples and marking
     // whose estimates the new samples may change — is timed with the error estimate.
+    // Before any estimate (a whole first pass), the samples are only added and the
+    // refined pixels remembered: the next estimate is a full one.
     let mut changes = estimate::Changes::new(&samples, w, h);
     let refine = |samples: &mut Samples,
                   accuracy: &mut [Accuracy],
@@ -452,17 +471,25 @@ fn frame_on_worker(
                   list: &[usize],
                   seconds: &mut [f64; STAGES.len()],
                   clock: &mut Instant| {
-        let note = estimate::Note {
+        let estimated = !accuracy.is_empty();
+        let note = estimated.then_some(estimate::Note {
             maps: &maps,
-            refined,
+            refined: &mut *refined,
             accuracy,
-            changes,
-        };
-        let noting = shade_into(renderer, samples, budget, list, Quality::Full, Some(note));
+            changes: &mut *changes,
+        });
+        let (noting, shaded) = shade_into(renderer, samples, budget, list, Quality::Full, note);
         lap(seconds, STAGE_REFINE, clock);
         seconds[STAGE_REFINE] -= noting;
         seconds[STAGE_ERROR] += noting;
-        changes.spread();
+        if estimated {
+            changes.spread();
+        } else {
+            for &i in &list[..shaded] {
+                refined.insert(i);
+            }
+            *changes = estimate::Changes::new(samples, w, h);
+        }
         lap(seconds, STAGE_ERROR, clock);
     };
     let mut stop = Stop::Budget;

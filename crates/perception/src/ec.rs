@@ -1147,16 +1147,16 @@ pub fn ec_map_into(
     params: &EcParams,
     map: &mut EcMap,
 ) -> Result<(), PerceptionError> {
-    compute(buffers, viewing, params, map, None)
+    compute(buffers, viewing, params, map, None, false)
 }
 
 /// Updates `map` — an earlier result of [`ec_map_into`] or of this function for the same
 /// frame, with the same importance, motion, viewing and parameters — after the samples or
 /// error estimates of the pixels in `changed` changed. The result equals a full
-/// recomputation. The first update after [`ec_map_into`] recomputes the map in full and
-/// keeps its quadtrees (with what is constant within the frame: each node's CSF, the
-/// highest importance); later ones re-pool only the nodes holding a changed pixel and
-/// their ancestors.
+/// recomputation. The first update after [`ec_map_into`] — or of a map of another size,
+/// such as a new one — computes the map in full and keeps its quadtrees (with what is
+/// constant within the frame: each node's CSF, the highest importance); later ones
+/// re-pool only the nodes holding a changed pixel and their ancestors.
 pub fn ec_map_update(
     buffers: &FrameBuffers,
     viewing: Viewing,
@@ -1169,15 +1169,25 @@ pub fn ec_map_update(
         && map.ec.len() == buffers.width * buffers.height
         && changed.width() == buffers.width
         && changed.height() == buffers.height;
-    compute(buffers, viewing, params, map, same_frame.then_some(changed))
+    compute(
+        buffers,
+        viewing,
+        params,
+        map,
+        same_frame.then_some(changed),
+        true,
+    )
 }
 
+/// The map, re-pooling only the nodes of `changed` pixels where the map holds the same
+/// frame's trees, else in full; `keep`: the trees are kept for later updates.
 fn compute(
     buffers: &FrameBuffers,
     viewing: Viewing,
     params: &EcParams,
     map: &mut EcMap,
     changed: Option<&PixelMask>,
+    keep: bool,
 ) -> Result<(), PerceptionError> {
     buffers.check()?;
     params.check(&viewing)?;
@@ -1198,7 +1208,6 @@ fn compute(
     // An update needs the trees of the same frame's last map; without them everything
     // is recomputed, and kept for the next update. A full computation keeps none: each
     // cell's tree then lives in per-thread memory, in cache, which halves its cost.
-    let keep = changed.is_some();
     let changed = changed.filter(|_| map.tree.key == key && !map.tree.bands.is_empty());
     if changed.is_none() {
         // An update keeps the saliency: importance does not change within a frame.

@@ -270,6 +270,9 @@ fn updating_changed_nodes_equals_a_full_recompute() {
         let v = Viewing::from_ppd(ppd);
         let mut map = attend_perception::EcMap::new();
         ec_map_into(&s.buffers(), v, &p, &mut map).unwrap();
+        // A map whose first computation is an update (of a new map): the update computes
+        // it in full, keeps its trees, and the next updates start from those.
+        let mut updated_only = attend_perception::EcMap::new();
         // Rounds of refinement from a few scattered pixels to nearly all of them (the
         // update re-pools node by node when few change, cell-wide when most do), some
         // rounds clustered in one region.
@@ -297,7 +300,12 @@ fn updating_changed_nodes_equals_a_full_recompute() {
                 }
             }
             ec_map_update(&s.buffers(), v, &p, &mut map, &changed).unwrap();
+            ec_map_update(&s.buffers(), v, &p, &mut updated_only, &changed).unwrap();
             let full = ec_map(&s.buffers(), v, &p).unwrap();
+            assert!(
+                updated_only == full,
+                "ppd {ppd}, round {round}: updates of a new map"
+            );
             assert!(
                 map == full,
                 "ppd {ppd}, shutter {shutter}, round {round}: {} pixels differ",
