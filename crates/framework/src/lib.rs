@@ -31,6 +31,7 @@
 //! ```
 #![deny(missing_docs)]
 
+pub mod awake;
 pub mod blur;
 pub mod estimate;
 pub mod fill;
@@ -239,16 +240,18 @@ fn shade_into(
     // result is the same whatever thread shaded what.
     let mut kept = batch.len();
     let mut spent = 0u64;
-    for (k, &n) in rays.iter().enumerate() {
-        if budget
-            .ray_limit
-            .is_some_and(|r| budget.rays + spent + n as u64 > r)
-        {
-            budget.spent = true;
-            kept = k;
-            break;
+    match budget.ray_limit {
+        None => spent = rays.iter().map(|&n| n as u64).sum(),
+        Some(limit) => {
+            for (k, &n) in rays.iter().enumerate() {
+                if budget.rays + spent + n as u64 > limit {
+                    budget.spent = true;
+                    kept = k;
+                    break;
+                }
+                spent += n as u64;
+            }
         }
-        spent += n as u64;
     }
     batch.truncate(kept);
     budget.rays += spent;

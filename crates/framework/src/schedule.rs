@@ -2,6 +2,8 @@
 
 use attend_perception::{Accuracy, PixelMask};
 
+use crate::awake::awake;
+
 /// Which pixels the first-order pass shades.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
 pub enum FirstOrderDensity {
@@ -170,7 +172,8 @@ where
     if k == 0 {
         return Vec::new();
     }
-    let mut threshold = sampled_threshold(w * h, k, part, &prefix, &key);
+    // (The sequential steps between the parallel passes keep the other threads awake.)
+    let mut threshold = awake(|| sampled_threshold(w * h, k, part, &prefix, &key));
     pool.collect(w, h, ec, part, &key, threshold);
     if pool.len() < k && threshold != Threshold::ALL {
         threshold = Threshold::ALL;
@@ -179,54 +182,66 @@ where
     if pool.len() <= k {
         return pool.concat_pixels(None);
     }
-    let by_ec: usize = pool.bands.iter().map(|b| b.by_ec.len()).sum();
-    let cut = if by_ec >= k {
-        // The k-th ranks by its EC: find that EC among those not surely taken (unless
-        // more than k are), then break its ties by whole key.
-        let sure: usize = pool.bands.iter().map(|b| b.sure).sum();
-        let (sure, below) = if sure < k {
-            (sure, threshold.sure)
-        } else {
-            (0, 0)
-        };
-        let mut rest = std::mem::take(&mut pool.rest);
-        rest.clear();
-        rest.extend(
-            pool.bands
-                .iter()
-                .flat_map(|b| b.by_ec.iter().copied())
-                .filter(|&x| (x >> 32) as u32 >= below),
-        );
-        let deciding = (*rest.select_nth_unstable(k - sure - 1).1 >> 32) as u32;
-        let mut better = sure;
-        let mut ties = Vec::new();
-        for &x in &rest {
-            let p = (x >> 32) as u32;
-            if p < deciding {
-                better += 1;
-            } else if p == deciding {
-                ties.push(key(x as u32 as usize));
-            }
-        }
-        let last = *ties.select_nth_unstable(k - better - 1).1;
-        let mut chosen: Vec<u32> = ties
-            .iter()
-            .filter(|&&t| t <= last)
-            .map(|&t| t as u32)
-            .collect();
-        chosen.sort_unstable();
-        pool.rest = rest;
-        Cut::ByEc { deciding, chosen }
-    } else {
-        // Every pixel collected by EC is taken, and the best of the rest by whole key.
-        let mut rest: Vec<u128> = pool
-            .bands
-            .iter()
-            .flat_map(|b| b.by_key.iter().copied())
-            .collect();
-        Cut::ByKey(*rest.select_nth_unstable(k - by_ec - 1).1)
-    };
+    let cut = awake(|| pool.cut(k, threshold, &key));
     pool.concat_pixels(Some(&cut))
+}
+
+impl Pool {
+    /// Where to cut the candidates (more than `k`, collected up to `threshold`) so that
+    /// exactly the `k` smallest keys are kept.
+    fn cut<F>(&mut self, k: usize, threshold: Threshold, key: &F) -> Cut
+    where
+        F: Fn(usize) -> u128,
+    {
+        let pool = self;
+        let by_ec: usize = pool.bands.iter().map(|b| b.by_ec.len()).sum();
+        if by_ec >= k {
+            // The k-th ranks by its EC: find that EC among those not surely taken (unless
+            // more than k are), then break its ties by whole key.
+            let sure: usize = pool.bands.iter().map(|b| b.sure).sum();
+            let (sure, below) = if sure < k {
+                (sure, threshold.sure)
+            } else {
+                (0, 0)
+            };
+            let mut rest = std::mem::take(&mut pool.rest);
+            rest.clear();
+            rest.extend(
+                pool.bands
+                    .iter()
+                    .flat_map(|b| b.by_ec.iter().copied())
+                    .filter(|&x| (x >> 32) as u32 >= below),
+            );
+            let deciding = (*rest.select_nth_unstable(k - sure - 1).1 >> 32) as u32;
+            let mut better = sure;
+            let mut ties = Vec::new();
+            for &x in &rest {
+                let p = (x >> 32) as u32;
+                if p < deciding {
+                    better += 1;
+                } else if p == deciding {
+                    ties.push(key(x as u32 as usize));
+                }
+            }
+            let last = *ties.select_nth_unstable(k - better - 1).1;
+            let mut chosen: Vec<u32> = ties
+                .iter()
+                .filter(|&&t| t <= last)
+                .map(|&t| t as u32)
+                .collect();
+            chosen.sort_unstable();
+            pool.rest = rest;
+            Cut::ByEc { deciding, chosen }
+        } else {
+            // Every pixel collected by EC is taken, and the best of the rest by whole key.
+            let mut rest: Vec<u128> = pool
+                .bands
+                .iter()
+                .flat_map(|b| b.by_key.iter().copied())
+                .collect();
+            Cut::ByKey(*rest.select_nth_unstable(k - by_ec - 1).1)
+        }
+    }
 }
 
 /// Where [`top_pixels`] cuts its candidates.

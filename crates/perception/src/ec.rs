@@ -709,6 +709,13 @@ impl Ctx<'_> {
         let (bnx, nb) = (shape.x.intervals[shape.base].len(), shape.base_nodes());
         let boff = shape.offsets[shape.base];
         let cw = shape.x_parent.len();
+        // Most cells hold no changed pixel: a look at the mask's words says so, and their
+        // trees are left untouched.
+        if let Some(c) = changed
+            && !(0..shape.y_parent.len()).any(|ly| crate::mask::any_in(c.row(y0 + ly), x0..x0 + cw))
+        {
+            return Repool::Nothing;
+        }
         ct.dirty.clear();
         ct.dirty.resize(shape.total, false);
         let Some(c) = changed else {

@@ -122,6 +122,11 @@ fn words_in(row: &[u64], xs: std::ops::Range<usize>) -> impl Iterator<Item = (us
     })
 }
 
+/// Whether any pixel of `row` with x in `xs` is in the set.
+pub(crate) fn any_in(row: &[u64], xs: std::ops::Range<usize>) -> bool {
+    words_in(row, xs).any(|(_, w)| w != 0)
+}
+
 /// The pixels of `row` in the set with x in `xs`, ascending.
 pub(crate) fn bits_of(row: &[u64], xs: std::ops::Range<usize>) -> impl Iterator<Item = usize> + '_ {
     words_in(row, xs).flat_map(|(k, mut w)| {
