@@ -107,15 +107,18 @@ impl Samples {
         if batch.is_empty() {
             return;
         }
-        if !batch.is_sorted_by_key(|p| p.0) {
-            batch.sort_unstable_by_key(|p| p.0);
-        }
         let bp = BATCH_BAND_ROWS * width.max(1);
         let bands = self.count.len().div_ceil(bp);
-        // Where each band's samples start in the batch.
-        let starts: Vec<usize> = (0..=bands)
-            .map(|b| batch.partition_point(|&(i, _)| i < b * bp))
-            .collect();
+        // Where each band's samples start in the batch (a sequential step: the other
+        // threads are kept awake for the parallel pass after it).
+        let starts: Vec<usize> = crate::awake::awake(|| {
+            if !batch.is_sorted_by_key(|p| p.0) {
+                batch.sort_unstable_by_key(|p| p.0);
+            }
+            (0..=bands)
+                .map(|b| batch.partition_point(|&(i, _)| i < b * bp))
+                .collect()
+        });
         let batch = &*batch;
         let sums = self
             .sum

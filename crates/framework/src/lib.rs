@@ -207,6 +207,15 @@ impl Budget {
     }
 }
 
+/// Samples shaded and not yet added, with the rays each cost: kept from one batch to
+/// the next, so that a round's batch lands in memory already mapped (fresh pages, faulted
+/// in by both threads at once, made them queue for the kernel).
+#[derive(Default)]
+struct Pending {
+    batch: Vec<(usize, [f32; 3])>,
+    rays: Vec<u32>,
+}
+
 /// Adds the time since `clock` to stage `k` and restarts the clock.
 fn lap(seconds: &mut [f64; STAGES.len()], k: usize, clock: &mut Instant) {
     seconds[k] += clock.elapsed().as_secs_f64();
@@ -216,7 +225,7 @@ fn lap(seconds: &mut [f64; STAGES.len()], k: usize, clock: &mut Instant) {
 /// Shades one sample for each pixel of `pixels` (each at most once) the budget allows
 /// and adds them (see [`Samples::add_batch`] for `note`); returns the seconds spent
 /// adding them (the bookkeeping after the shading) and how many were shaded: the first
-/// ones of `pixels`.
+/// ones of `pixels`. `out` holds the shaded samples until they are added.
 fn shade_into(
     r: &dyn Renderer,
     s: &mut Samples,
@@ -224,17 +233,19 @@ fn shade_into(
     pixels: &[usize],
     q: Quality,
     note: Option<estimate::Note<'_>>,
+    out: &mut Pending,
 ) -> (f64, usize) {
     use rayon::prelude::*;
     let w = r.size()[0] as usize;
     let take = pixels.len().min(budget.left() as usize);
-    let (mut batch, rays): (Vec<(usize, [f32; 3])>, Vec<u32>) = pixels[..take]
+    let Pending { batch, rays } = out;
+    pixels[..take]
         .par_iter()
         .map(|&i| {
             let sh = r.shade((i % w) as u32, (i / w) as u32, s.count[i], q);
             ((i, sh.color), sh.rays)
         })
-        .unzip();
+        .unzip_into_vecs(batch, rays);
     let clock = Instant::now();
     // Samples are kept in list order until the ray budget would be exceeded, so the
     // result is the same whatever thread shaded what.
@@ -256,7 +267,7 @@ fn shade_into(
     batch.truncate(kept);
     budget.rays += spent;
     budget.used += kept as u64;
-    s.add_batch(w, &mut batch, note);
+    s.add_batch(w, batch, note);
     (clock.elapsed().as_secs_f64(), kept)
 }
 
@@ -349,6 +360,7 @@ fn frame_on_worker(
     let first: Vec<usize> = (0..n)
         .filter(|&i| settings.first_order.contains(i % w, i / w))
         .collect();
+    let mut pending = Pending::default();
     shade_into(
         renderer,
         &mut samples,
@@ -356,6 +368,7 @@ fn frame_on_worker(
         &first,
         Quality::First,
         None,
+        &mut pending,
     );
     lap(&mut seconds, STAGE_FIRST_ORDER, &mut clock);
     // Error estimate and error conspicuity.
@@ -466,14 +479,15 @@ fn frame_on_worker(
     // Before any estimate (a whole first pass), the samples are only added and the
     // refined pixels remembered: the next estimate is a full one.
     let mut changes = estimate::Changes::new(&samples, w, h);
-    let refine = |samples: &mut Samples,
-                  accuracy: &mut [Accuracy],
-                  budget: &mut Budget,
-                  refined: &mut PixelMask,
-                  changes: &mut estimate::Changes,
-                  list: &[usize],
-                  seconds: &mut [f64; STAGES.len()],
-                  clock: &mut Instant| {
+    let pending = &mut pending;
+    let mut refine = |samples: &mut Samples,
+                      accuracy: &mut [Accuracy],
+                      budget: &mut Budget,
+                      refined: &mut PixelMask,
+                      changes: &mut estimate::Changes,
+                      list: &[usize],
+                      seconds: &mut [f64; STAGES.len()],
+                      clock: &mut Instant| {
         let estimated = !accuracy.is_empty();
         let note = estimated.then_some(estimate::Note {
             maps: &maps,
@@ -481,7 +495,15 @@ fn frame_on_worker(
             accuracy,
             changes: &mut *changes,
         });
-        let (noting, shaded) = shade_into(renderer, samples, budget, list, Quality::Full, note);
+        let (noting, shaded) = shade_into(
+            renderer,
+            samples,
+            budget,
+            list,
+            Quality::Full,
+            note,
+            pending,
+        );
         lap(seconds, STAGE_REFINE, clock);
         seconds[STAGE_REFINE] -= noting;
         seconds[STAGE_ERROR] += noting;
@@ -569,6 +591,7 @@ fn frame_on_worker(
                 &mut seconds,
                 &mut clock,
             );
+            pool.recycle(list);
         }
     }
     clock = Instant::now();

@@ -272,9 +272,16 @@ pub struct Pool {
     bands: Vec<Candidates>,
     /// The candidates among which the k-th is found.
     rest: Vec<u64>,
+    /// A list handed back ([`Pool::recycle`]) for the next result to be written into.
+    spare: Vec<usize>,
 }
 
 impl Pool {
+    /// Takes back a list [`top_pixels`] returned, to write the next one into its memory.
+    pub fn recycle(&mut self, list: Vec<usize>) {
+        self.spare = list;
+    }
+
     fn len(&self) -> usize {
         self.bands
             .iter()
@@ -283,7 +290,7 @@ impl Pool {
     }
 
     /// The candidates' pixels that `cut` keeps (all of them with None), in pixel order.
-    fn concat_pixels(&self, cut: Option<&Cut>) -> Vec<usize> {
+    fn concat_pixels(&mut self, cut: Option<&Cut>) -> Vec<usize> {
         use rayon::prelude::*;
         let keeps_ec = |x: u64| match cut {
             Some(Cut::ByEc { deciding, chosen }) => {
@@ -306,7 +313,9 @@ impl Pool {
                     + b.by_key.iter().filter(|&&x| keeps_key(x)).count()
             })
             .collect();
-        let mut out = vec![0; kept.iter().sum()];
+        let mut out = std::mem::take(&mut self.spare);
+        out.clear();
+        out.resize(kept.iter().sum(), 0);
         let mut parts = Vec::with_capacity(kept.len());
         let mut rest = &mut out[..];
         for &n in &kept {
