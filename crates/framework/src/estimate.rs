@@ -264,19 +264,18 @@ fn estimate_rows(
 ) {
     use rayon::prelude::*;
     let w = maps.width;
-    out.par_chunks_mut(w.max(1))
-        .enumerate()
-        .for_each(|(y, row)| {
-            let mut near: Vec<(i32, usize)> = Vec::with_capacity(49);
+    out.par_chunks_mut(w.max(1)).enumerate().for_each_init(
+        || Vec::with_capacity(49),
+        |near: &mut Vec<(i32, usize)>, (y, row)| {
             let mut estimate = |x: usize, slot: &mut Accuracy| {
                 let i = y * w + x;
                 // (The count first: `reused` is read only for single-sample pixels.)
                 *slot = match s.count[i] == 1 {
                     true => match reused.get(i).copied().flatten() {
                         Some(e) => Accuracy::Estimated(e),
-                        None => pixel_error(s, maps, (x, y), &mut near),
+                        None => pixel_error(s, maps, (x, y), near),
                     },
-                    false => pixel_error(s, maps, (x, y), &mut near),
+                    false => pixel_error(s, maps, (x, y), near),
                 };
             };
             match dirty {
@@ -297,7 +296,8 @@ fn estimate_rows(
                     }
                 }
             }
-        });
+        },
+    );
 }
 
 /// Marks what a change of the samples of `changed` pixels — now in `s` — can affect: the

@@ -41,9 +41,10 @@ impl Maps {
             .into_par_iter()
             .map(|i| renderer.primary((i % w) as u32, (i / w) as u32))
             .collect();
-        let object: Vec<u32> = prim.iter().map(|p| p.object).collect();
+        // Every map in parallel too: seven passes over all pixels.
+        let object: Vec<u32> = prim.par_iter().map(|p| p.object).collect();
         let task = object
-            .iter()
+            .par_iter()
             .map(|&o| {
                 if o == NO_OBJECT {
                     BACKGROUND_IMPORTANCE
@@ -53,6 +54,7 @@ impl Maps {
             })
             .collect();
         let boundary = (0..w * h)
+            .into_par_iter()
             .map(|i| {
                 let (x, y) = (i % w, i / w);
                 let o = object[i];
@@ -65,10 +67,13 @@ impl Maps {
         Self {
             width: w,
             height: h,
-            depth: prim.iter().map(|p| p.depth).collect(),
-            motion: prim.iter().map(|p| p.motion.unwrap_or([0.0; 2])).collect(),
-            motion_known: prim.iter().map(|p| p.motion.is_some()).collect(),
-            previous_depth: prim.iter().map(|p| p.previous_depth).collect(),
+            depth: prim.par_iter().map(|p| p.depth).collect(),
+            motion: prim
+                .par_iter()
+                .map(|p| p.motion.unwrap_or([0.0; 2]))
+                .collect(),
+            motion_known: prim.par_iter().map(|p| p.motion.is_some()).collect(),
+            previous_depth: prim.par_iter().map(|p| p.previous_depth).collect(),
             object,
             task,
             boundary,
