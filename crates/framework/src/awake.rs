@@ -2,12 +2,13 @@
 //! awake.
 //!
 //! A refinement round alternates parallel passes with short sequential steps (choosing
-//! the k-th key, checking the ray budget). Rayon's idle threads go to sleep after a few
+//! the k-th key, finding a batch's bands). Rayon's idle threads go to sleep after a few
 //! microseconds without work, and waking them takes far longer than that: on the 2-core
-//! virtual machines of BENCHMARKS.md a pass of 2 × 50 µs started 50 µs or more after the
-//! last one takes 130–140 µs instead of 58 µs, several times a round. [`awake`] keeps
-//! the other threads spinning (on cores that would idle anyway) while its step runs, so
-//! that the next pass starts at once.
+//! virtual machines of BENCHMARKS.md a pass of 2 × 50 µs that follows a sequential step
+//! of 20 µs or more takes 120–141 µs, and 52–59 µs when the step ran inside [`awake`]
+//! (`cargo bench -p attend-framework --bench wake`). [`awake`] keeps the other threads
+//! spinning (on cores that would idle anyway) while its step runs, so that the next pass
+//! starts at once.
 
 use std::sync::atomic::{AtomicBool, Ordering};
 
@@ -27,8 +28,41 @@ pub fn awake<R: Send>(step: impl FnOnce() -> R + Send) -> R {
                 }
             });
         }
-        let r = step();
-        done.store(true, Ordering::Release);
-        r
+        // Set however the step ends: a panic in it must not leave the others spinning.
+        let _release = Release(&done);
+        step()
     })
+}
+
+/// Sets its flag when dropped.
+struct Release<'a>(&'a AtomicBool);
+
+impl Drop for Release<'_> {
+    fn drop(&mut self) {
+        self.0.store(true, Ordering::Release);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The step's result comes back, on pools of one and of several threads, and a step
+    /// that panics releases the spinning threads (the panic then reaches the caller
+    /// instead of the pool hanging).
+    #[test]
+    fn awake_returns_the_step_and_survives_a_panic() {
+        for threads in [1, 3] {
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .expect("a thread pool");
+            assert_eq!(pool.install(|| awake(|| 6 * 7)), 42);
+            let caught = pool.install(|| {
+                std::panic::catch_unwind(|| awake(|| -> u32 { panic!("in the step") }))
+            });
+            assert!(caught.is_err());
+            assert_eq!(pool.install(|| awake(|| 1)), 1);
+        }
+    }
 }

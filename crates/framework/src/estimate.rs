@@ -14,7 +14,7 @@ pub const NEIGHBOUR_RADIUS: i32 = 3;
 
 /// How many samples ahead [`Samples::add_batch`] asks for a pixel's sums to be fetched
 /// into the cache: the renderer has evicted them since the last round, and waiting for
-/// each in turn cost a fifth of the adding (16–32 measured best on the overhead bench).
+/// each in turn cost a fifth of the adding (4 to 64 tried on the overhead bench).
 const PREFETCH_AHEAD: usize = 16;
 
 /// Rows per parallel task when adding a batch of samples.
