@@ -376,13 +376,53 @@ fn frame_on_worker(
     let mut ec = EcMap::new();
     let mut refined = PixelMask::new(w, h);
     let mut reused: Vec<Option<f32>> = vec![None; n];
+    // The refinement order (SPEC §6). Without `top`: the first full pass, every pixel
+    // without samples. With `top` (k, part, working memory): the first
+    // k of the pixels of `part`. With `exact`, in that order; else (a batch the budget
+    // lets be shaded in full, where the order cannot change the frame) in pixel order.
+    let order = |samples: &Samples,
+                 accuracy: &[Accuracy],
+                 ec: &EcMap,
+                 top: Option<(usize, &PixelMask, &mut schedule::Pool)>,
+                 exact: bool|
+     -> Vec<usize> {
+        use rayon::prelude::*;
+        let task = settings.mode == Mode::Task;
+        let key = |i: usize| {
+            let c = if task { ec.ec[i] } else { 0.0 };
+            Priority::new(i, c, accuracy[i], samples.count[i]).packed()
+        };
+        let pixels = match top {
+            None => (0..n)
+                .into_par_iter()
+                // (A pixel without samples is never exact.)
+                .filter(|&i| samples.count[i] == 0)
+                .collect(),
+            Some((k, part, pool)) => {
+                schedule::top_pixels(k, task.then_some(&ec.ec[..]), part, key, pool)
+            }
+        };
+        if exact {
+            schedule::in_rank_order(&pixels, key)
+        } else {
+            pixels
+        }
+    };
+    // Image-based reuse: take better pixels from the previous frame.
+    let mut reused_pixels = 0;
+    if let Some(prev) = previous {
+        clock = Instant::now();
+        estimate::relative_errors(&samples, &maps, &reused, &mut accuracy);
+        reused_pixels = ibr::reuse(prev, &maps, &mut samples, &accuracy, &mut reused);
+        lap(&mut seconds, STAGE_IBR, &mut clock);
+    }
     // `changes`: the pixels whose samples or error estimates may have changed since the
     // last evaluation (None: evaluate everything). Both the error estimate and the EC
     // map are then updated only there, with results equal to a full recomputation —
     // computed in full where there is none yet (the EC map's first update keeps its
     // trees for the next).
+    let reused = &reused;
     let evaluate = |samples: &Samples,
-                    reused: &[Option<f32>],
                     accuracy: &mut Vec<Accuracy>,
                     ec: &mut EcMap,
                     seconds: &mut [f64; STAGES.len()],
@@ -417,59 +457,12 @@ fn frame_on_worker(
         result.expect("the framework's buffers are consistent");
         seconds[STAGE_EC] += t.elapsed().as_secs_f64();
     };
-    // The refinement order (SPEC §6). Without `top`: the first full pass, every pixel
-    // without samples. With `top` (k, part, working memory): the first
-    // k of the pixels of `part`. With `exact`, in that order; else (a batch the budget
-    // lets be shaded in full, where the order cannot change the frame) in pixel order.
-    let order = |samples: &Samples,
-                 accuracy: &[Accuracy],
-                 ec: &EcMap,
-                 top: Option<(usize, &PixelMask, &mut schedule::Pool)>,
-                 exact: bool|
-     -> Vec<usize> {
-        use rayon::prelude::*;
-        let task = settings.mode == Mode::Task;
-        let key = |i: usize| {
-            let c = if task { ec.ec[i] } else { 0.0 };
-            Priority::new(i, c, accuracy[i], samples.count[i]).packed()
-        };
-        let pixels = match top {
-            None => (0..n)
-                .into_par_iter()
-                // (A pixel without samples is never exact.)
-                .filter(|&i| samples.count[i] == 0)
-                .collect(),
-            Some((k, part, pool)) => {
-                schedule::top_pixels(Some(k), task.then_some(&ec.ec[..]), part, key, pool)
-            }
-        };
-        if exact {
-            schedule::in_rank_order(&pixels, key)
-        } else {
-            pixels
-        }
-    };
-    // Image-based reuse: take better pixels from the previous frame.
-    let mut reused_pixels = 0;
-    if let Some(prev) = previous {
-        clock = Instant::now();
-        estimate::relative_errors(&samples, &maps, &reused, &mut accuracy);
-        reused_pixels = ibr::reuse(prev, &maps, &mut samples, &accuracy, &mut reused);
-        lap(&mut seconds, STAGE_IBR, &mut clock);
-    }
     // The first full pass needs no estimates before it when the budget covers it whole
     // and no stop on invisibility asks for the map: it then shades every pixel without
     // samples (such a pixel is never exact), in any order. The estimates start after it.
     let whole_first_pass = !budget.may_end_within(n) && !settings.until_invisible;
     if !whole_first_pass {
-        evaluate(
-            &samples,
-            &reused,
-            &mut accuracy,
-            &mut ec,
-            &mut seconds,
-            None,
-        );
+        evaluate(&samples, &mut accuracy, &mut ec, &mut seconds, None);
     }
     clock = Instant::now();
     // One full-quality sample for each pixel of `list` the budget allows. The shading is
@@ -555,7 +548,6 @@ fn frame_on_worker(
         loop {
             evaluate(
                 &samples,
-                &reused,
                 &mut accuracy,
                 &mut ec,
                 &mut seconds,

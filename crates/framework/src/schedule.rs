@@ -134,8 +134,8 @@ impl Threshold {
     };
 }
 
-/// The pixels of the `k` smallest keys among the pixels of `part` (all of them with
-/// `None`), in pixel order. `key(i)` is the packed key ([`Priority::packed`]) of a pixel
+/// The pixels of the `k` smallest keys among the pixels of `part` (all of them when
+/// `part` holds no more), in pixel order. `key(i)` is the packed key ([`Priority::packed`]) of a pixel
 /// of `part`; keys are distinct (each holds its pixel).
 ///
 /// `ec`, when given, holds each pixel's error conspicuity, whose
@@ -154,7 +154,7 @@ impl Threshold {
 /// Either way the result is exactly the `k` smallest keys' pixels. `pool` is working
 /// memory, best kept from one call to the next.
 pub fn top_pixels<F>(
-    k: Option<usize>,
+    k: usize,
     ec: Option<&[f32]>,
     part: &PixelMask,
     key: F,
@@ -163,85 +163,22 @@ pub fn top_pixels<F>(
 where
     F: Fn(usize) -> u128 + Sync,
 {
-    let (w, h) = (part.width(), part.height());
-    let prefix = |i: usize| ec.map_or(0, |ec| Priority::packed_prefix(ec[i]));
-    let Some(k) = k else {
-        pool.collect(w, h, ec, part, &key, Threshold::ALL);
-        return pool.concat_pixels(None);
-    };
     if k == 0 {
         return Vec::new();
     }
+    let prefix = |i: usize| ec.map_or(0, |ec| Priority::packed_prefix(ec[i]));
     // (The sequential steps between the parallel passes keep the other threads awake.)
-    let mut threshold = awake(|| sampled_threshold(w * h, k, part, &prefix, &key));
-    pool.collect(w, h, ec, part, &key, threshold);
+    let mut threshold = awake(|| sampled_threshold(k, part, &prefix, &key));
+    pool.collect(ec, part, &key, threshold);
     if pool.len() < k && threshold != Threshold::ALL {
         threshold = Threshold::ALL;
-        pool.collect(w, h, ec, part, &key, threshold);
+        pool.collect(ec, part, &key, threshold);
     }
     if pool.len() <= k {
         return pool.concat_pixels(None);
     }
     let cut = awake(|| pool.cut(k, threshold, &key));
     pool.concat_pixels(Some(&cut))
-}
-
-impl Pool {
-    /// Where to cut the candidates (more than `k`, collected up to `threshold`) so that
-    /// exactly the `k` smallest keys are kept.
-    fn cut<F>(&mut self, k: usize, threshold: Threshold, key: &F) -> Cut
-    where
-        F: Fn(usize) -> u128,
-    {
-        let pool = self;
-        let by_ec: usize = pool.bands.iter().map(|b| b.by_ec.len()).sum();
-        if by_ec >= k {
-            // The k-th ranks by its EC: find that EC among those not surely taken (unless
-            // more than k are), then break its ties by whole key.
-            let sure: usize = pool.bands.iter().map(|b| b.sure).sum();
-            let (sure, below) = if sure < k {
-                (sure, threshold.sure)
-            } else {
-                (0, 0)
-            };
-            let mut rest = std::mem::take(&mut pool.rest);
-            rest.clear();
-            rest.extend(
-                pool.bands
-                    .iter()
-                    .flat_map(|b| b.by_ec.iter().copied())
-                    .filter(|&x| (x >> 32) as u32 >= below),
-            );
-            let deciding = (*rest.select_nth_unstable(k - sure - 1).1 >> 32) as u32;
-            let mut better = sure;
-            let mut ties = Vec::new();
-            for &x in &rest {
-                let p = (x >> 32) as u32;
-                if p < deciding {
-                    better += 1;
-                } else if p == deciding {
-                    ties.push(key(x as u32 as usize));
-                }
-            }
-            let last = *ties.select_nth_unstable(k - better - 1).1;
-            let mut chosen: Vec<u32> = ties
-                .iter()
-                .filter(|&&t| t <= last)
-                .map(|&t| t as u32)
-                .collect();
-            chosen.sort_unstable();
-            pool.rest = rest;
-            Cut::ByEc { deciding, chosen }
-        } else {
-            // Every pixel collected by EC is taken, and the best of the rest by whole key.
-            let mut rest: Vec<u128> = pool
-                .bands
-                .iter()
-                .flat_map(|b| b.by_key.iter().copied())
-                .collect();
-            Cut::ByKey(*rest.select_nth_unstable(k - by_ec - 1).1)
-        }
-    }
 }
 
 /// Where [`top_pixels`] cuts its candidates.
@@ -272,6 +209,8 @@ pub struct Pool {
     bands: Vec<Candidates>,
     /// The candidates among which the k-th is found.
     rest: Vec<u64>,
+    /// The whole keys among which the k-th is found.
+    keys: Vec<u128>,
     /// A list handed back ([`Pool::recycle`]) for the next result to be written into.
     spare: Vec<usize>,
 }
@@ -280,6 +219,127 @@ impl Pool {
     /// Takes back a list [`top_pixels`] returned, to write the next one into its memory.
     pub fn recycle(&mut self, list: Vec<usize>) {
         self.spare = list;
+    }
+
+    /// Where to cut the candidates (more than `k`, collected up to `threshold`) so that
+    /// exactly the `k` smallest keys are kept.
+    fn cut<F>(&mut self, k: usize, threshold: Threshold, key: &F) -> Cut
+    where
+        F: Fn(usize) -> u128,
+    {
+        let by_ec: usize = self.bands.iter().map(|b| b.by_ec.len()).sum();
+        if by_ec >= k {
+            // The k-th ranks by its EC: find that EC among those not surely taken (unless
+            // more than k are), then break its ties by whole key.
+            let sure: usize = self.bands.iter().map(|b| b.sure).sum();
+            let (sure, below) = if sure < k {
+                (sure, threshold.sure)
+            } else {
+                (0, 0)
+            };
+            let mut rest = std::mem::take(&mut self.rest);
+            rest.clear();
+            rest.extend(
+                self.bands
+                    .iter()
+                    .flat_map(|b| b.by_ec.iter().copied())
+                    .filter(|&x| (x >> 32) as u32 >= below),
+            );
+            let deciding = (*rest.select_nth_unstable(k - sure - 1).1 >> 32) as u32;
+            let mut better = sure;
+            let mut ties = std::mem::take(&mut self.keys);
+            ties.clear();
+            for &x in &rest {
+                let p = (x >> 32) as u32;
+                if p < deciding {
+                    better += 1;
+                } else if p == deciding {
+                    ties.push(key(x as u32 as usize));
+                }
+            }
+            let last = *ties.select_nth_unstable(k - better - 1).1;
+            let mut chosen: Vec<u32> = ties
+                .iter()
+                .filter(|&&t| t <= last)
+                .map(|&t| t as u32)
+                .collect();
+            chosen.sort_unstable();
+            (self.rest, self.keys) = (rest, ties);
+            Cut::ByEc { deciding, chosen }
+        } else {
+            // Every pixel collected by EC is taken, and the best of the rest by whole key.
+            let rest = &mut self.keys;
+            rest.clear();
+            rest.extend(self.bands.iter().flat_map(|b| b.by_key.iter().copied()));
+            Cut::ByKey(*rest.select_nth_unstable(k - by_ec - 1).1)
+        }
+    }
+
+    /// Collects the candidates up to `t`: the pixels of `part` whose EC prefix is below
+    /// `t.prefix` (by EC), or equal to it with a key at most `t.key` (by key); in parallel
+    /// over bands of rows.
+    fn collect<F>(&mut self, ec: Option<&[f32]>, part: &PixelMask, key: &F, t: Threshold)
+    where
+        F: Fn(usize) -> u128 + Sync,
+    {
+        use rayon::prelude::*;
+        let (w, h) = (part.width(), part.height());
+        let rows = (CANDIDATE_BAND_PIXELS / w.max(1)).max(1);
+        // In ascending order (see `ascending`): a pixel is a candidate if its EC is at least
+        // `least`; by EC if above it.
+        let least = !t.prefix;
+        self.bands
+            .resize_with(h.div_ceil(rows), Candidates::default);
+        self.bands.par_iter_mut().enumerate().for_each(|(b, c)| {
+            c.by_ec.clear();
+            c.by_key.clear();
+            c.sure = 0;
+            for y in b * rows..((b + 1) * rows).min(h) {
+                for (word, &bits) in part.row(y).iter().enumerate() {
+                    if bits == 0 {
+                        continue;
+                    }
+                    let start = y * w + word * 64;
+                    let len = (w - word * 64).min(64);
+                    let (mut above, mut equal) = (0u64, bits);
+                    if let Some(ec) = ec {
+                        let chunk = &ec[start..start + len];
+                        // Most words hold no candidate: a reduction without early exit,
+                        // which vectorises, says so first.
+                        if !chunk
+                            .iter()
+                            .fold(false, |a, &e| a | (ascending(e) >= least))
+                        {
+                            continue;
+                        }
+                        equal = 0;
+                        for (j, &e) in chunk.iter().enumerate() {
+                            let a = ascending(e);
+                            above |= ((a > least) as u64) << j;
+                            equal |= ((a == least) as u64) << j;
+                        }
+                        above &= bits;
+                        equal &= bits;
+                    }
+                    while above != 0 {
+                        let j = above.trailing_zeros() as usize;
+                        above &= above - 1;
+                        let i = start + j;
+                        let p = Priority::packed_prefix(ec.map_or(0.0, |ec| ec[i]));
+                        c.sure += (p < t.sure) as usize;
+                        c.by_ec.push((p as u64) << 32 | i as u64);
+                    }
+                    while equal != 0 {
+                        let j = equal.trailing_zeros() as usize;
+                        equal &= equal - 1;
+                        let x = key(start + j);
+                        if x <= t.key {
+                            c.by_key.push(x);
+                        }
+                    }
+                }
+            }
+        });
     }
 
     fn len(&self) -> usize {
@@ -353,91 +413,16 @@ fn merge_into(a: impl Iterator<Item = usize>, b: impl Iterator<Item = usize>, ou
     }
 }
 
-impl Pool {
-    /// Collects the candidates up to `t`: the pixels of `part` whose EC prefix is below
-    /// `t.prefix` (by EC), or equal to it with a key at most `t.key` (by key); in parallel
-    /// over bands of rows.
-    fn collect<F>(
-        &mut self,
-        w: usize,
-        h: usize,
-        ec: Option<&[f32]>,
-        part: &PixelMask,
-        key: &F,
-        t: Threshold,
-    ) where
-        F: Fn(usize) -> u128 + Sync,
-    {
-        use rayon::prelude::*;
-        let rows = (CANDIDATE_BAND_PIXELS / w.max(1)).max(1);
-        // In ascending order (see `ascending`): a pixel is a candidate if its EC is at least
-        // `least`; by EC if above it.
-        let least = !t.prefix;
-        self.bands
-            .resize_with(h.div_ceil(rows), Candidates::default);
-        self.bands.par_iter_mut().enumerate().for_each(|(b, c)| {
-            c.by_ec.clear();
-            c.by_key.clear();
-            c.sure = 0;
-            for y in b * rows..((b + 1) * rows).min(h) {
-                for (word, &bits) in part.row(y).iter().enumerate() {
-                    if bits == 0 {
-                        continue;
-                    }
-                    let start = y * w + word * 64;
-                    let len = (w - word * 64).min(64);
-                    let (mut above, mut equal) = (0u64, bits);
-                    if let Some(ec) = ec {
-                        let chunk = &ec[start..start + len];
-                        // Most words hold no candidate: a reduction without early exit,
-                        // which vectorises, says so first.
-                        if !chunk
-                            .iter()
-                            .fold(false, |a, &e| a | (ascending(e) >= least))
-                        {
-                            continue;
-                        }
-                        equal = 0;
-                        for (j, &e) in chunk.iter().enumerate() {
-                            let a = ascending(e);
-                            above |= ((a > least) as u64) << j;
-                            equal |= ((a == least) as u64) << j;
-                        }
-                        above &= bits;
-                        equal &= bits;
-                    }
-                    while above != 0 {
-                        let j = above.trailing_zeros() as usize;
-                        above &= above - 1;
-                        let i = start + j;
-                        let p = Priority::packed_prefix(ec.map_or(0.0, |ec| ec[i]));
-                        c.sure += (p < t.sure) as usize;
-                        c.by_ec.push((p as u64) << 32 | i as u64);
-                    }
-                    while equal != 0 {
-                        let j = equal.trailing_zeros() as usize;
-                        equal &= equal - 1;
-                        let x = key(start + j);
-                        if x <= t.key {
-                            c.by_key.push(x);
-                        }
-                    }
-                }
-            }
-        });
-    }
-}
-
 /// An estimate, from a strided sample of the pixels of `part`, of a [`Threshold`] that a
 /// few more than the `k` smallest keys do not exceed ([`Threshold::ALL`] when the
 /// sample is too small to tell). Whole keys are built only for the sampled pixels whose
 /// EC ties with the estimate's.
-fn sampled_threshold<P, F>(n: usize, k: usize, part: &PixelMask, prefix: &P, key: &F) -> Threshold
+fn sampled_threshold<P, F>(k: usize, part: &PixelMask, prefix: &P, key: &F) -> Threshold
 where
     P: Fn(usize) -> u32,
     F: Fn(usize) -> u128,
 {
-    let mut sample: Vec<(u32, usize)> = (0..n)
+    let mut sample: Vec<(u32, usize)> = (0..part.width() * part.height())
         .step_by(THRESHOLD_SAMPLE_STRIDE)
         .filter(|&i| part.contains(i))
         .map(|i| (prefix(i), i))
@@ -518,7 +503,7 @@ mod tests {
         };
         let all = PixelMask::from_fn(w, h, |_| true);
         let prefix = |i: usize| Priority::packed_prefix(ec(i));
-        let threshold = sampled_threshold(n, k, &all, &prefix, &key);
+        let threshold = sampled_threshold(k, &all, &prefix, &key);
         assert_eq!((threshold.key >> 96) as u32, threshold.prefix);
         let passing = (0..n).filter(|&i| key(i) <= threshold.key).count();
         assert!(
@@ -586,7 +571,7 @@ mod tests {
             let mut ec: Vec<f32> = ps.iter().map(|p| p.ec).collect();
             ec.resize(w * h, f32::INFINITY);
             let part = PixelMask::from_fn(w, h, |i| i < n);
-            let top = top_pixels(Some(k), Some(&ec), &part, key, &mut Pool::default());
+            let top = top_pixels(k, Some(&ec), &part, key, &mut Pool::default());
             prop_assert_eq!(in_rank_order(&top, key), &full[..k.min(n)]);
             let mut by_pixel = full[..k.min(n)].to_vec();
             by_pixel.sort_unstable();
@@ -629,11 +614,12 @@ mod tests {
             best.sort_unstable();
             // One pool for all calls: what an earlier call left in it changes nothing.
             let mut pool = Pool::default();
-            prop_assert_eq!(top_pixels(Some(k), Some(&ecs), &part, key, &mut pool), best.clone());
+            prop_assert_eq!(top_pixels(k, Some(&ecs), &part, key, &mut pool), best.clone());
             // Keys whose top bits differ although no EC is given: still exact.
-            prop_assert_eq!(top_pixels(Some(k), None, &part, key, &mut pool), best.clone());
-            prop_assert_eq!(top_pixels(None, Some(&ecs), &part, key, &mut pool).len(), all.len());
-            prop_assert_eq!(top_pixels(Some(k), Some(&ecs), &part, key, &mut pool), best);
+            prop_assert_eq!(top_pixels(k, None, &part, key, &mut pool), best.clone());
+            // More asked for than take part: all of them.
+            prop_assert_eq!(top_pixels(all.len() + 1, Some(&ecs), &part, key, &mut pool).len(), all.len());
+            prop_assert_eq!(top_pixels(k, Some(&ecs), &part, key, &mut pool), best);
         }
     }
 
