@@ -97,28 +97,31 @@ impl Samples {
     /// pixel's error as [`own_errors`] would, in the same pass (while the pixel's sums are
     /// in cache), and marks it refined and changed (see [`Changes`]). The result does not
     /// depend on the batch's order or the thread count.
+    ///
+    /// `in_pixel_order`: the caller knows that the batch is sorted by pixel (as the lists
+    /// of [`crate::schedule::top_pixels`] are); else it is sorted here first. (Checking
+    /// costs more than it seems: a batch just shaded lies in the other threads' caches.)
     pub fn add_batch(
         &mut self,
         width: usize,
         batch: &mut [(usize, [f32; 3])],
+        in_pixel_order: bool,
         note: Option<Note<'_>>,
     ) {
         use rayon::prelude::*;
         if batch.is_empty() {
             return;
         }
+        if !in_pixel_order {
+            crate::awake::awake(|| batch.sort_unstable_by_key(|p| p.0));
+        }
+        debug_assert!(batch.is_sorted_by_key(|p| p.0), "a batch in pixel order");
         let bp = BATCH_BAND_ROWS * width.max(1);
         let bands = self.count.len().div_ceil(bp);
-        // Where each band's samples start in the batch (a sequential step: the other
-        // threads are kept awake for the parallel pass after it).
-        let starts: Vec<usize> = crate::awake::awake(|| {
-            if !batch.is_sorted_by_key(|p| p.0) {
-                batch.sort_unstable_by_key(|p| p.0);
-            }
-            (0..=bands)
-                .map(|b| batch.partition_point(|&(i, _)| i < b * bp))
-                .collect()
-        });
+        // Where each band's samples start in the batch: a binary search per band.
+        let starts: Vec<usize> = (0..=bands)
+            .map(|b| batch.partition_point(|&(i, _)| i < b * bp))
+            .collect();
         let batch = &*batch;
         let sums = self
             .sum
@@ -657,7 +660,7 @@ mod tests {
                     accuracy: &mut got_acc,
                     changes: &mut changes,
                 };
-                got.add_batch(w, &mut batch, Some(note));
+                got.add_batch(w, &mut batch, false, Some(note));
             });
             assert!(got == s && got_acc == a, "{threads} threads");
             assert_eq!((&refined, &changes.changed), (&marked, &marked));

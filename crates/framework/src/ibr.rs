@@ -69,8 +69,9 @@ pub fn reuse(
             taken
         })
         .collect();
+    // (Rows in order, each in pixel order.)
     let mut batch = rows.concat();
-    samples.add_batch(w, &mut batch, None);
+    samples.add_batch(w, &mut batch, true, None);
     batch.len()
 }
 

@@ -223,14 +223,14 @@ fn lap(seconds: &mut [f64; STAGES.len()], k: usize, clock: &mut Instant) {
 }
 
 /// Shades one sample for each pixel of `pixels` (each at most once) the budget allows
-/// and adds them (see [`Samples::add_batch`] for `note`); returns the seconds spent
+/// and adds them (see [`Samples::add_batch`] for `in_pixel_order` and `note`); returns the seconds spent
 /// adding them (the bookkeeping after the shading) and how many were shaded: the first
 /// ones of `pixels`. `out` holds the shaded samples until they are added.
 fn shade_into(
     r: &dyn Renderer,
     s: &mut Samples,
     budget: &mut Budget,
-    pixels: &[usize],
+    (pixels, in_pixel_order): (&[usize], bool),
     q: Quality,
     note: Option<estimate::Note<'_>>,
     out: &mut Pending,
@@ -267,7 +267,7 @@ fn shade_into(
     batch.truncate(kept);
     budget.rays += spent;
     budget.used += kept as u64;
-    s.add_batch(w, batch, note);
+    s.add_batch(w, batch, in_pixel_order, note);
     (clock.elapsed().as_secs_f64(), kept)
 }
 
@@ -365,7 +365,7 @@ fn frame_on_worker(
         renderer,
         &mut samples,
         &mut budget,
-        &first,
+        (&first, true),
         Quality::First,
         None,
         &mut pending,
@@ -479,6 +479,7 @@ fn frame_on_worker(
                       refined: &mut PixelMask,
                       changes: &mut estimate::Changes,
                       list: &[usize],
+                      in_pixel_order: bool,
                       seconds: &mut [f64; STAGES.len()],
                       clock: &mut Instant| {
         let estimated = !accuracy.is_empty();
@@ -492,7 +493,7 @@ fn frame_on_worker(
             renderer,
             samples,
             budget,
-            list,
+            (list, in_pixel_order),
             Quality::Full,
             note,
             pending,
@@ -525,7 +526,8 @@ fn frame_on_worker(
     if settings.until_invisible && ec.is_zero() {
         stop = Stop::Invisible;
     } else {
-        let list = order(&samples, &accuracy, &ec, None, budget.may_end_within(n));
+        let exact = budget.may_end_within(n);
+        let list = order(&samples, &accuracy, &ec, None, exact);
         lap(&mut seconds, STAGE_ORDER, &mut clock);
         refine(
             &mut samples,
@@ -534,6 +536,7 @@ fn frame_on_worker(
             &mut refined,
             &mut changes,
             &list,
+            !exact,
             &mut seconds,
             &mut clock,
         );
@@ -580,6 +583,7 @@ fn frame_on_worker(
                 &mut refined,
                 &mut changes,
                 &list,
+                !exact,
                 &mut seconds,
                 &mut clock,
             );
