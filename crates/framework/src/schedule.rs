@@ -177,7 +177,7 @@ where
     if pool.len() <= k {
         return pool.concat_pixels(None);
     }
-    let cut = awake(|| pool.cut(k, threshold, &key));
+    let cut = awake(|| pool.cut(k, &key));
     pool.concat_pixels(Some(&cut))
 }
 
@@ -193,12 +193,70 @@ enum Cut {
 /// The candidates of one band of rows, each list in pixel order.
 #[derive(Default)]
 struct Candidates {
+    /// The band's pixels.
+    pixels: std::ops::Range<usize>,
     /// Pixels whose EC prefix ranks strictly within the threshold, as prefix << 32 | pixel.
     by_ec: Vec<u64>,
-    /// How many of them have a prefix below the threshold's `sure`.
-    sure: usize,
+    /// Those of them whose prefix is not below the threshold's `sure`: the ones among
+    /// which [`Pool::cut`] looks for the k-th (a copy, so that it reads no others).
+    unsure: Vec<u64>,
     /// Whole keys of the pixels whose EC prefix ties with the threshold's.
     by_key: Vec<u128>,
+}
+
+impl Candidates {
+    /// The pixels of `chosen` (ascending) that lie in this band.
+    fn chosen_here<'a>(&self, chosen: &'a [u32]) -> &'a [u32] {
+        let at = |p: usize| chosen.partition_point(|&c| (c as usize) < p);
+        &chosen[at(self.pixels.start)..at(self.pixels.end)]
+    }
+
+    /// How many of the candidates `cut` keeps (all of them with None).
+    fn kept(&self, cut: Option<&Cut>) -> usize {
+        match cut {
+            Some(Cut::ByEc { deciding, chosen }) => {
+                // (A count that vectorises: most candidates are kept by their EC.)
+                let below = self
+                    .by_ec
+                    .iter()
+                    .filter(|&&x| ((x >> 32) as u32) < *deciding);
+                below.count() + self.chosen_here(chosen).len()
+            }
+            Some(Cut::ByKey(last)) => {
+                self.by_ec.len() + self.by_key.iter().filter(|&&x| x <= *last).count()
+            }
+            None => self.by_ec.len() + self.by_key.len(),
+        }
+    }
+
+    /// Writes the pixels of the candidates `cut` keeps, in pixel order, to `out` (as long
+    /// as [`Candidates::kept`] says).
+    fn write_kept(&self, cut: Option<&Cut>, out: &mut [usize]) {
+        let by_ec = self.by_ec.iter().map(|&x| x as u32 as usize);
+        match cut {
+            Some(Cut::ByEc { deciding, chosen }) => {
+                // Both lists ascend: the chosen ties are met in turn.
+                let mut chosen = self.chosen_here(chosen).iter().peekable();
+                let mut j = 0;
+                for &x in &self.by_ec {
+                    let (p, pixel) = ((x >> 32) as u32, x as u32);
+                    if p < *deciding || (p == *deciding && chosen.next_if_eq(&&pixel).is_some()) {
+                        out[j] = pixel as usize;
+                        j += 1;
+                    }
+                }
+            }
+            Some(Cut::ByKey(last)) => {
+                let key = self.by_key.iter().filter(|&&x| x <= *last);
+                merge_into(by_ec, key.map(|&x| Priority::pixel_of(x)), out);
+            }
+            None => merge_into(
+                by_ec,
+                self.by_key.iter().map(|&x| Priority::pixel_of(x)),
+                out,
+            ),
+        }
+    }
 }
 
 /// The working memory of [`top_pixels`]: every band's candidates. Kept from one call to
@@ -221,9 +279,9 @@ impl Pool {
         self.spare = list;
     }
 
-    /// Where to cut the candidates (more than `k`, collected up to `threshold`) so that
+    /// Where to cut the candidates (more than `k`, collected up to a threshold) so that
     /// exactly the `k` smallest keys are kept.
-    fn cut<F>(&mut self, k: usize, threshold: Threshold, key: &F) -> Cut
+    fn cut<F>(&mut self, k: usize, key: &F) -> Cut
     where
         F: Fn(usize) -> u128,
     {
@@ -231,20 +289,16 @@ impl Pool {
         if by_ec >= k {
             // The k-th ranks by its EC: find that EC among those not surely taken (unless
             // more than k are), then break its ties by whole key.
-            let sure: usize = self.bands.iter().map(|b| b.sure).sum();
-            let (sure, below) = if sure < k {
-                (sure, threshold.sure)
-            } else {
-                (0, 0)
-            };
+            let unsure: usize = self.bands.iter().map(|b| b.unsure.len()).sum();
+            let mut sure = by_ec - unsure;
             let mut rest = std::mem::take(&mut self.rest);
             rest.clear();
-            rest.extend(
-                self.bands
-                    .iter()
-                    .flat_map(|b| b.by_ec.iter().copied())
-                    .filter(|&x| (x >> 32) as u32 >= below),
-            );
+            for b in &self.bands {
+                rest.extend_from_slice(if sure < k { &b.unsure } else { &b.by_ec });
+            }
+            if sure >= k {
+                sure = 0;
+            }
             let deciding = (*rest.select_nth_unstable(k - sure - 1).1 >> 32) as u32;
             let mut better = sure;
             let mut ties = std::mem::take(&mut self.keys);
@@ -291,9 +345,10 @@ impl Pool {
         self.bands
             .resize_with(h.div_ceil(rows), Candidates::default);
         self.bands.par_iter_mut().enumerate().for_each(|(b, c)| {
+            c.pixels = b * rows * w..((b + 1) * rows).min(h) * w;
             c.by_ec.clear();
+            c.unsure.clear();
             c.by_key.clear();
-            c.sure = 0;
             for y in b * rows..((b + 1) * rows).min(h) {
                 for (word, &bits) in part.row(y).iter().enumerate() {
                     if bits == 0 {
@@ -326,8 +381,11 @@ impl Pool {
                         above &= above - 1;
                         let i = start + j;
                         let p = Priority::packed_prefix(ec.map_or(0.0, |ec| ec[i]));
-                        c.sure += (p < t.sure) as usize;
-                        c.by_ec.push((p as u64) << 32 | i as u64);
+                        let x = (p as u64) << 32 | i as u64;
+                        c.by_ec.push(x);
+                        if p >= t.sure {
+                            c.unsure.push(x);
+                        }
                     }
                     while equal != 0 {
                         let j = equal.trailing_zeros() as usize;
@@ -352,27 +410,8 @@ impl Pool {
     /// The candidates' pixels that `cut` keeps (all of them with None), in pixel order.
     fn concat_pixels(&mut self, cut: Option<&Cut>) -> Vec<usize> {
         use rayon::prelude::*;
-        let keeps_ec = |x: u64| match cut {
-            Some(Cut::ByEc { deciding, chosen }) => {
-                let p = (x >> 32) as u32;
-                p < *deciding || (p == *deciding && chosen.binary_search(&(x as u32)).is_ok())
-            }
-            _ => true,
-        };
-        let keeps_key = |x: u128| match cut {
-            Some(Cut::ByEc { .. }) => false,
-            Some(Cut::ByKey(last)) => x <= *last,
-            None => true,
-        };
         // How many each band keeps, then each band writes its own part of the list.
-        let kept: Vec<usize> = self
-            .bands
-            .par_iter()
-            .map(|b| {
-                b.by_ec.iter().filter(|&&x| keeps_ec(x)).count()
-                    + b.by_key.iter().filter(|&&x| keeps_key(x)).count()
-            })
-            .collect();
+        let kept: Vec<usize> = self.bands.par_iter().map(|b| b.kept(cut)).collect();
         let mut out = std::mem::take(&mut self.spare);
         out.clear();
         out.resize(kept.iter().sum(), 0);
@@ -383,19 +422,10 @@ impl Pool {
             parts.push(part);
             rest = tail;
         }
-        self.bands.par_iter().zip(parts).for_each(|(b, part)| {
-            let ec = b
-                .by_ec
-                .iter()
-                .filter(|&&x| keeps_ec(x))
-                .map(|&x| x as u32 as usize);
-            let key = b
-                .by_key
-                .iter()
-                .filter(|&&x| keeps_key(x))
-                .map(|&x| Priority::pixel_of(x));
-            merge_into(ec, key, part);
-        });
+        self.bands
+            .par_iter()
+            .zip(parts)
+            .for_each(|(b, part)| b.write_kept(cut, part));
         out
     }
 }
