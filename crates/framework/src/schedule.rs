@@ -100,6 +100,9 @@ impl Priority {
 /// task object and leave the estimate far too loose.
 const THRESHOLD_SAMPLE_STRIDE: usize = 131;
 
+/// Sampled pixels per parallel task when sampling for the threshold.
+const SAMPLE_TASK_PIXELS: usize = 256;
+
 /// Pixels per parallel task when collecting candidates (whole rows, at least one): small
 /// enough for the threads to share the work when the candidates crowd into a few rows (a
 /// small task object).
@@ -167,8 +170,11 @@ where
         return Vec::new();
     }
     let prefix = |i: usize| ec.map_or(0, |ec| Priority::packed_prefix(ec[i]));
+    let mut sample = std::mem::take(&mut pool.sample);
+    strided_sample(part, &prefix, &mut sample);
     // (The sequential steps between the parallel passes keep the other threads awake.)
-    let mut threshold = awake(|| sampled_threshold(k, part, &prefix, &key));
+    let mut threshold = awake(|| sampled_threshold(k, &mut sample, &key));
+    pool.sample = sample;
     pool.collect(ec, part, &key, threshold);
     if pool.len() < k && threshold != Threshold::ALL {
         threshold = Threshold::ALL;
@@ -271,6 +277,8 @@ pub struct Pool {
     keys: Vec<u128>,
     /// A list handed back ([`Pool::recycle`]) for the next result to be written into.
     spare: Vec<usize>,
+    /// The strided sample of [`strided_sample`].
+    sample: Vec<(u32, usize)>,
 }
 
 impl Pool {
@@ -443,20 +451,39 @@ fn merge_into(a: impl Iterator<Item = usize>, b: impl Iterator<Item = usize>, ou
     }
 }
 
-/// An estimate, from a strided sample of the pixels of `part`, of a [`Threshold`] that a
-/// few more than the `k` smallest keys do not exceed ([`Threshold::ALL`] when the
-/// sample is too small to tell). Whole keys are built only for the sampled pixels whose
-/// EC ties with the estimate's.
-fn sampled_threshold<P, F>(k: usize, part: &PixelMask, prefix: &P, key: &F) -> Threshold
+/// Every [`THRESHOLD_SAMPLE_STRIDE`]-th pixel that lies in `part`, with its key's prefix,
+/// into `sample`: read in parallel (each read misses the caches, which the renderer has
+/// filled with its own data since the last round).
+fn strided_sample<P>(part: &PixelMask, prefix: &P, sample: &mut Vec<(u32, usize)>)
 where
-    P: Fn(usize) -> u32,
+    P: Fn(usize) -> u32 + Sync,
+{
+    use rayon::prelude::*;
+    let n = part.width() * part.height();
+    (0..n.div_ceil(THRESHOLD_SAMPLE_STRIDE))
+        .into_par_iter()
+        .with_min_len(SAMPLE_TASK_PIXELS)
+        .map(|j| {
+            let i = j * THRESHOLD_SAMPLE_STRIDE;
+            // (Pixels outside the part are marked by an index past the end.)
+            if part.contains(i) {
+                (prefix(i), i)
+            } else {
+                (0, n)
+            }
+        })
+        .collect_into_vec(sample);
+    sample.retain(|s| s.1 < n);
+}
+
+/// An estimate, from a strided sample of the pixels of `part` with their prefixes, of
+/// a [`Threshold`] that a few more than the `k` smallest keys do not exceed
+/// ([`Threshold::ALL`] when the sample is too small to tell). Whole keys are built only
+/// for the sampled pixels whose EC ties with the estimate's. The sample is reordered.
+fn sampled_threshold<F>(k: usize, sample: &mut [(u32, usize)], key: &F) -> Threshold
+where
     F: Fn(usize) -> u128,
 {
-    let mut sample: Vec<(u32, usize)> = (0..part.width() * part.height())
-        .step_by(THRESHOLD_SAMPLE_STRIDE)
-        .filter(|&i| part.contains(i))
-        .map(|i| (prefix(i), i))
-        .collect();
     if sample.len() < 16 {
         return Threshold::ALL;
     }
@@ -533,7 +560,9 @@ mod tests {
         };
         let all = PixelMask::from_fn(w, h, |_| true);
         let prefix = |i: usize| Priority::packed_prefix(ec(i));
-        let threshold = sampled_threshold(k, &all, &prefix, &key);
+        let mut sample = Vec::new();
+        strided_sample(&all, &prefix, &mut sample);
+        let threshold = sampled_threshold(k, &mut sample, &key);
         assert_eq!((threshold.key >> 96) as u32, threshold.prefix);
         let passing = (0..n).filter(|&i| key(i) <= threshold.key).count();
         assert!(
