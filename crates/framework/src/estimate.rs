@@ -54,8 +54,9 @@ fn prefetch<T>(x: &T) {
 /// What [`Samples::add_batch`] notes of each pixel it adds to.
 #[derive(Debug)]
 pub struct Note<'a> {
-    /// The frame's maps (object ids: background pixels are exact).
-    pub maps: &'a Maps,
+    /// The background pixels (exact once sampled): [`Maps::background`]. (Bits, read
+    /// for every sample added, where the object map would cost a cache miss each.)
+    pub background: &'a PixelMask,
     /// The pixels that took a refinement sample this frame.
     pub refined: &'a mut PixelMask,
     /// Per pixel: the relative error, updated where it rests on the pixel's own samples.
@@ -138,7 +139,6 @@ impl Samples {
             });
             return;
         };
-        let object = &note.maps.object;
         let words = note.changes.few.words_per_row();
         let band_words = BATCH_BAND_ROWS * words;
         let masks = note
@@ -146,11 +146,12 @@ impl Samples {
             .words_mut()
             .par_chunks_mut(band_words)
             .zip(note.changes.changed.words_mut().par_chunks_mut(band_words))
-            .zip(note.changes.few.words_mut().par_chunks_mut(band_words));
+            .zip(note.changes.few.words_mut().par_chunks_mut(band_words))
+            .zip(note.background.words().par_chunks(band_words));
         sums.zip(note.accuracy.par_chunks_mut(bp))
             .zip(masks)
             .for_each(
-                |(((b, ((sum, sq), count)), accuracy), ((refined, changed), few))| {
+                |(((b, ((sum, sq), count)), accuracy), (((refined, changed), few), background))| {
                     // The batch is in pixel order: the row is followed, not divided out.
                     let (mut row, mut row_start) = (0, 0);
                     let mine = &batch[starts[b]..starts[b + 1]];
@@ -163,19 +164,18 @@ impl Samples {
                             prefetch(&sq[ja]);
                             prefetch(&count[ja]);
                             prefetch(&accuracy[ja]);
-                            prefetch(&object[ia]);
                         }
                         let (s, q, n) = added(sum[j], sq[j], count[j], c);
                         (sum[j], sq[j], count[j]) = (s, q, n);
-                        if let Some(a) = own_estimate(object[i], &s, &q, n) {
-                            accuracy[j] = a;
-                        }
                         while j >= row_start + width {
                             row += 1;
                             row_start += width;
                         }
                         let x = j - row_start;
                         let (word, bit) = (row * words + x / 64, 1u64 << (x % 64));
+                        if let Some(a) = own_estimate(background[word] & bit != 0, &s, &q, n) {
+                            accuracy[j] = a;
+                        }
                         refined[word] |= bit;
                         changed[word] |= bit;
                         if count[j] == 2 {
@@ -224,16 +224,17 @@ pub fn own_errors(s: &Samples, maps: &Maps, pixels: &[usize], out: &mut [Accurac
 }
 
 fn own_update(s: &Samples, maps: &Maps, i: usize, out: &mut [Accuracy]) {
-    if let Some(a) = own_estimate(maps.object[i], &s.sum[i], &s.sum_sq[i], s.count[i]) {
+    let background = maps.object[i] == NO_OBJECT;
+    if let Some(a) = own_estimate(background, &s.sum[i], &s.sum_sq[i], s.count[i]) {
         out[i] = a;
     }
 }
 
-/// The estimate of a pixel of `object` with these sums when it rests on its own
-/// samples alone (two or more), else None.
-fn own_estimate(object: u32, sum: &[f32; 3], sum_sq: &[f32; 3], n: u32) -> Option<Accuracy> {
+/// The estimate of a pixel with these sums — on the `background` or not — when it
+/// rests on its own samples alone (two or more), else None.
+fn own_estimate(background: bool, sum: &[f32; 3], sum_sq: &[f32; 3], n: u32) -> Option<Accuracy> {
     (n >= 2).then(|| {
-        if object == NO_OBJECT {
+        if background {
             Accuracy::Exact
         } else {
             own_error(sum, sum_sq, n)
@@ -653,9 +654,10 @@ mod tests {
             let (mut got, mut got_acc) = (start.clone(), acc.clone());
             let mut refined = PixelMask::new(w, h);
             let mut changes = Changes::new(&start, w, h);
+            let background = maps.background();
             pool.install(|| {
                 let note = Note {
-                    maps: &maps,
+                    background: &background,
                     refined: &mut refined,
                     accuracy: &mut got_acc,
                     changes: &mut changes,

@@ -472,6 +472,7 @@ fn frame_on_worker(
     // Before any estimate (a whole first pass), the samples are only added and the
     // refined pixels remembered: the next estimate is a full one.
     let mut changes = estimate::Changes::new(&samples, w, h);
+    let background = maps.background();
     let pending = &mut pending;
     let mut refine = |samples: &mut Samples,
                       accuracy: &mut [Accuracy],
@@ -484,7 +485,7 @@ fn frame_on_worker(
                       clock: &mut Instant| {
         let estimated = !accuracy.is_empty();
         let note = estimated.then_some(estimate::Note {
-            maps: &maps,
+            background: &background,
             refined: &mut *refined,
             accuracy,
             changes: &mut *changes,

@@ -1,6 +1,7 @@
 //! Per-frame maps from primary rays (SPEC §2): object ids, depth, motion, the task map
 //! and object boundaries.
 
+use attend_perception::PixelMask;
 use rayon::prelude::*;
 
 use crate::renderer::{NO_OBJECT, Renderer};
@@ -78,6 +79,11 @@ impl Maps {
             task,
             boundary,
         }
+    }
+
+    /// The pixels on no object, as a set.
+    pub fn background(&self) -> PixelMask {
+        PixelMask::from_fn(self.width, self.height, |i| self.object[i] == NO_OBJECT)
     }
 
     /// Highest importance visible in the frame.

@@ -102,6 +102,11 @@ impl PixelMask {
         &self.bits[y * self.words..(y + 1) * self.words]
     }
 
+    /// The words, all rows, in order.
+    pub fn words(&self) -> &[u64] {
+        &self.bits
+    }
+
     /// The words, all rows, in order (for parallel iteration over bands of rows).
     pub fn words_mut(&mut self) -> &mut [u64] {
         &mut self.bits
