@@ -117,6 +117,55 @@ fn ascending(x: f32) -> u32 {
     b ^ (((b as i32) >> 31) as u32 | 0x8000_0000)
 }
 
+/// Bit masks of the values of `chunk` (at most 64) whose [`ascending`] order lies above
+/// `least`, and of those equal to it: bit j for `chunk[j]`.
+#[inline(always)]
+fn compare_masks(chunk: &[f32], least: u32) -> (u64, u64) {
+    #[cfg(target_arch = "x86_64")]
+    {
+        use std::arch::x86_64::*;
+        let quads = chunk.chunks_exact(4);
+        let tail = quads.remainder();
+        let (mut above, mut equal) = (0u64, 0u64);
+        // SAFETY: SSE2 is part of every x86-64 CPU, and each load reads the 4 values of
+        // a chunk of 4.
+        unsafe {
+            // `ascending` with the sign bit flipped orders as a signed integer, which
+            // SSE2 compares: the bits, with the lower 31 flipped where the sign is set.
+            let l = _mm_set1_epi32((least ^ 0x8000_0000) as i32);
+            for (q, c) in quads.enumerate() {
+                let v = _mm_loadu_si128(c.as_ptr() as *const __m128i);
+                let s = _mm_xor_si128(v, _mm_srli_epi32(_mm_srai_epi32(v, 31), 1));
+                let gt = _mm_movemask_ps(_mm_castsi128_ps(_mm_cmpgt_epi32(s, l)));
+                let eq = _mm_movemask_ps(_mm_castsi128_ps(_mm_cmpeq_epi32(s, l)));
+                above |= (gt as u64) << (4 * q);
+                equal |= (eq as u64) << (4 * q);
+            }
+        }
+        if !tail.is_empty() {
+            let base = chunk.len() - tail.len();
+            let (a, e) = compare_masks_scalar(tail, least);
+            above |= a << base;
+            equal |= e << base;
+        }
+        (above, equal)
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    compare_masks_scalar(chunk, least)
+}
+
+/// [`compare_masks`], one value at a time.
+#[inline(always)]
+fn compare_masks_scalar(chunk: &[f32], least: u32) -> (u64, u64) {
+    let (mut above, mut equal) = (0u64, 0u64);
+    for (j, &e) in chunk.iter().enumerate() {
+        let a = ascending(e);
+        above |= ((a > least) as u64) << j;
+        equal |= ((a == least) as u64) << j;
+    }
+    (above, equal)
+}
+
 /// Where the `k` smallest keys end, estimated from a strided sample with safety margins:
 /// keys up to `(prefix, key)` — a prefix (the top 32 bits, [`Priority::packed_prefix`]
 /// of the EC) below `prefix`, or equal to it and the whole key at most `key` — are a few
@@ -375,12 +424,7 @@ impl Pool {
                         {
                             continue;
                         }
-                        equal = 0;
-                        for (j, &e) in chunk.iter().enumerate() {
-                            let a = ascending(e);
-                            above |= ((a > least) as u64) << j;
-                            equal |= ((a == least) as u64) << j;
-                        }
+                        (above, equal) = compare_masks(chunk, least);
                         above &= bits;
                         equal &= bits;
                     }
@@ -598,6 +642,29 @@ mod tests {
     }
 
     proptest! {
+        /// The masks agree with f32::total_cmp against the value whose order `least` is,
+        /// at any length up to 64, for values of both signs, zeros of both signs, ties
+        /// and NaNs.
+        #[test]
+        fn compare_masks_follow_total_order(
+            bits in proptest::collection::vec(any::<u32>(), 0..=64),
+            pick in any::<prop::sample::Index>(), specials in any::<u64>(),
+        ) {
+            let special = [0.0f32, -0.0, f32::NAN, -f32::NAN, f32::INFINITY, 1.0];
+            let values: Vec<f32> = bits.iter().enumerate().map(|(j, &b)| {
+                if specials >> j & 1 == 1 { special[b as usize % special.len()] } else { f32::from_bits(b) }
+            }).collect();
+            let pivot = if values.is_empty() { 1.5 } else { values[pick.index(values.len())] };
+            let (above, equal) = compare_masks(&values, ascending(pivot));
+            for (j, v) in values.iter().enumerate() {
+                let order = v.total_cmp(&pivot);
+                prop_assert_eq!(above >> j & 1 == 1, order == std::cmp::Ordering::Greater);
+                prop_assert_eq!(equal >> j & 1 == 1, order == std::cmp::Ordering::Equal);
+            }
+            prop_assert_eq!(compare_masks(&values, ascending(pivot)), compare_masks_scalar(&values, ascending(pivot)));
+            prop_assert!(values.len() == 64 || above >> values.len() == 0 && equal >> values.len() == 0);
+        }
+
         /// The packed key orders exactly as the field comparison.
         #[test]
         fn packed_order_is_rank(a in (float(), float(), 0u32..4, 0u32..4),
