@@ -766,6 +766,15 @@ impl Ctx<'_> {
         let r = row..row + cw;
         // Row slices zipped: no per-array bounds checks per pixel.
         let b = self.b;
+        if ly + ROW_PREFETCH_AHEAD < shape.y_parent.len() {
+            // The row that many below, a cache line at a time: the renderer has evicted
+            // it, and rows a frame's width apart defeat the hardware's prefetching.
+            let ahead = row + ROW_PREFETCH_AHEAD * w..row + ROW_PREFETCH_AHEAD * w + cw;
+            prefetch_lines(&b.sum[ahead.clone()]);
+            prefetch_lines(&b.sum_sq[ahead.clone()]);
+            prefetch_lines(&b.count[ahead.clone()]);
+            prefetch_lines(&b.accuracy[ahead]);
+        }
         let nodes = &mut ct.agg[first..];
         let inputs = b.sum[r.clone()]
             .iter()
@@ -1003,6 +1012,31 @@ impl Ctx<'_> {
         add_fixed(&mut f, self.b.motion[i], 0.0, self.sal[i]);
         self.node_ec_from(&a, self.node_const(&f, 1, 1, cache))
     }
+}
+
+/// How many rows ahead a re-pool by rows asks for a cell's inputs to be fetched.
+const ROW_PREFETCH_AHEAD: usize = 2;
+
+/// Asks for the cache lines holding `xs` to be fetched (a hint; nothing on targets
+/// other than x86-64).
+#[inline(always)]
+fn prefetch_lines<T>(xs: &[T]) {
+    #[cfg(target_arch = "x86_64")]
+    {
+        let bytes = std::mem::size_of_val(xs);
+        let start = xs.as_ptr() as *const i8;
+        for offset in (0..bytes).step_by(64) {
+            // SAFETY: a prefetch only hints the cache; it reads nothing and cannot
+            // fault. The address lies within `xs`.
+            unsafe {
+                std::arch::x86_64::_mm_prefetch::<{ std::arch::x86_64::_MM_HINT_T0 }>(
+                    start.add(offset),
+                );
+            }
+        }
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    let _ = xs;
 }
 
 /// Number of entries of the per-thread CSF memo (direct-mapped).
