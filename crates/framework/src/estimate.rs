@@ -1,5 +1,6 @@
 //! Per-pixel sample accumulation and the relative error estimate (SPEC §3).
 
+use attend_perception::cache::prefetch;
 use attend_perception::ec::{LUMINANCE_FLOOR, LUMINANCE_WEIGHTS};
 use attend_perception::{Accuracy, PixelMask};
 
@@ -34,21 +35,6 @@ fn added(sum: [f32; 3], sum_sq: [f32; 3], count: u32, c: [f32; 3]) -> ([f32; 3],
         ],
         count + 1,
     )
-}
-
-/// Asks for the cache line holding `x` to be fetched (a hint; nothing on targets other
-/// than x86-64).
-#[inline(always)]
-fn prefetch<T>(x: &T) {
-    #[cfg(target_arch = "x86_64")]
-    // SAFETY: a prefetch only hints the cache; it reads nothing and cannot fault.
-    unsafe {
-        std::arch::x86_64::_mm_prefetch::<{ std::arch::x86_64::_MM_HINT_T0 }>(
-            x as *const T as *const i8,
-        );
-    }
-    #[cfg(not(target_arch = "x86_64"))]
-    let _ = x;
 }
 
 /// What [`Samples::add_batch`] notes of each pixel it adds to.

@@ -9,6 +9,7 @@
 
 use rayon::prelude::*;
 
+use crate::cache::prefetch_lines;
 use crate::csf::Csf;
 use crate::mask::PixelMask;
 use crate::tracking::Tracking;
@@ -1016,28 +1017,6 @@ impl Ctx<'_> {
 
 /// How many rows ahead a re-pool by rows asks for a cell's inputs to be fetched.
 const ROW_PREFETCH_AHEAD: usize = 2;
-
-/// Asks for the cache lines holding `xs` to be fetched (a hint; nothing on targets
-/// other than x86-64).
-#[inline(always)]
-fn prefetch_lines<T>(xs: &[T]) {
-    #[cfg(target_arch = "x86_64")]
-    {
-        let bytes = std::mem::size_of_val(xs);
-        let start = xs.as_ptr() as *const i8;
-        for offset in (0..bytes).step_by(64) {
-            // SAFETY: a prefetch only hints the cache; it reads nothing and cannot
-            // fault. The address lies within `xs`.
-            unsafe {
-                std::arch::x86_64::_mm_prefetch::<{ std::arch::x86_64::_MM_HINT_T0 }>(
-                    start.add(offset),
-                );
-            }
-        }
-    }
-    #[cfg(not(target_arch = "x86_64"))]
-    let _ = xs;
-}
 
 /// Number of entries of the per-thread CSF memo (direct-mapped).
 const CSF_CACHE_SIZE: usize = 64;

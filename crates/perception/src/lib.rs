@@ -29,6 +29,7 @@
 //! ```
 #![deny(missing_docs)]
 
+pub mod cache;
 pub mod colormap;
 pub mod csf;
 pub mod ec;
