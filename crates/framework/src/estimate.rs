@@ -104,12 +104,13 @@ impl Samples {
         }
         debug_assert!(batch.is_sorted_by_key(|p| p.0), "a batch in pixel order");
         let bp = BATCH_BAND_ROWS * width.max(1);
-        let bands = self.count.len().div_ceil(bp);
-        // Where each band's samples start in the batch: a binary search per band.
-        let starts: Vec<usize> = (0..=bands)
-            .map(|b| batch.partition_point(|&(i, _)| i < b * bp))
-            .collect();
         let batch = &*batch;
+        // Each band finds its samples in the batch by binary search, in the parallel
+        // pass (each probe misses the caches: the batch was just shaded).
+        let mine = |b: usize| {
+            let at = |p: usize| batch.partition_point(|&(i, _)| i < p);
+            &batch[at(b * bp)..at((b + 1) * bp)]
+        };
         let sums = self
             .sum
             .par_chunks_mut(bp)
@@ -118,7 +119,7 @@ impl Samples {
             .enumerate();
         let Some(note) = note else {
             sums.for_each(|(b, ((sum, sq), count))| {
-                for &(i, c) in &batch[starts[b]..starts[b + 1]] {
+                for &(i, c) in mine(b) {
                     let j = i - b * bp;
                     (sum[j], sq[j], count[j]) = added(sum[j], sq[j], count[j], c);
                 }
@@ -140,7 +141,7 @@ impl Samples {
                 |(((b, ((sum, sq), count)), accuracy), (((refined, changed), few), background))| {
                     // The batch is in pixel order: the row is followed, not divided out.
                     let (mut row, mut row_start) = (0, 0);
-                    let mine = &batch[starts[b]..starts[b + 1]];
+                    let mine = mine(b);
                     for (t, &(i, c)) in mine.iter().enumerate() {
                         let j = i - b * bp;
                         if let Some(&(ia, _)) = mine.get(t + PREFETCH_AHEAD) {

@@ -252,7 +252,8 @@ fn shade_into(
     let mut kept = batch.len();
     let mut spent = 0u64;
     match budget.ray_limit {
-        None => spent = rays.iter().map(|&n| n as u64).sum(),
+        // (In parallel: the counts lie in the caches of the threads that shaded them.)
+        None => spent = rays.par_iter().map(|&n| n as u64).sum(),
         Some(limit) => {
             for (k, &n) in rays.iter().enumerate() {
                 if budget.rays + spent + n as u64 > limit {
