@@ -63,8 +63,6 @@ pub struct PrimaryHit {
     pub depth: f32,
     /// World-space position.
     pub position: Vec3,
-    /// World-space shading normal, facing the camera.
-    pub normal: Vec3,
 }
 
 /// One pixel sample.
@@ -265,17 +263,16 @@ impl<'a> PathTracer<'a> {
         }
     }
 
-    /// The primary hit through image position `pos` (pixels), without shading.
+    /// The primary hit through image position `pos` (pixels): intersection only — no
+    /// surface attributes are interpolated (the per-frame maps cast one for every pixel).
     pub fn primary(&self, pos: Vec2) -> Option<PrimaryHit> {
         let (o, d) = self.camera.ray(pos);
         let hit = self.bvh.closest(o, d, 0.0, f32::INFINITY)?;
-        let s = self.surface(&hit, d);
         Some(PrimaryHit {
-            object: s.object,
+            object: self.at.instances[hit.instance as usize].object as u32,
             instance: hit.instance,
             depth: hit.t,
-            position: s.p,
-            normal: s.ns,
+            position: o + d * hit.t,
         })
     }
 
@@ -333,7 +330,6 @@ impl<'a> PathTracer<'a> {
                     instance: hit.instance,
                     depth: hit.t,
                     position: surf.p,
-                    normal: surf.ns,
                 });
             }
             let mat = &self.scene.materials[surf.material];
