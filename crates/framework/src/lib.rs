@@ -464,6 +464,10 @@ fn frame_on_worker(
     let whole_first_pass = !budget.may_end_within(n) && !settings.until_invisible;
     if !whole_first_pass {
         evaluate(&samples, &mut accuracy, &mut ec, &mut seconds, None);
+    } else {
+        // The estimates IBR judged by predate the pixels it reused: none is kept, so
+        // that the first estimate after the pass is a full one.
+        accuracy.clear();
     }
     clock = Instant::now();
     // One full-quality sample for each pixel of `list` the budget allows. The shading is

@@ -210,3 +210,30 @@ fn no_reuse_of_a_moved_highlight() {
         }
     }
 }
+
+/// The estimates a frame ends with describe its pixels as a full recomputation would:
+/// a pixel whose only sample came from the previous frame keeps the degraded error IBR
+/// gave it (its previous error over 1 − IBR_IMPROVEMENT), even when the budget covers
+/// the whole first pass and no estimate is made before it.
+#[test]
+fn reused_pixels_keep_their_degraded_error() {
+    use attend_framework::ibr::IBR_IMPROVEMENT;
+    use attend_perception::Accuracy;
+    let prev = previous(&still(0));
+    let f = render_frame(&still(1), &[1.0, 1.0], &settings(), Some(&prev));
+    let mut checked = 0;
+    for i in 0..(W * H) as usize {
+        if f.reused[i] && f.samples.count[i] == 1 {
+            let Accuracy::Estimated(before) = prev.accuracy[i] else {
+                panic!("pixel {i} was reused without an estimate");
+            };
+            let degraded = before / (1.0 - IBR_IMPROVEMENT);
+            assert_eq!(f.accuracy[i], Accuracy::Estimated(degraded), "pixel {i}");
+            checked += 1;
+        }
+    }
+    assert!(
+        checked > 100,
+        "only {checked} pixels kept their reused sample alone"
+    );
+}
