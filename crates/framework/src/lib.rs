@@ -413,8 +413,11 @@ fn frame_on_worker(
     let mut reused_pixels = 0;
     if let Some(prev) = previous {
         clock = Instant::now();
-        estimate::relative_errors(&samples, &maps, &reused, &mut accuracy);
-        reused_pixels = ibr::reuse(prev, &maps, &mut samples, &accuracy, &mut reused);
+        // IBR judges by estimates of the first-order samples alone: they predate the
+        // pixels it reuses, so they are not the frame's.
+        let mut judged = Vec::new();
+        estimate::relative_errors(&samples, &maps, &reused, &mut judged);
+        reused_pixels = ibr::reuse(prev, &maps, &mut samples, &judged, &mut reused);
         lap(&mut seconds, STAGE_IBR, &mut clock);
     }
     // `changes`: the pixels whose samples or error estimates may have changed since the
@@ -464,10 +467,6 @@ fn frame_on_worker(
     let whole_first_pass = !budget.may_end_within(n) && !settings.until_invisible;
     if !whole_first_pass {
         evaluate(&samples, &mut accuracy, &mut ec, &mut seconds, None);
-    } else {
-        // The estimates IBR judged by predate the pixels it reused: none is kept, so
-        // that the first estimate after the pass is a full one.
-        accuracy.clear();
     }
     clock = Instant::now();
     // One full-quality sample for each pixel of `list` the budget allows. The shading is

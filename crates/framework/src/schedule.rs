@@ -219,11 +219,9 @@ where
         return Vec::new();
     }
     let prefix = |i: usize| ec.map_or(0, |ec| Priority::packed_prefix(ec[i]));
-    let mut sample = std::mem::take(&mut pool.sample);
-    strided_sample(part, &prefix, &mut sample);
+    strided_sample(part, &prefix, &mut pool.sample);
     // (The sequential steps between the parallel passes keep the other threads awake.)
-    let mut threshold = awake(|| sampled_threshold(k, &mut sample, &key));
-    pool.sample = sample;
+    let mut threshold = awake(|| sampled_threshold(k, &mut pool.sample, &key));
     pool.collect(ec, part, &key, threshold);
     if pool.len() < k && threshold != Threshold::ALL {
         threshold = Threshold::ALL;
