@@ -1,25 +1,48 @@
-//! `attend bench speedup`: the samples (and seconds) that uniform refinement needs to
-//! reach the task objects' error that task-driven refinement reaches with a given
-//! budget — the paper's speedup at equal task quality.
+//! `attend bench speedup`: what the task buys, against the simplest thing a user would do
+//! instead — render every pixel with the same number of samples.
 //!
-//! Task quality: relMSE against a converged reference, Σ (x − r)² / (r² + ε) averaged
-//! over the colour channels of the pixels of task objects (importance > 1), dilated by
-//! one degree of visual angle.
+//! For each budget (average samples per pixel) it renders one frame of the shot in each
+//! mode (`uniform`, `adaptive`, `task`) with several seeds and compares each with a
+//! converged reference (rendered here, or any renderer's EXR): relMSE over the task
+//! objects dilated by one degree (the paper's region of interest), over the rest of the
+//! frame and over the whole frame, and the channel means against the uniform frame's.
+//! The equal-spp curve — every pixel the same samples, as `attend still` renders them —
+//! is followed up to where its task-region error falls below the task mode's; the
+//! matching budget, interpolated log-linearly, is confirmed by a uniform render at it.
+//! The saving is that budget over the task mode's.
+//!
+//! relMSE: Σ (x − r)² / (r² + ε) averaged over the colour channels of the region's
+//! pixels, ε = [`RELMSE_EPSILON`].
 
 use std::fmt::Write as _;
+use std::path::PathBuf;
 use std::time::Instant;
 
 use anyhow::{Result, bail};
-use attend_framework::{FrameSettings, Mode, Renderer, render_frame};
+use attend_framework::{FrameSettings, Mode, Quality, Renderer, render_frame};
 use attend_scene::Shot;
 use attend_trace::MeshBvhs;
+use rayon::prelude::*;
 
-use crate::render::{traced_frame, viewing};
+use crate::render::{TracedFrame, traced_frame, viewing};
 
 /// ε of relMSE, keeping dark reference pixels from dominating (the usual 0.01).
-pub const RELMSE_EPSILON: f32 = 0.01;
-/// Largest multiple of the task budget tried for the uniform baseline.
+pub const RELMSE_EPSILON: f64 = 0.01;
+/// The equal-spp curve is followed up to this multiple of the task mode's budget.
 pub const MAX_UNIFORM_FACTOR: f64 = 64.0;
+/// Seed of the reference render's sample streams (apart from every measured run's).
+pub const REFERENCE_SEED: u64 = 0xC0FFEE;
+/// Fewest reference samples per pixel that keep the reference's own noise well below the
+/// errors measured at 64 spp; fewer are refused with a warning in the report.
+pub const MIN_REFERENCE_SPP: u32 = 1024;
+
+/// Where the converged reference comes from.
+pub enum Reference {
+    /// Rendered here with this many samples per pixel.
+    Spp(u32),
+    /// Read from a linear OpenEXR image (another renderer's, or a saved one).
+    File(PathBuf),
+}
 
 /// Options of the benchmark.
 pub struct SpeedupJob<'a> {
@@ -27,26 +50,160 @@ pub struct SpeedupJob<'a> {
     pub shot: &'a Shot,
     /// Frame to measure.
     pub frame: u32,
-    /// Task-mode budget, average samples per pixel.
-    pub spp: f64,
-    /// Samples per pixel of the converged reference.
-    pub reference_spp: u32,
+    /// Budgets, average samples per pixel.
+    pub budgets: Vec<f64>,
+    /// The reference.
+    pub reference: Reference,
+    /// Where to save the reference rendered here (EXR), to pass as `--reference` later.
+    pub save_reference: Option<PathBuf>,
+    /// Seeds per measurement.
+    pub seeds: u32,
+    /// The frame settings of the shot (viewing, model); budgets and mode are set here.
+    pub settings: FrameSettings,
 }
 
-fn relmse(img: &[[f32; 3]], reference: &[[f32; 3]], mask: &[bool]) -> f64 {
-    let mut sum = 0.0f64;
-    let mut n = 0usize;
-    for ((x, r), &m) in img.iter().zip(reference).zip(mask) {
-        if !m {
-            continue;
-        }
-        for (&xc, &rc) in x.iter().zip(r) {
-            let d = (xc - rc) as f64;
-            sum += d * d / ((rc * rc + RELMSE_EPSILON) as f64);
-        }
-        n += 3;
-    }
+/// The pixels a score is taken over.
+struct Regions {
+    /// The task objects (importance above 1) dilated by one degree.
+    task: Vec<bool>,
+    /// Everything else.
+    outside: Vec<bool>,
+}
+
+/// How one image compares with the reference.
+#[derive(Clone, Copy, Debug, Default)]
+struct Scores {
+    task: f64,
+    outside: f64,
+    whole: f64,
+    means: [f64; 3],
+    /// Samples per pixel (what each pixel's estimate is worth) in the task region and
+    /// outside it.
+    spp: [f64; 2],
+}
+
+fn relmse(img: &[[f32; 3]], reference: &[[f32; 3]], mask: Option<&[bool]>) -> f64 {
+    let (sum, n) = img
+        .par_iter()
+        .zip(reference)
+        .enumerate()
+        .filter(|&(i, _)| mask.is_none_or(|m| m[i]))
+        .map(|(_, (x, r))| {
+            let e: f64 = x
+                .iter()
+                .zip(r)
+                .map(|(&xc, &rc)| {
+                    let d = (xc - rc) as f64;
+                    d * d / ((rc as f64) * (rc as f64) + RELMSE_EPSILON)
+                })
+                .sum();
+            (e, 3usize)
+        })
+        .reduce(|| (0.0, 0), |a, b| (a.0 + b.0, a.1 + b.1));
     if n == 0 { 0.0 } else { sum / n as f64 }
+}
+
+fn channel_means(img: &[[f32; 3]]) -> [f64; 3] {
+    let n = img.len().max(1) as f64;
+    std::array::from_fn(|c| img.iter().map(|p| p[c] as f64).sum::<f64>() / n)
+}
+
+impl Regions {
+    fn new(task_map: &[f32], [w, h]: [u32; 2], ppd: f64) -> Self {
+        let (w, h) = (w as usize, h as usize);
+        let seeds: Vec<bool> = task_map.iter().map(|&s| s > 1.0).collect();
+        let d2 = attend_perception::eccentricity::squared_distance(&seeds, w, h);
+        let r = ppd.max(1.0);
+        let task: Vec<bool> = d2.iter().map(|&d| d <= r * r).collect();
+        let outside = task.iter().map(|&t| !t).collect();
+        Self { task, outside }
+    }
+
+    fn score(
+        &self,
+        img: &[[f32; 3]],
+        reference: &[[f32; 3]],
+        worth: impl Fn(usize) -> f64,
+    ) -> Scores {
+        let mut spp = [(0.0f64, 0.0f64); 2];
+        for (i, &t) in self.task.iter().enumerate() {
+            let s = &mut spp[usize::from(!t)];
+            s.0 += worth(i);
+            s.1 += 1.0;
+        }
+        Scores {
+            task: relmse(img, reference, Some(&self.task)),
+            outside: relmse(img, reference, Some(&self.outside)),
+            whole: relmse(img, reference, None),
+            means: channel_means(img),
+            spp: spp.map(|(s, n)| s / n.max(1.0)),
+        }
+    }
+}
+
+/// Mean and sample standard deviation.
+fn mean_sd(xs: &[f64]) -> (f64, f64) {
+    let n = xs.len() as f64;
+    let m = xs.iter().sum::<f64>() / n;
+    let var = if xs.len() > 1 {
+        xs.iter().map(|x| (x - m) * (x - m)).sum::<f64>() / (n - 1.0)
+    } else {
+        0.0
+    };
+    (m, var.sqrt())
+}
+
+/// Equal samples per pixel, accumulated seed by seed in sample order: the image at s spp
+/// holds each pixel's samples 0..s, so one pass to the largest budget gives every smaller
+/// one on the way (what `attend still --spp s` renders).
+struct EqualSpp<'a> {
+    tracers: Vec<TracedFrame<'a>>,
+    sums: Vec<Vec<[f64; 3]>>,
+    spp: u32,
+    seconds: f64,
+}
+
+impl<'a> EqualSpp<'a> {
+    fn new(tracers: Vec<TracedFrame<'a>>) -> Self {
+        let n = tracers.first().map_or(0, |t| {
+            let [w, h] = t.size();
+            (w * h) as usize
+        });
+        Self {
+            sums: vec![vec![[0.0; 3]; n]; tracers.len()],
+            tracers,
+            spp: 0,
+            seconds: 0.0,
+        }
+    }
+
+    fn extend_to(&mut self, spp: u32) {
+        let t = Instant::now();
+        let from = self.spp;
+        for (tracer, sums) in self.tracers.iter().zip(&mut self.sums) {
+            let w = tracer.size()[0] as usize;
+            sums.par_iter_mut().enumerate().for_each(|(i, acc)| {
+                for k in from..spp {
+                    let c = tracer
+                        .shade((i % w) as u32, (i / w) as u32, k, Quality::Full)
+                        .color;
+                    for (a, v) in acc.iter_mut().zip(c) {
+                        *a += v as f64;
+                    }
+                }
+            });
+        }
+        self.spp = self.spp.max(spp);
+        self.seconds += t.elapsed().as_secs_f64();
+    }
+
+    fn image(&self, seed: usize) -> Vec<[f32; 3]> {
+        let n = self.spp.max(1) as f64;
+        self.sums[seed]
+            .iter()
+            .map(|s| s.map(|v| (v / n) as f32))
+            .collect()
+    }
 }
 
 /// Runs the benchmark and returns its report.
@@ -63,118 +220,217 @@ pub fn speedup(job: &SpeedupJob) -> Result<String> {
     if !importance.iter().any(|&i| i > 1.0) {
         bail!("the shot's task marks no object with importance above 1: nothing to measure");
     }
+    if job.seeds == 0 || job.budgets.is_empty() {
+        bail!("--seeds and --spp need at least one value");
+    }
     let meshes = MeshBvhs::build(&shot.scene);
-    let renderer = traced_frame(shot, &meshes, job.frame, 0)?;
-    let [w, h] = renderer.size();
-    let n = (w * h) as usize;
+    let size = shot.resolution;
+    let n = (size[0] * size[1]) as usize;
     let mut report = String::new();
-    // Converged reference, uniformly sampled (different seed from the tests).
     let t = Instant::now();
-    let reference_tracer = traced_frame(shot, &meshes, job.frame, 0xC0FFEE)?;
-    let reference: Vec<[f32; 3]> = {
-        use rayon::prelude::*;
-        (0..n)
-            .into_par_iter()
-            .map(|i| {
-                let (x, y) = ((i % w as usize) as u32, (i / w as usize) as u32);
-                let mut acc = [0.0f32; 3];
-                for k in 0..job.reference_spp {
-                    let s = reference_tracer.shade(x, y, k, attend_framework::Quality::Full);
-                    for (a, v) in acc.iter_mut().zip(s.color) {
-                        *a += v;
-                    }
+    let reference: Vec<[f32; 3]> = match &job.reference {
+        Reference::File(path) => {
+            let (pixels, got) = crate::output::read_exr(path)?;
+            if got != size {
+                bail!(
+                    "--reference {}: {}×{} pixels, the shot renders {}×{}",
+                    path.display(),
+                    got[0],
+                    got[1],
+                    size[0],
+                    size[1]
+                );
+            }
+            let _ = writeln!(report, "reference: {}", path.display());
+            pixels
+        }
+        Reference::Spp(spp) => {
+            let mut r = EqualSpp::new(vec![traced_frame(
+                shot,
+                &meshes,
+                job.frame,
+                REFERENCE_SEED,
+            )?]);
+            r.extend_to(*spp);
+            let _ = writeln!(
+                report,
+                "reference: {spp} spp rendered here in {:.1} s{}",
+                t.elapsed().as_secs_f64(),
+                if *spp < MIN_REFERENCE_SPP {
+                    format!(
+                        " (warning: under {MIN_REFERENCE_SPP} spp its own noise inflates every error below)"
+                    )
+                } else {
+                    String::new()
                 }
-                acc.map(|a| a / job.reference_spp as f32)
-            })
-            .collect()
+            );
+            let img = r.image(0);
+            if let Some(path) = &job.save_reference {
+                let px: Vec<glam::Vec3> = img.iter().map(|&c| glam::Vec3::from(c)).collect();
+                crate::output::write_exr(path, &px, size)?;
+                let _ = writeln!(report, "reference saved to {}", path.display());
+            }
+            img
+        }
     };
+    let ppd = viewing(shot).ppd;
+    let maps =
+        attend_framework::Maps::build(&traced_frame(shot, &meshes, job.frame, 0)?, &importance);
+    let regions = Regions::new(&maps.task, size, ppd);
+    let task_px = regions.task.iter().filter(|&&t| t).count();
     let _ = writeln!(
         report,
-        "reference: {} spp in {:.1} s",
-        job.reference_spp,
-        t.elapsed().as_secs_f64()
+        "shot {}, frame {}, {}×{}: task region {task_px} px ({:.1} % of the frame: task objects dilated by 1° = {:.1} px); {} seeds, mean ± sd",
+        shot.path.display(),
+        job.frame,
+        size[0],
+        size[1],
+        100.0 * task_px as f64 / n as f64,
+        ppd,
+        job.seeds
     );
-    // Task pixels dilated by 1°.
-    let maps = attend_framework::Maps::build(&renderer, &importance);
-    let radius = viewing(shot).ppd.round().max(1.0) as i64;
-    let task: Vec<bool> = maps.task.iter().map(|&s| s > 1.0).collect();
-    let mut mask = vec![false; n];
-    for (i, m) in mask.iter_mut().enumerate() {
-        let (x, y) = ((i % w as usize) as i64, (i / w as usize) as i64);
-        'search: for dy in -radius..=radius {
-            for dx in -radius..=radius {
-                if dx * dx + dy * dy > radius * radius {
-                    continue;
-                }
-                let (nx, ny) = (x + dx, y + dy);
-                if nx >= 0
-                    && ny >= 0
-                    && nx < w as i64
-                    && ny < h as i64
-                    && task[(ny * w as i64 + nx) as usize]
-                {
-                    *m = true;
-                    break 'search;
-                }
+    let seeds: Vec<u64> = (0..job.seeds as u64).collect();
+    let tracers = |()| -> Result<Vec<TracedFrame>> {
+        seeds
+            .iter()
+            .map(|&s| traced_frame(shot, &meshes, job.frame, s))
+            .collect()
+    };
+    let tracers_run = tracers(())?;
+    let run = |mode: Mode, samples: u64| -> (Vec<Scores>, f64) {
+        let settings = FrameSettings {
+            samples,
+            mode,
+            ..job.settings
+        };
+        let t = Instant::now();
+        let scores = tracers_run
+            .iter()
+            .map(|r| {
+                let f = render_frame(r, &importance, &settings, None);
+                regions.score(&f.pixels, &reference, |i| f.samples.worth(i) as f64)
+            })
+            .collect();
+        (scores, t.elapsed().as_secs_f64() / seeds.len() as f64)
+    };
+    let summary =
+        |xs: &[Scores], pick: fn(&Scores) -> f64| mean_sd(&xs.iter().map(pick).collect::<Vec<_>>());
+    let cell = |xs: &[Scores], pick: fn(&Scores) -> f64| {
+        let (m, sd) = summary(xs, pick);
+        format!("{m:.5} ± {sd:.5}")
+    };
+    for &spp in &job.budgets {
+        let mut curve = EqualSpp::new(tracers(())?);
+        let budget = (spp * n as f64).round() as u64;
+        let _ = writeln!(report, "\nbudget {spp} spp ({budget} samples a frame):");
+        let _ = writeln!(
+            report,
+            "  {:<9} {:>20} {:>20} {:>20} {:>13} {:>9} {:>24}",
+            "mode",
+            "task relMSE",
+            "outside relMSE",
+            "whole relMSE",
+            "spp in/out",
+            "s/frame",
+            "R, G, B mean / uniform"
+        );
+        let mut uniform_means = [1.0f64; 3];
+        let mut task_scores = Vec::new();
+        let mut task_seconds = 0.0;
+        for mode in [Mode::Uniform, Mode::Adaptive, Mode::Task] {
+            let (scores, secs) = run(mode, budget);
+            let means: [f64; 3] = std::array::from_fn(|c| {
+                scores.iter().map(|s| s.means[c]).sum::<f64>() / scores.len() as f64
+            });
+            if mode == Mode::Uniform {
+                uniform_means = means;
+            }
+            let _ = writeln!(
+                report,
+                "  {:<9} {:>20} {:>20} {:>20} {:>13} {:>9.2} {:>24}",
+                format!("{mode:?}").to_lowercase(),
+                cell(&scores, |s| s.task),
+                cell(&scores, |s| s.outside),
+                cell(&scores, |s| s.whole),
+                format!(
+                    "{:.1} / {:.1}",
+                    summary(&scores, |s| s.spp[0]).0,
+                    summary(&scores, |s| s.spp[1]).0
+                ),
+                secs,
+                format!(
+                    "{:.4}, {:.4}, {:.4}",
+                    means[0] / uniform_means[0],
+                    means[1] / uniform_means[1],
+                    means[2] / uniform_means[2]
+                )
+            );
+            if mode == Mode::Task {
+                task_scores = scores;
+                task_seconds = secs;
+            }
+        }
+        // The equal-spp curve, by √2 steps from an eighth of the budget (the task mode
+        // may be worse than plain sampling) until its task error is the task mode's.
+        let target = summary(&task_scores, |s| s.task).0;
+        let mut points: Vec<(f64, f64)> = Vec::new();
+        let mut k = -6;
+        let matched = loop {
+            let s = (spp * std::f64::consts::SQRT_2.powi(k)).round().max(1.0);
+            k += 1;
+            if s > spp * MAX_UNIFORM_FACTOR {
+                break None;
+            }
+            if points.last().is_some_and(|p| p.0 >= s) {
+                continue;
+            }
+            curve.extend_to(s as u32);
+            let errs: Vec<f64> = (0..seeds.len())
+                .map(|i| relmse(&curve.image(i), &reference, Some(&regions.task)))
+                .collect();
+            let e = mean_sd(&errs).0;
+            points.push((s, e));
+            if e <= target {
+                break Some(match points.len() {
+                    1 => s,
+                    l => {
+                        let ((s0, e0), (s1, e1)) = (points[l - 2], points[l - 1]);
+                        let u = ((e0 / target).ln() / (e0 / e1).ln()).clamp(0.0, 1.0);
+                        (s0.ln() + u * (s1.ln() - s0.ln())).exp()
+                    }
+                });
+            }
+        };
+        let listed: Vec<String> = points
+            .iter()
+            .map(|(s, e)| format!("{s} spp {e:.5}"))
+            .collect();
+        let _ = writeln!(report, "  equal spp, task relMSE: {}", listed.join(", "));
+        match matched {
+            Some(s) => {
+                let (confirm, secs) = run(Mode::Uniform, (s * n as f64).round() as u64);
+                let _ = writeln!(
+                    report,
+                    "  uniform matches the task mode's task relMSE {target:.5} at {s:.2} spp (interpolated); a uniform render there: task {}, outside {}, whole {}, {secs:.2} s/frame",
+                    cell(&confirm, |s| s.task),
+                    cell(&confirm, |s| s.outside),
+                    cell(&confirm, |s| s.whole)
+                );
+                let _ = writeln!(
+                    report,
+                    "  saving at equal task quality: {:.2}× in samples, {:.2}× in seconds",
+                    s / spp,
+                    secs / task_seconds.max(1e-9)
+                );
+            }
+            None => {
+                let _ = writeln!(
+                    report,
+                    "  saving at equal task quality: more than {MAX_UNIFORM_FACTOR}× (equal spp never reached the task mode's task relMSE {target:.5})"
+                );
             }
         }
     }
-    let masked = mask.iter().filter(|&&m| m).count();
-    let settings = |samples: u64, mode: Mode| FrameSettings {
-        samples,
-        mode,
-        viewing: viewing(shot),
-        ..FrameSettings::default()
-    };
-    let budget = (job.spp * n as f64).round() as u64;
-    let t = Instant::now();
-    let task_frame = render_frame(&renderer, &importance, &settings(budget, Mode::Task), None);
-    let task_s = t.elapsed().as_secs_f64();
-    let task_err = relmse(&task_frame.pixels, &reference, &mask);
-    let _ = writeln!(
-        report,
-        "task mode: {budget} samples ({:.2} spp), {:.2} s, relMSE on task pixels ({masked} px, task objects dilated by 1°) {task_err:.5}",
-        job.spp, task_s
-    );
-    // Uniform baseline: budgets growing by √2 until its error is as low.
-    let mut prev: Option<(u64, f64, f64)> = None;
-    let mut factor = 1.0f64;
-    while factor <= MAX_UNIFORM_FACTOR {
-        let b = (budget as f64 * factor).round() as u64;
-        let t = Instant::now();
-        let f = render_frame(&renderer, &importance, &settings(b, Mode::Uniform), None);
-        let secs = t.elapsed().as_secs_f64();
-        let err = relmse(&f.pixels, &reference, &mask);
-        let _ = writeln!(
-            report,
-            "uniform mode: {b} samples ({:.2} spp), {secs:.2} s, relMSE {err:.5}",
-            b as f64 / n as f64
-        );
-        if err <= task_err {
-            // Interpolate log-linearly between the last two budgets.
-            let (samples, seconds) = match prev {
-                Some((pb, pe, ps)) if pe > err => {
-                    let u = ((pe / task_err).ln() / (pe / err).ln()).clamp(0.0, 1.0);
-                    let s = (pb as f64).ln() + u * ((b as f64).ln() - (pb as f64).ln());
-                    (s.exp(), ps + u * (secs - ps))
-                }
-                _ => (b as f64, secs),
-            };
-            let _ = writeln!(
-                report,
-                "speedup at equal task quality: {:.2}× in samples, {:.2}× in seconds",
-                samples / budget as f64,
-                seconds / task_s
-            );
-            return Ok(report);
-        }
-        prev = Some((b, err, secs));
-        factor *= std::f64::consts::SQRT_2;
-    }
-    let _ = writeln!(
-        report,
-        "speedup at equal task quality: more than {MAX_UNIFORM_FACTOR}× (uniform mode never reached the task error)"
-    );
     Ok(report)
 }
 
@@ -210,12 +466,7 @@ pub fn frame_time(job: &FrameTimeJob) -> Result<String> {
     let settings = FrameSettings {
         samples: pixels * attend_framework::MAX_SAMPLES_PER_PIXEL,
         seconds: Some(job.seconds),
-        viewing: viewing(shot),
-        ec: attend_perception::EcParams {
-            fps: shot.frames.fps as f64,
-            ..attend_perception::EcParams::default()
-        },
-        ..FrameSettings::default()
+        ..crate::render::frame_settings(shot, shot.frames.shutter, shot.budget.jnd)
     };
     let mut previous = None;
     let mut times = Vec::new();

@@ -130,9 +130,10 @@ enum Command {
         /// up to 4 frames' worth.
         #[arg(long)]
         carry_over: bool,
-        /// task (the paper's framework) or uniform (the baseline).
-        #[arg(long, default_value = "task")]
-        mode: String,
+        /// task (the paper's framework), adaptive (error-driven, task-blind) or uniform
+        /// (equal samples per pixel: the baseline).
+        #[arg(long, value_enum, default_value_t = ModeArg::Task)]
+        mode: ModeArg,
         /// Also write false-colour maps (task, objects, depth, motion, error, EC, spp).
         #[arg(long)]
         maps: bool,
@@ -143,8 +144,9 @@ enum Command {
         #[arg(long, default_value_t = 0)]
         seed: u64,
     },
-    /// Benchmarks. `speedup`: samples and seconds uniform refinement needs to match the
-    /// task objects' error that task-driven refinement reaches with a budget.
+    /// Benchmarks. `speedup`: the samples and seconds plain equal-spp rendering needs to
+    /// match the task objects' error the task mode reaches, with the uniform, adaptive
+    /// and task modes' errors on the task region, the rest and the whole frame.
     Bench {
         /// Which benchmark: speedup, or frame-time (spread of frame times under
         /// --seconds-per-frame over --frames).
@@ -155,12 +157,25 @@ enum Command {
         /// Frame to measure (default: the middle one).
         #[arg(long)]
         frame: Option<u32>,
-        /// Task-mode budget, average samples per pixel.
-        #[arg(long, default_value_t = 4.0)]
-        spp: f64,
-        /// Samples per pixel of the converged reference.
-        #[arg(long, default_value_t = 256)]
+        /// Budgets, average samples per pixel, comma-separated.
+        #[arg(long, value_delimiter = ',', default_value = "4,16")]
+        spp: Vec<f64>,
+        /// Samples per pixel of the converged reference rendered here.
+        #[arg(long, default_value_t = bench::MIN_REFERENCE_SPP)]
         reference_spp: u32,
+        /// A converged reference image (linear EXR of the shot's size), instead of
+        /// rendering one: another renderer's, or one saved with --save-reference.
+        #[arg(long, conflicts_with = "reference_spp")]
+        reference: Option<PathBuf>,
+        /// Save the reference rendered here as a linear EXR.
+        #[arg(long)]
+        save_reference: Option<PathBuf>,
+        /// Seeds per measurement (mean ± sd over them).
+        #[arg(long, default_value_t = 5, value_parser = clap::value_parser!(u32).range(1..=1000))]
+        seeds: u32,
+        /// Image size as WIDTHxHEIGHT (default: the shot's resolution).
+        #[arg(long, value_parser = parse_size)]
+        size: Option<[u32; 2]>,
         /// frame-time: the time budget per frame.
         #[arg(long, default_value_t = 1.0)]
         seconds_per_frame: f64,
@@ -192,6 +207,27 @@ enum Command {
 
 /// Most samples per pixel `attend still` accepts.
 const MAX_SPP: u32 = 1 << 20;
+
+/// `--mode`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+enum ModeArg {
+    /// The paper's framework: the task map, the CSF and eye tracking.
+    Task,
+    /// Error-driven and task-blind.
+    Adaptive,
+    /// Equal samples per pixel, no reuse: the baseline.
+    Uniform,
+}
+
+impl From<ModeArg> for attend_framework::Mode {
+    fn from(m: ModeArg) -> Self {
+        match m {
+            ModeArg::Task => Self::Task,
+            ModeArg::Adaptive => Self::Adaptive,
+            ModeArg::Uniform => Self::Uniform,
+        }
+    }
+}
 
 fn parse_range(s: &str) -> Result<std::ops::Range<u32>, String> {
     let (a, b) = s
@@ -497,11 +533,7 @@ fn run(cli: Cli) -> Result<()> {
                 (Some(_), true) => bail!("give a shot file or --demo, not both"),
                 (None, false) => bail!("give a shot file, or --demo for the built-in shot"),
             };
-            let mode = match mode.as_str() {
-                "task" => attend_framework::Mode::Task,
-                "uniform" => attend_framework::Mode::Uniform,
-                m => bail!("--mode {m}: expected task or uniform"),
-            };
+            let mode = mode.into();
             let pixels = shot.resolution[0] as u64 * shot.resolution[1] as u64;
             let b = &shot.budget;
             let rays = rays_per_frame.or(b.rays_per_frame);
@@ -561,6 +593,10 @@ fn run(cli: Cli) -> Result<()> {
             frame,
             spp,
             reference_spp,
+            reference,
+            save_reference,
+            seeds,
+            size,
             seconds_per_frame,
             frames,
         } => {
@@ -580,19 +616,34 @@ fn run(cli: Cli) -> Result<()> {
             if which != "speedup" {
                 bail!("unknown benchmark \"{which}\" (expected: speedup or frame-time)");
             }
-            if !(spp > 0.0 && spp <= MAX_SPP as f64) || reference_spp == 0 {
-                bail!("--spp and --reference-spp must be positive");
+            if let Some(s) = spp.iter().find(|&&s| !(s > 0.0 && s <= MAX_SPP as f64)) {
+                bail!(
+                    "--spp {s}: expected a budget above 0 and at most {MAX_SPP} samples per pixel"
+                );
             }
-            let shot = match shot {
+            if reference_spp == 0 {
+                bail!("--reference-spp must be positive");
+            }
+            let mut shot = match shot {
                 Some(f) => open(&f)?,
                 None => demo_shot(),
             };
+            if let Some(size) = size {
+                shot.resolution = size;
+            }
             let frame = frame.unwrap_or(shot.frames.count / 2);
+            let settings = render::frame_settings(&shot, shot.frames.shutter, shot.budget.jnd);
             let job = bench::SpeedupJob {
                 shot: &shot,
                 frame,
-                spp,
-                reference_spp,
+                budgets: spp,
+                reference: match reference {
+                    Some(path) => bench::Reference::File(path),
+                    None => bench::Reference::Spp(reference_spp),
+                },
+                save_reference,
+                seeds,
+                settings,
             };
             print!("{}", bench::speedup(&job)?);
         }

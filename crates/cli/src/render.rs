@@ -6,8 +6,7 @@ use std::time::Instant;
 
 use anyhow::{Context, Result, bail};
 use attend_framework::{
-    Frame, FrameSettings, Mode, Primary, Quality, Renderer, Shaded, Stop,
-    render_frame_with_progress,
+    Frame, FrameSettings, Mode, Primary, Quality, Renderer, Shaded, render_frame_with_progress,
 };
 use attend_perception::colormap::false_colour_png;
 use attend_perception::{Accuracy, Viewing};
@@ -166,6 +165,21 @@ fn next_carry(
     }
 }
 
+/// The frame settings a shot asks for, budgets aside: viewing conditions, frame rate,
+/// shutter, noticeable difference and model.
+pub fn frame_settings(shot: &Shot, shutter: f32, jnd: f64) -> FrameSettings {
+    FrameSettings {
+        viewing: viewing(shot),
+        ec: attend_perception::EcParams {
+            fps: shot.frames.fps as f64,
+            shutter: shutter as f64,
+            nd: jnd,
+            ..attend_perception::EcParams::default()
+        },
+        ..FrameSettings::default()
+    }
+}
+
 /// Pixels per degree of the shot's viewing conditions.
 pub fn viewing(shot: &Shot) -> Viewing {
     match shot.viewing {
@@ -285,14 +299,7 @@ pub fn render(job: &RenderJob) -> Result<String> {
         seconds: job.seconds,
         until_invisible: job.until_invisible,
         mode: job.mode,
-        viewing: viewing(shot),
-        ec: attend_perception::EcParams {
-            fps: shot.frames.fps as f64,
-            shutter: job.shutter as f64,
-            nd: job.jnd,
-            ..attend_perception::EcParams::default()
-        },
-        ..FrameSettings::default()
+        ..frame_settings(shot, job.shutter, job.jnd)
     };
     // Continue an interrupted run of the same job: the checkpoint holds the state after
     // its last finished frame. The key holds everything a frame's pixels depend on (the
@@ -393,7 +400,7 @@ pub fn render(job: &RenderJob) -> Result<String> {
                     100.0 * p.samples as f64 / p.budget.max(1) as f64,
                     p.budget,
                     p.round,
-                    p.ec.max()
+                    p.ec_max()
                 ))
             },
         );
@@ -445,10 +452,7 @@ pub fn render(job: &RenderJob) -> Result<String> {
             s.ec_max,
             s.ec_mean,
             s.rounds,
-            match s.stop {
-                Stop::Budget => "budget",
-                Stop::Invisible => "invisible",
-            }
+            s.stop.name()
         );
         output::write_atomic(&job.out.join("stats.jsonl"), stats.as_bytes())?;
         let state = frame.into_previous();

@@ -1,9 +1,12 @@
 //! Motion blur (SPEC §8): each pixel's colour is smeared along its motion vector scaled
-//! by the shutter fraction, from ¼ of the streak ahead of the pixel to ¾ behind it, with
-//! weights summing to one so the image's energy is preserved.
+//! by the shutter fraction, from ¼ of the streak ahead of the pixel to ¾ behind it, each
+//! pixel spreading a total weight of one; every destination pixel is then divided by
+//! the weight it received (ranimove's `filter_frame` divides by its weight buffer), so a
+//! streak over a still background neither brightens it nor leaves the pixels it
+//! vacated dark, and an image of one colour stays that colour whatever moves.
 //!
-//! The smear knows nothing of occlusion: a moving object's streak adds to the pixels it
-//! passes over rather than partly hiding them.
+//! The smear knows nothing of occlusion: a moving object's streak mixes with the pixels
+//! it passes over rather than hiding them.
 
 use crate::maps::Maps;
 
@@ -19,6 +22,7 @@ pub fn motion_blur(pixels: &[[f32; 3]], maps: &Maps, shutter: f32) -> Vec<[f32; 
     }
     let (w, h) = (maps.width, maps.height);
     let mut out = vec![[0.0f32; 3]; w * h];
+    let mut weight = vec![0.0f32; w * h];
     for i in 0..w * h {
         let c = pixels[i];
         let m = if maps.motion_known[i] {
@@ -33,6 +37,7 @@ pub fn motion_blur(pixels: &[[f32; 3]], maps: &Maps, shutter: f32) -> Vec<[f32; 
             for k in 0..3 {
                 out[i][k] += c[k];
             }
+            weight[i] += 1.0;
             continue;
         }
         let steps = len.ceil() as usize + 1;
@@ -49,12 +54,17 @@ pub fn motion_blur(pixels: &[[f32; 3]], maps: &Maps, shutter: f32) -> Vec<[f32; 
             for ch in 0..3 {
                 out[j][ch] += c[ch] * wgt;
             }
+            weight[j] += wgt;
             kept += wgt;
         }
-        // Energy smeared off the image edge stays at the pixel.
+        // What would be smeared off the image edge stays at the pixel.
         for ch in 0..3 {
             out[i][ch] += c[ch] * (1.0 - kept);
         }
+        weight[i] += 1.0 - kept;
+    }
+    for ((o, &wt), &p) in out.iter_mut().zip(&weight).zip(pixels) {
+        *o = if wt > 0.0 { o.map(|v| v / wt) } else { p };
     }
     out
 }

@@ -52,15 +52,27 @@ pub struct Note<'a> {
     pub changes: &'a mut Changes,
 }
 
-/// Running sums of each pixel's samples.
+/// A pixel's estimate carried over from the previous frame by image-based reuse, worth
+/// `weight` samples of this frame (0: none).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Prior {
+    /// The previous frame's mean colour at the pixel's previous position.
+    pub color: [f32; 3],
+    /// How many of this frame's samples it is worth.
+    pub weight: f32,
+}
+
+/// Running sums of each pixel's samples, and what image-based reuse carried over.
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct Samples {
     /// Σc per pixel.
     pub sum: Vec<[f32; 3]>,
     /// Σc² per pixel and channel.
     pub sum_sq: Vec<[f32; 3]>,
-    /// Samples per pixel.
+    /// Samples per pixel in the sums (also the index of the pixel's next sample).
     pub count: Vec<u32>,
+    /// Per pixel, the estimate reused from the previous frame (weight 0: none).
+    pub prior: Vec<Prior>,
 }
 
 impl Samples {
@@ -70,7 +82,34 @@ impl Samples {
             sum: vec![[0.0; 3]; n],
             sum_sq: vec![[0.0; 3]; n],
             count: vec![0; n],
+            prior: vec![Prior::default(); n],
         }
+    }
+
+    /// How many samples pixel `i`'s estimate is worth: its own and its prior's weight.
+    pub fn worth(&self, i: usize) -> f32 {
+        self.count[i] as f32 + self.prior[i].weight
+    }
+
+    /// Replaces pixel `i`'s estimate by one reused from the previous frame (SPEC §4):
+    /// with `as_sample`, the paper's way — the old colour becomes the pixel's one sample;
+    /// else it becomes the pixel's prior, worth `weight` samples, and the pixel's own
+    /// samples are dropped.
+    pub fn reuse(&mut self, i: usize, color: [f32; 3], weight: f32, as_sample: bool) {
+        self.sum[i] = [0.0; 3];
+        self.sum_sq[i] = [0.0; 3];
+        self.count[i] = 0;
+        self.prior[i] = Prior::default();
+        if as_sample {
+            self.add(i, color);
+        } else {
+            self.prior[i] = Prior { color, weight };
+        }
+    }
+
+    /// Whether pixel `i` has an estimate: a sample or a prior.
+    pub fn is_sampled(&self, i: usize) -> bool {
+        self.count[i] > 0 || self.prior[i].weight > 0.0
     }
 
     /// Adds one sample to pixel `i`.
@@ -173,10 +212,14 @@ impl Samples {
             );
     }
 
-    /// Mean colour of pixel `i` (black without samples).
+    /// Mean colour of pixel `i`, its prior weighted in (black without either).
     pub fn mean(&self, i: usize) -> [f32; 3] {
-        let n = self.count[i].max(1) as f32;
-        self.sum[i].map(|s| s / n)
+        let p = self.prior[i];
+        let n = self.count[i] as f32 + p.weight;
+        if n <= 0.0 {
+            return [0.0; 3];
+        }
+        std::array::from_fn(|c| (self.sum[i][c] + p.weight * p.color[c]) / n)
     }
 }
 

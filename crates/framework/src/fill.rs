@@ -17,7 +17,7 @@ pub fn fill(samples: &Samples, maps: &Maps, spacing: usize) -> Vec<[f32; 3]> {
     let mut near: Vec<(i32, usize)> = Vec::with_capacity(((2 * r + 1) * (2 * r + 1)) as usize);
     (0..w * h)
         .map(|i| {
-            if samples.count[i] > 0 {
+            if samples.is_sampled(i) {
                 return samples.mean(i);
             }
             let (x, y) = ((i % w) as i32, (i / w) as i32);
@@ -30,7 +30,7 @@ pub fn fill(samples: &Samples, maps: &Maps, spacing: usize) -> Vec<[f32; 3]> {
                             continue;
                         }
                         let j = ny as usize * w + nx as usize;
-                        if samples.count[j] > 0
+                        if samples.is_sampled(j)
                             && (!same_object || maps.object[j] == maps.object[i])
                         {
                             near.push((dx * dx + dy * dy, j));

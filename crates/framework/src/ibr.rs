@@ -37,42 +37,43 @@ fn error_of(a: Accuracy) -> Option<f32> {
     }
 }
 
-/// Reuses previous pixels into `samples`; returns for each reused pixel its degraded
-/// error in `reused`. `accuracy` is the current estimate (before reuse). Every pixel is
-/// judged against this frame's own samples (a pixel reused a moment before is no
-/// current sample), so pixels are judged in parallel.
-pub fn reuse(
-    prev: &Previous,
-    maps: &Maps,
-    samples: &mut Samples,
-    accuracy: &[Accuracy],
-    reused: &mut [Option<f32>],
-) -> usize {
+/// A pixel that takes its previous pixel's estimate.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Reuse {
+    /// The pixel.
+    pub pixel: usize,
+    /// The previous frame's mean colour at its previous position.
+    pub color: [f32; 3],
+    /// Its error there, degraded by [`IBR_IMPROVEMENT`]: the error the pixel now has.
+    pub error: f32,
+}
+
+/// The pixels of this frame that take the previous frame's estimate, in pixel order.
+/// `accuracy` is the current estimate (before reuse). Every pixel is judged against this
+/// frame's own samples — a pixel another reuses is no current sample — so pixels are
+/// judged in parallel. The reused estimate *replaces* the pixel's (paper §4, ranimove's
+/// `refine_first`): the caller sets it, see [`Samples::reuse`].
+pub fn reuse(prev: &Previous, maps: &Maps, samples: &Samples, accuracy: &[Accuracy]) -> Vec<Reuse> {
     use rayon::prelude::*;
     let (w, h) = (maps.width, maps.height);
     if prev.maps.width != w || prev.maps.height != h || w == 0 {
-        return 0;
+        return Vec::new();
     }
-    let current = &*samples;
-    let rows: Vec<Vec<(usize, [f32; 3])>> = reused[..w * h]
-        .par_chunks_mut(w)
-        .enumerate()
-        .map(|(y, row)| {
-            let mut taken = Vec::new();
-            for (x, slot) in row.iter_mut().enumerate() {
-                let i = y * w + x;
-                if let Some((old, error)) = judge(prev, maps, current, accuracy, i) {
-                    *slot = Some(error);
-                    taken.push((i, old));
-                }
-            }
-            taken
+    let rows: Vec<Vec<Reuse>> = (0..h)
+        .into_par_iter()
+        .map(|y| {
+            (y * w..(y + 1) * w)
+                .filter_map(|i| {
+                    judge(prev, maps, samples, accuracy, i).map(|(color, error)| Reuse {
+                        pixel: i,
+                        color,
+                        error,
+                    })
+                })
+                .collect()
         })
         .collect();
-    // (Rows in order, each in pixel order.)
-    let mut batch = rows.concat();
-    samples.add_batch(w, &mut batch, true, None);
-    batch.len()
+    rows.concat()
 }
 
 /// Whether pixel `i` takes its previous pixel's colour: that colour and the degraded
@@ -97,7 +98,7 @@ fn judge(
     }
     let q = qy as usize * w + qx as usize;
     // 1. The same object, at a consistent depth.
-    if prev.maps.object[q] != o || prev.samples.count[q] == 0 {
+    if prev.maps.object[q] != o || !prev.samples.is_sampled(q) {
         return None;
     }
     // The point's depth as the previous camera saw it (else the current depth).
@@ -131,15 +132,20 @@ fn judge(
     }
     if let Some((_, j)) = nearest {
         let cur = samples.mean(j);
-        let agrees = old
-            .iter()
-            .zip(cur)
-            .all(|(&a, b)| (a - b).abs() <= COLOUR_TOLERANCE * b.abs().max(a.abs()).max(1e-6));
-        if !agrees {
+        if !colours_agree(old, cur) {
             return None;
         }
     }
     Some((old, e_prev / (1.0 - IBR_IMPROVEMENT)))
+}
+
+/// Whether two colours differ by at most [`COLOUR_TOLERANCE`] per channel, relative to
+/// the smaller of the two (ranimove's `bigdiff`): a shadow that halves a value fails the
+/// check from either side.
+pub fn colours_agree(a: [f32; 3], b: [f32; 3]) -> bool {
+    a.iter()
+        .zip(b)
+        .all(|(&a, b)| (a - b).abs() <= COLOUR_TOLERANCE * a.abs().min(b.abs()).max(1e-6))
 }
 
 #[cfg(test)]
@@ -175,14 +181,21 @@ mod tests {
                 _ => Accuracy::Estimated(0.5),
             })
             .collect();
-        let mut reused = vec![None; n];
-        let taken = reuse(&prev, &maps, &mut samples, &accuracy, &mut reused);
-        let which: Vec<usize> = (0..n).filter(|&i| reused[i].is_some()).collect();
+        let taken = reuse(&prev, &maps, &samples, &accuracy);
+        let which: Vec<usize> = taken.iter().map(|r| r.pixel).collect();
         assert_eq!(which, [0, 1, 2, 3, 10, 11]);
-        assert_eq!(taken, which.len());
-        // A reused pixel holds the old colour as one more sample, its error degraded.
-        assert_eq!(samples.count[0], 2);
-        assert_eq!(samples.mean(1), grey);
-        assert_eq!(reused[1], Some(0.01 / (1.0 - IBR_IMPROVEMENT)));
+        assert!(taken.iter().all(|r| r.color == grey));
+        assert_eq!(taken[1].error, 0.01 / (1.0 - IBR_IMPROVEMENT));
+    }
+
+    /// ranimove's `bigdiff`: the difference relative to the smaller value. 0.5 against
+    /// 0.36 differs by 0.14: 28 % of the larger (which would pass at 32 %) but 39 % of the
+    /// smaller, so it fails; 0.5 against 0.4 (25 % of the smaller) passes.
+    #[test]
+    fn the_colour_check_is_relative_to_the_smaller_value() {
+        assert!(!colours_agree([0.5; 3], [0.36; 3]));
+        assert!(!colours_agree([0.36; 3], [0.5; 3]));
+        assert!(colours_agree([0.5; 3], [0.4; 3]));
+        assert!(colours_agree([0.0; 3], [0.0; 3]));
     }
 }

@@ -29,6 +29,14 @@ impl FirstOrderDensity {
     pub fn spacing(self) -> usize {
         4
     }
+
+    /// The pattern repeats every this many pixels along both axes.
+    pub fn period(self) -> usize {
+        match self {
+            Self::OneInEight => 4,
+            Self::OneInSixteen => 8,
+        }
+    }
 }
 
 /// Sort key of a pixel for refinement: EC descending, then relative error descending

@@ -103,7 +103,11 @@ fn sample_budget_is_respected_exactly() {
             f.samples.count.iter().map(|&c| c as u64).sum::<u64>(),
             budget
         );
-        assert_eq!(f.stats.stop, Stop::Budget);
+        assert!(
+            matches!(f.stats.stop, Stop::Samples | Stop::Rays | Stop::Time),
+            "{:?}",
+            f.stats.stop
+        );
         assert!(f.stats.rays >= budget);
     }
 }
@@ -282,7 +286,11 @@ fn ray_budget_is_never_exceeded() {
             "{} rays for a budget of {rays}",
             f.stats.rays
         );
-        assert_eq!(f.stats.stop, Stop::Budget);
+        assert!(
+            matches!(f.stats.stop, Stop::Samples | Stop::Rays | Stop::Time),
+            "{:?}",
+            f.stats.stop
+        );
     }
 }
 
@@ -295,7 +303,11 @@ fn time_budget_stops_the_frame() {
         ..FrameSettings::default()
     };
     let f = render_frame(&r, &[1.0, 1.0], &settings, None);
-    assert_eq!(f.stats.stop, Stop::Budget);
+    assert!(
+        matches!(f.stats.stop, Stop::Samples | Stop::Rays | Stop::Time),
+        "{:?}",
+        f.stats.stop
+    );
     assert!(f.stats.samples > 0);
 }
 
@@ -338,9 +350,9 @@ fn motion_blur_preserves_energy_and_leaves_still_images_alone() {
     );
 }
 
-/// The error estimates and the EC map a frame ends with — kept up to date incrementally,
-/// round after round — are exactly what a full recomputation from its final samples
-/// gives.
+/// The paper estimator's error estimates and EC map a frame ends with — kept up to date
+/// incrementally, round after round — are exactly what a full recomputation from its
+/// final samples gives.
 #[test]
 fn incremental_estimates_equal_a_full_recomputation() {
     use attend_framework::estimate::relative_errors;
@@ -349,6 +361,7 @@ fn incremental_estimates_equal_a_full_recomputation() {
     for budget in [96 * 64 * 2, 96 * 64 * 5 + 311] {
         let settings = FrameSettings {
             samples: budget,
+            estimator: attend_framework::Estimator::Paper,
             ..FrameSettings::default()
         };
         let f = render_frame(&r, &[3.0, 1.0], &settings, None);
@@ -406,5 +419,106 @@ fn odd_sizes_render_exactly_on_budget() {
         assert_eq!(a.pixels.len(), (w * h) as usize);
         assert_eq!(a.samples, b.samples, "{w}x{h}");
         assert_eq!(a.pixels, b.pixels, "{w}x{h}");
+    }
+}
+
+/// Heavy-tailed noise, as path tracing has: nine samples in ten are dark, one in ten a
+/// firefly ten times brighter, around a true value that grows across the frame. Object 0
+/// (the left third) is the task object.
+struct Fireflies {
+    seed: u64,
+}
+
+impl Fireflies {
+    const W: u32 = 96;
+    const H: u32 = 64;
+
+    /// The true value of pixel (x, y).
+    fn truth(x: u32) -> f32 {
+        0.2 + 0.6 * x as f32 / Self::W as f32
+    }
+}
+
+impl Renderer for Fireflies {
+    fn size(&self) -> [u32; 2] {
+        [Self::W, Self::H]
+    }
+    fn primary(&self, x: u32, _y: u32) -> Primary {
+        Primary {
+            object: (3 * x / Self::W).min(1),
+            depth: 1.0,
+            motion: Some([0.0, 0.0]),
+            previous_depth: Some(1.0),
+        }
+    }
+    fn shade(&self, x: u32, y: u32, k: u32, _q: Quality) -> Shaded {
+        let key = (self.seed << 48) ^ ((y as u64) << 32) ^ ((x as u64) << 16) ^ k as u64;
+        let (u, v) = (hash(key), hash(key ^ 0x5555_5555_5555));
+        // Mean 0.9·0.5 + 0.1·5.5 = 1 times the truth.
+        let m = Self::truth(x);
+        let value = if u < 0.9 {
+            m * (0.25 + 0.5 * v)
+        } else {
+            m * 11.0 * v
+        };
+        Shaded {
+            color: [value; 3],
+            rays: 1,
+        }
+    }
+}
+
+/// What a frame's mean is, relative to the truth, averaged over `seeds` seeds: (mean,
+/// standard error of that mean).
+fn relative_mean(settings: &FrameSettings, seeds: u64) -> (f64, f64) {
+    let ratios: Vec<f64> = (0..seeds)
+        .map(|seed| {
+            let f = render_frame(&Fireflies { seed }, &[3.0, 1.0], settings, None);
+            let (mut got, mut truth) = (0.0f64, 0.0f64);
+            for (i, p) in f.pixels.iter().enumerate() {
+                got += p[0] as f64;
+                truth += Fireflies::truth(i as u32 % Fireflies::W) as f64;
+            }
+            got / truth
+        })
+        .collect();
+    let n = ratios.len() as f64;
+    let mean = ratios.iter().sum::<f64>() / n;
+    let var = ratios.iter().map(|r| (r - mean).powi(2)).sum::<f64>() / (n - 1.0);
+    (mean, (var / n).sqrt())
+}
+
+/// Refinement that chooses pixels from their own samples skews every mean (a pixel left
+/// alone after lucky samples keeps its luck). Under heavy-tailed noise the frame's mean,
+/// over many seeds, equals the true one in every mode of the default estimator — within
+/// 3.5 standard errors of the seeds' spread — while the paper's literal estimate, which
+/// reads each pixel's own σ/μ, is off by many standard errors (the test can tell).
+#[test]
+fn adaptive_refinement_is_unbiased() {
+    use attend_framework::Estimator;
+    let seeds = 48;
+    for spp in [4u64, 12] {
+        let base = FrameSettings {
+            samples: (Fireflies::W * Fireflies::H) as u64 * spp,
+            ..FrameSettings::default()
+        };
+        for mode in [Mode::Task, Mode::Adaptive, Mode::Uniform] {
+            let (mean, se) = relative_mean(&FrameSettings { mode, ..base }, seeds);
+            assert!(
+                (mean - 1.0).abs() < 3.5 * se,
+                "{mode:?} at {spp} spp: mean {mean:.4} ± {se:.4} of the truth"
+            );
+        }
+        let (mean, se) = relative_mean(
+            &FrameSettings {
+                estimator: Estimator::Paper,
+                ..base
+            },
+            seeds,
+        );
+        assert!(
+            (mean - 1.0).abs() > 6.0 * se,
+            "the paper's estimate at {spp} spp: {mean:.4} ± {se:.4}"
+        );
     }
 }

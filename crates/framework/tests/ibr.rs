@@ -92,10 +92,19 @@ fn a_static_view_reuses_nearly_every_pixel() {
         "reused {}",
         second.stats.reused_share
     );
-    // Reused samples are free: the budget still buys as many fresh samples.
+    // Reused estimates are free: the budget still buys as many fresh samples, and the
+    // frame's estimates are worth more than those.
     assert_eq!(second.stats.samples, settings().samples);
-    let total: u64 = second.samples.count.iter().map(|&c| c as u64).sum();
-    assert!(total > second.stats.samples);
+    // (The first-order samples of reused pixels were replaced.)
+    let shaded: u64 = second.samples.count.iter().map(|&c| c as u64).sum();
+    assert!(shaded <= second.stats.samples);
+    let worth: f64 = (0..(W * H) as usize)
+        .map(|i| second.samples.worth(i) as f64)
+        .sum();
+    assert!(
+        worth > 1.5 * shaded as f64,
+        "worth {worth}, shaded {shaded}"
+    );
 }
 
 #[test]
@@ -211,29 +220,104 @@ fn no_reuse_of_a_moved_highlight() {
     }
 }
 
-/// The estimates a frame ends with describe its pixels as a full recomputation would:
-/// a pixel whose only sample came from the previous frame keeps the degraded error IBR
-/// gave it (its previous error over 1 − IBR_IMPROVEMENT), even when the budget covers
-/// the whole first pass and no estimate is made before it.
+/// A reused pixel's estimate is the previous frame's, with the degraded error IBR gave
+/// it (its previous error over 1 − IBR_IMPROVEMENT), until refinement adds samples: with
+/// the default estimator the old mean becomes a prior worth as many samples as that
+/// error says; with the paper's, the pixel's one sample, which keeps the degraded error.
 #[test]
 fn reused_pixels_keep_their_degraded_error() {
+    use attend_framework::Estimator;
     use attend_framework::ibr::IBR_IMPROVEMENT;
     use attend_perception::Accuracy;
-    let prev = previous(&still(0));
-    let f = render_frame(&still(1), &[1.0, 1.0], &settings(), Some(&prev));
-    let mut checked = 0;
-    for i in 0..(W * H) as usize {
-        if f.reused[i] && f.samples.count[i] == 1 {
-            let Accuracy::Estimated(before) = prev.accuracy[i] else {
-                panic!("pixel {i} was reused without an estimate");
-            };
-            let degraded = before / (1.0 - IBR_IMPROVEMENT);
-            assert_eq!(f.accuracy[i], Accuracy::Estimated(degraded), "pixel {i}");
-            checked += 1;
+    for estimator in [Estimator::Pilot, Estimator::Paper] {
+        // Half a sample per pixel: most reused pixels are not refined.
+        let s = FrameSettings {
+            estimator,
+            samples: (W * H / 2) as u64,
+            ..settings()
+        };
+        let prev = render_frame(
+            &still(0),
+            &[1.0, 1.0],
+            &FrameSettings {
+                samples: (W * H * 16) as u64,
+                ..s
+            },
+            None,
+        )
+        .into_previous();
+        let f = render_frame(&still(1), &[1.0, 1.0], &s, Some(&prev));
+        let alone = if estimator == Estimator::Pilot { 0 } else { 1 };
+        let mut checked = 0;
+        for i in 0..(W * H) as usize {
+            if f.reused[i] && f.samples.count[i] == alone {
+                let Accuracy::Estimated(before) = prev.accuracy[i] else {
+                    panic!("pixel {i} was reused without an estimate");
+                };
+                let degraded = before / (1.0 - IBR_IMPROVEMENT);
+                let Accuracy::Estimated(now) = f.accuracy[i] else {
+                    panic!("pixel {i}: {:?}", f.accuracy[i]);
+                };
+                assert!(
+                    (now / degraded - 1.0).abs() < 1e-5,
+                    "{estimator:?}, pixel {i}: {now} vs {degraded}"
+                );
+                assert!(
+                    same(f.samples.mean(i), prev.samples.mean(i)),
+                    "{estimator:?}, pixel {i}"
+                );
+                checked += 1;
+            }
         }
+        assert!(
+            checked > 100,
+            "{estimator:?}: only {checked} pixels kept their reused estimate alone"
+        );
     }
-    assert!(
-        checked > 100,
-        "only {checked} pixels kept their reused sample alone"
-    );
+}
+
+/// IBR replaces a pixel's estimate (paper §4, ranimove's `refine_first`) rather than
+/// adding the old colour to it: a first-order pixel that takes the previous frame's
+/// estimate holds none of its own first-order samples.
+#[test]
+fn reuse_replaces_the_pixels_estimate() {
+    use attend_framework::{Estimator, FirstOrderDensity};
+    for estimator in [Estimator::Pilot, Estimator::Paper] {
+        // A budget of the first-order pass alone (two samples per first-order pixel for
+        // the default estimator, one for the paper's): nothing is refined after reuse.
+        let first_order = (W * H / 8) as u64;
+        let s = FrameSettings {
+            estimator,
+            samples: if estimator == Estimator::Pilot {
+                2 * first_order
+            } else {
+                first_order
+            },
+            ..settings()
+        };
+        let prev = previous(&still(0));
+        let f = render_frame(&still(1), &[1.0, 1.0], &s, Some(&prev));
+        let mut checked = 0;
+        for i in 0..(W * H) as usize {
+            let (x, y) = (i % W as usize, i / W as usize);
+            if f.reused[i] && FirstOrderDensity::OneInEight.contains(x, y) {
+                assert!(
+                    same(f.samples.mean(i), prev.samples.mean(i)),
+                    "{estimator:?}, pixel {i}"
+                );
+                checked += 1;
+            }
+        }
+        assert!(
+            checked > 50,
+            "{estimator:?}: {checked} first-order pixels reused"
+        );
+    }
+}
+
+/// Equal colours up to the rounding of a weighted mean.
+fn same(a: [f32; 3], b: [f32; 3]) -> bool {
+    a.iter()
+        .zip(b)
+        .all(|(&a, b)| (a - b).abs() <= 1e-6 * b.abs().max(1e-6))
 }

@@ -11,6 +11,7 @@ use rayon::prelude::*;
 
 use crate::cache::prefetch_lines;
 use crate::csf::Csf;
+use crate::eccentricity::Eccentricity;
 use crate::mask::PixelMask;
 use crate::tracking::Tracking;
 use crate::viewing::Viewing;
@@ -146,6 +147,10 @@ pub struct EcParams {
     pub csf: Csf,
     /// The eye-tracking model.
     pub tracking: Tracking,
+    /// How sensitivity falls with eccentricity from the task objects (applied by
+    /// [`crate::visibility::Visibility`]; the paper's quadtree map, [`ec_map`], is
+    /// foveal everywhere).
+    pub eccentricity: Eccentricity,
 }
 
 impl Default for EcParams {
@@ -160,6 +165,7 @@ impl Default for EcParams {
             fps: 24.0,
             csf: Csf::default(),
             tracking: Tracking::default(),
+            eccentricity: Eccentricity::geisler_perry(),
         }
     }
 }
@@ -223,6 +229,18 @@ impl EcMap {
         Self::default()
     }
 
+    /// A map of per-pixel ECs and saliencies computed elsewhere (such as from
+    /// [`crate::Visibility`]); it keeps no quadtrees, so [`ec_map_update`] recomputes it.
+    pub fn from_parts(width: usize, height: usize, ec: Vec<f32>, saliency: Vec<f32>) -> Self {
+        Self {
+            width,
+            height,
+            ec,
+            saliency,
+            tree: Tree::default(),
+        }
+    }
+
     /// Whether no error is conspicuous anywhere (the "until invisible" stop rule).
     pub fn is_zero(&self) -> bool {
         self.ec.iter().all(|&e| e == 0.0)
@@ -267,7 +285,17 @@ impl FrameBuffers<'_> {
 }
 
 impl EcParams {
-    fn check(&self, viewing: &Viewing) -> Result<(), PerceptionError> {
+    /// The paper's model exactly: SPEC §5's constants, the paper's tracking (no drift
+    /// floor), no eccentricity.
+    pub fn paper() -> Self {
+        Self {
+            tracking: Tracking::paper(),
+            eccentricity: Eccentricity::None,
+            ..Self::default()
+        }
+    }
+
+    pub(crate) fn check(&self, viewing: &Viewing) -> Result<(), PerceptionError> {
         let checks: [(&'static str, f64, bool, &'static str); 6] = [
             (
                 "ppd",

@@ -33,18 +33,22 @@ pub mod cache;
 pub mod colormap;
 pub mod csf;
 pub mod ec;
+pub mod eccentricity;
 pub mod mask;
 pub mod tracking;
 pub mod viewing;
+pub mod visibility;
 
 pub use csf::{Csf, CsfVariant};
 pub use ec::{
     Accuracy, EcMap, EcParams, FrameBuffers, FrameData, PerceptionError, ec_map, ec_map_into,
     ec_map_update, saliency,
 };
+pub use eccentricity::{Eccentricity, Fixation};
 pub use mask::PixelMask;
-pub use tracking::Tracking;
+pub use tracking::{Pursuit, Tracking};
 pub use viewing::Viewing;
+pub use visibility::{Visibility, VisibilityInputs};
 
 /// Error conspicuity of one region (SPEC §5): `EC = S · max(E · CSF / ND − 1, 0)` for
 /// saliency `s`, relative error `e`, contrast sensitivity `csf` and noticeable difference

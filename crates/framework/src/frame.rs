@@ -1,0 +1,543 @@
+//! One frame in progress: the state Figure 9's boxes hand each other, and the boxes as
+//! methods. The stages come in a fixed order, so the first ones are types of their own
+//! ([`Mapped`] → [`FirstOrder`] → [`FrameState`]): a frame cannot be refined before it
+//! has its maps, its first-order samples and its estimates.
+
+use std::time::{Duration, Instant};
+
+use attend_perception::{Accuracy, EcMap, PixelMask};
+
+use crate::estimate::Samples;
+use crate::maps::Maps;
+use crate::paper::Paper;
+use crate::pilot::Pilot;
+use crate::renderer::{Quality, Renderer};
+use crate::{
+    Estimator, Frame, FrameSettings, FrameStats, MAX_SAMPLES_PER_PIXEL, Mode, Progress,
+    REFINE_FRACTION, STAGES, Stop, blur, fill, ibr, schedule,
+};
+
+/// The stages a frame's time is booked to, in the order of [`STAGES`].
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Stage {
+    Maps,
+    FirstOrder,
+    Ibr,
+    Error,
+    Ec,
+    Ordering,
+    Refinement,
+    Filtering,
+}
+
+/// Books the time between two laps to a stage.
+struct Clock {
+    seconds: [f64; STAGES.len()],
+    last: Instant,
+}
+
+impl Clock {
+    fn new() -> Self {
+        Self {
+            seconds: [0.0; STAGES.len()],
+            last: Instant::now(),
+        }
+    }
+
+    /// Books the time since the last lap to `stage`.
+    fn lap(&mut self, stage: Stage) {
+        let now = Instant::now();
+        self.seconds[stage as usize] += (now - self.last).as_secs_f64();
+        self.last = now;
+    }
+}
+
+/// What a frame may still spend.
+struct Budget {
+    limit: u64,
+    used: u64,
+    ray_limit: Option<u64>,
+    rays: u64,
+    deadline: Option<Instant>,
+    /// The limit reached, once one is.
+    spent: Option<Stop>,
+}
+
+impl Budget {
+    fn new(settings: &FrameSettings, pixels: usize) -> Self {
+        Self {
+            limit: settings.samples.min(pixels as u64 * MAX_SAMPLES_PER_PIXEL),
+            used: 0,
+            ray_limit: settings.rays,
+            rays: 0,
+            deadline: settings
+                .seconds
+                .map(|s| Instant::now() + Duration::from_secs_f64(s)),
+            spent: None,
+        }
+    }
+
+    /// Whether the budget can run out inside a list of `len` samples — then the list
+    /// must be shaded in rank order; else any order gives the same frame.
+    fn may_end_within(&mut self, len: usize) -> bool {
+        self.ray_limit.is_some() || self.left() < len as u64
+    }
+
+    /// Samples that may still be taken (0 once any limit is reached).
+    fn left(&mut self) -> u64 {
+        if self.spent.is_none() && self.deadline.is_some_and(|d| Instant::now() >= d) {
+            self.spent = Some(Stop::Time);
+        }
+        if self.spent.is_none() && self.used >= self.limit {
+            self.spent = Some(Stop::Samples);
+        }
+        if self.spent.is_some() {
+            0
+        } else {
+            self.limit - self.used
+        }
+    }
+}
+
+/// Samples shaded and not yet added, with the rays each cost: kept from one batch to the
+/// next, so a round's batch lands in memory already mapped.
+#[derive(Default)]
+struct Pending {
+    batch: Vec<(usize, [f32; 3])>,
+    rays: Vec<u32>,
+}
+
+/// Shades one sample for each pixel of `pixels` (each at most once) the budget allows, at
+/// quality `q`, into `out.batch` — the first ones of `pixels`, cut where the ray budget
+/// would be exceeded, so the result is the same whatever thread shaded what.
+fn shade(
+    r: &dyn Renderer,
+    s: &Samples,
+    budget: &mut Budget,
+    pixels: &[usize],
+    q: Quality,
+    out: &mut Pending,
+) {
+    use rayon::prelude::*;
+    let w = r.size()[0] as usize;
+    let take = pixels.len().min(budget.left() as usize);
+    let Pending { batch, rays } = out;
+    pixels[..take]
+        .par_iter()
+        .map(|&i| {
+            let sh = r.shade((i % w) as u32, (i / w) as u32, s.count[i], q);
+            ((i, sh.color), sh.rays)
+        })
+        .unzip_into_vecs(batch, rays);
+    let mut kept = batch.len();
+    let spent: u64 = match budget.ray_limit {
+        None => rays.par_iter().map(|&n| n as u64).sum(),
+        Some(limit) => {
+            let mut spent = 0u64;
+            for (k, &n) in rays.iter().enumerate() {
+                if budget.rays + spent + n as u64 > limit {
+                    budget.spent = Some(Stop::Rays);
+                    kept = k;
+                    break;
+                }
+                spent += n as u64;
+            }
+            spent
+        }
+    };
+    batch.truncate(kept);
+    budget.rays += spent;
+    budget.used += kept as u64;
+}
+
+/// The error estimates, whichever estimator keeps them.
+enum Estimates {
+    Pilot(Pilot),
+    Paper(Paper),
+}
+
+impl Estimates {
+    /// Brings the estimates and the EC map up to date with the samples (the paper's
+    /// estimator; the pilot's are kept up to date as samples are added).
+    fn evaluate(&mut self, samples: &Samples, maps: &Maps, clock: &mut Clock) {
+        if let Self::Paper(p) = self {
+            clock.lap(Stage::Error);
+            p.evaluate(samples, maps);
+            clock.lap(Stage::Ec);
+        }
+    }
+
+    /// Adds a shaded batch (each pixel at most once), noting the refined pixels.
+    fn add(
+        &mut self,
+        samples: &mut Samples,
+        w: usize,
+        batch: &mut [(usize, [f32; 3])],
+        in_pixel_order: bool,
+        refined: &mut PixelMask,
+    ) {
+        match self {
+            Self::Pilot(p) => {
+                samples.add_batch(w, batch, in_pixel_order, None);
+                let pixels: Vec<usize> = batch.iter().map(|b| b.0).collect();
+                for &i in &pixels {
+                    refined.insert(i);
+                }
+                p.update(samples, &pixels);
+            }
+            Self::Paper(p) => p.add(samples, w, batch, in_pixel_order, refined),
+        }
+    }
+
+    /// Per-pixel error conspicuity (empty before the paper estimator's first estimate).
+    fn ec(&self) -> &[f32] {
+        match self {
+            Self::Pilot(p) => p.ec(),
+            Self::Paper(p) => &p.ec_map().ec,
+        }
+    }
+
+    /// The first key of each pixel, where it is the EC-like prefix of [`Self::key`].
+    fn primary(&self) -> Option<&[f32]> {
+        match self {
+            Self::Pilot(p) => Some(p.primary()),
+            Self::Paper(p) => p.primary(),
+        }
+    }
+
+    fn key(&self, samples: &Samples, i: usize) -> u128 {
+        match self {
+            Self::Pilot(p) => p.key(samples, i),
+            Self::Paper(p) => p.key(samples, i),
+        }
+    }
+
+    fn is_exact(&self, i: usize) -> bool {
+        match self {
+            Self::Pilot(p) => p.is_exact(i),
+            Self::Paper(p) => p.accuracy()[i] == Accuracy::Exact,
+        }
+    }
+
+    fn into_results(self) -> (Vec<Accuracy>, EcMap) {
+        match self {
+            Self::Pilot(p) => (p.accuracy(), p.ec_map()),
+            Self::Paper(p) => (p.accuracy().to_vec(), p.ec_map().clone()),
+        }
+    }
+}
+
+/// A frame with its maps (object, depth and motion maps; the task map).
+pub(crate) struct Mapped<'a> {
+    renderer: &'a dyn Renderer,
+    settings: &'a FrameSettings,
+    maps: Maps,
+    clock: Clock,
+}
+
+/// A frame with its first-order samples.
+pub(crate) struct FirstOrder<'a> {
+    mapped: Mapped<'a>,
+    samples: Samples,
+    budget: Budget,
+    pending: Pending,
+}
+
+/// A frame being refined.
+pub(crate) struct FrameState<'a> {
+    renderer: &'a dyn Renderer,
+    settings: &'a FrameSettings,
+    maps: Maps,
+    samples: Samples,
+    estimates: Estimates,
+    budget: Budget,
+    clock: Clock,
+    pending: Pending,
+    /// Pixels that took a refinement sample.
+    refined: PixelMask,
+    /// Pixels that took the previous frame's estimate.
+    reused: Vec<bool>,
+    /// Refinement rounds done (the first full pass is the first).
+    round: u32,
+    stop: Option<Stop>,
+    /// The pixels refinement rounds choose from: those not exact (fixed once every pixel
+    /// has a sample).
+    candidates: Option<PixelMask>,
+    pool: schedule::Pool,
+}
+
+impl FrameState<'_> {
+    /// Entity ranking → object, depth and motion maps → task map. Task-blind modes see
+    /// importance 1 everywhere.
+    pub fn maps<'a>(
+        renderer: &'a dyn Renderer,
+        importance: &[f32],
+        settings: &'a FrameSettings,
+    ) -> Mapped<'a> {
+        let mut clock = Clock::new();
+        let ranking = if settings.mode == Mode::Task {
+            importance
+        } else {
+            &[]
+        };
+        let maps = Maps::build(renderer, ranking);
+        clock.lap(Stage::Maps);
+        Mapped {
+            renderer,
+            settings,
+            maps,
+            clock,
+        }
+    }
+}
+
+impl<'a> Mapped<'a> {
+    /// The sparse first-order render: each first-order pixel's first samples (the
+    /// pilot: [`FrameSettings::pilot_samples`] of them for the pilot estimator, one for
+    /// the paper's).
+    pub fn first_order(mut self) -> FirstOrder<'a> {
+        let s = self.settings;
+        let (w, n) = (self.maps.width, self.maps.width * self.maps.height);
+        let mut samples = Samples::new(n);
+        let mut budget = Budget::new(s, n);
+        let mut pending = Pending::default();
+        let mut first: Vec<usize> = (0..n)
+            .filter(|&i| s.first_order.contains(i % w, i / w))
+            .collect();
+        let passes = match s.estimator {
+            Estimator::Pilot => s.pilot_samples.max(1),
+            Estimator::Paper => 1,
+        };
+        for pass in 0..passes {
+            if pass == 1 {
+                // The background is exact after one sample.
+                first.retain(|&i| self.maps.object[i] != crate::NO_OBJECT);
+            }
+            shade(
+                self.renderer,
+                &samples,
+                &mut budget,
+                &first,
+                Quality::First,
+                &mut pending,
+            );
+            samples.add_batch(w, &mut pending.batch, true, None);
+        }
+        self.clock.lap(Stage::FirstOrder);
+        FirstOrder {
+            mapped: self,
+            samples,
+            budget,
+            pending,
+        }
+    }
+}
+
+impl<'a> FirstOrder<'a> {
+    /// The error estimate: the pilot's noise model and the EC curves (the paper's
+    /// estimator estimates when it first ranks).
+    pub fn estimate(self) -> FrameState<'a> {
+        let Mapped {
+            renderer,
+            settings,
+            maps,
+            mut clock,
+        } = self.mapped;
+        let task = settings.mode == Mode::Task;
+        let estimates = match settings.estimator {
+            Estimator::Paper if settings.mode != Mode::Uniform => Estimates::Paper(Paper::new(
+                task,
+                &self.samples,
+                &maps,
+                settings.viewing,
+                &settings.ec,
+            )),
+            _ => Estimates::Pilot(Pilot::new(
+                (settings.mode, settings.ranking, settings.pooling),
+                &self.samples,
+                &maps,
+                settings.first_order,
+                settings.viewing,
+                &settings.ec,
+            )),
+        };
+        clock.lap(Stage::Error);
+        let (w, h) = (maps.width, maps.height);
+        FrameState {
+            renderer,
+            settings,
+            samples: self.samples,
+            estimates,
+            budget: self.budget,
+            clock,
+            pending: self.pending,
+            refined: PixelMask::new(w, h),
+            reused: vec![false; w * h],
+            round: 0,
+            stop: None,
+            candidates: None,
+            pool: schedule::Pool::default(),
+            maps,
+        }
+    }
+}
+
+impl FrameState<'_> {
+    /// Image-based reuse (SPEC §4): pixels whose surface point the previous frame saw
+    /// more accurately take its estimate. Not in uniform mode, the plain baseline.
+    pub fn reuse(&mut self, previous: &ibr::Previous) {
+        if self.settings.mode == Mode::Uniform {
+            return;
+        }
+        self.clock.lap(Stage::Error);
+        let judged = match &self.estimates {
+            Estimates::Pilot(p) => p.accuracy(),
+            Estimates::Paper(p) => p.errors_before_reuse(&self.samples, &self.maps),
+        };
+        let reuses = ibr::reuse(previous, &self.maps, &self.samples, &judged);
+        match &mut self.estimates {
+            Estimates::Pilot(p) => p.reuse(&mut self.samples, &reuses),
+            Estimates::Paper(p) => p.reuse(&mut self.samples, &reuses),
+        }
+        for r in &reuses {
+            self.reused[r.pixel] = true;
+        }
+        self.clock.lap(Stage::Ibr);
+    }
+
+    /// Shades `pixels` (in rank order, or in pixel order where the budget covers them
+    /// all) at full quality and adds them.
+    fn refine(&mut self, pixels: &[usize], in_pixel_order: bool) {
+        self.clock.lap(Stage::Ordering);
+        shade(
+            self.renderer,
+            &self.samples,
+            &mut self.budget,
+            pixels,
+            Quality::Full,
+            &mut self.pending,
+        );
+        self.clock.lap(Stage::Refinement);
+        let w = self.maps.width;
+        self.estimates.add(
+            &mut self.samples,
+            w,
+            &mut self.pending.batch,
+            in_pixel_order,
+            &mut self.refined,
+        );
+        self.clock.lap(Stage::Error);
+    }
+
+    fn report(&self, progress: &(dyn Fn(Progress<'_>) + Sync)) {
+        progress(Progress {
+            samples: self.budget.used,
+            budget: self.settings.samples,
+            round: self.round,
+            ec: self.estimates.ec(),
+        });
+    }
+
+    /// Whether refinement may go on: budget left and, with the invisible-error stop,
+    /// some error conspicuous. Sets the reason to stop otherwise.
+    fn may_go_on(&mut self) -> bool {
+        if self.budget.left() == 0 {
+            self.stop = self.budget.spent;
+            return false;
+        }
+        if self.settings.until_invisible && !self.estimates.ec().iter().any(|&e| e > 0.0) {
+            self.stop = Some(Stop::Invisible);
+            return false;
+        }
+        true
+    }
+
+    /// The first full pass (SPEC §6): one sample for every pixel without an estimate —
+    /// in rank order only where the budget may end within it (else the order cannot
+    /// change the frame).
+    pub fn first_full_pass(&mut self) {
+        let n = self.samples.count.len();
+        let mut pixels: Vec<usize> = (0..n).filter(|&i| !self.samples.is_sampled(i)).collect();
+        let ranked = self.settings.until_invisible || self.budget.may_end_within(pixels.len());
+        if ranked {
+            self.estimates
+                .evaluate(&self.samples, &self.maps, &mut self.clock);
+            if !self.may_go_on() {
+                return;
+            }
+            let (e, s) = (&self.estimates, &self.samples);
+            pixels = schedule::in_rank_order(&pixels, |i| e.key(s, i));
+        }
+        self.refine(&pixels, !ranked);
+        self.round = 1;
+    }
+
+    /// One refinement round (SPEC §6): re-estimate, re-sort, refine the top 1/8 of the
+    /// pixels. Returns whether the frame may go on.
+    pub fn refine_round(&mut self, progress: &(dyn Fn(Progress<'_>) + Sync)) -> bool {
+        if self.stop.is_some() {
+            return false;
+        }
+        self.estimates
+            .evaluate(&self.samples, &self.maps, &mut self.clock);
+        self.report(progress);
+        if !self.may_go_on() {
+            return false;
+        }
+        let (w, h) = (self.maps.width, self.maps.height);
+        let n = w * h;
+        let batch = (n / REFINE_FRACTION).max(1);
+        let exact = self.budget.may_end_within(batch);
+        let e = &self.estimates;
+        // Every pixel has an estimate once rounds begin and the background is exact once
+        // sampled, so the candidates stay the same all rounds long.
+        let candidates = self
+            .candidates
+            .get_or_insert_with(|| PixelMask::from_fn(w, h, |i| !e.is_exact(i)));
+        let s = &self.samples;
+        let key = |i: usize| e.key(s, i);
+        let mut list = schedule::top_pixels(batch, e.primary(), candidates, key, &mut self.pool);
+        if exact {
+            list = schedule::in_rank_order(&list, key);
+        }
+        if list.is_empty() {
+            self.stop = Some(Stop::Exhausted);
+            return false;
+        }
+        self.refine(&list, !exact);
+        self.round += 1;
+        self.pool.recycle(list);
+        true
+    }
+
+    /// Fills the unsampled pixels and applies the motion blur: the finished frame.
+    pub fn finish(mut self) -> Frame {
+        self.clock.lap(Stage::Error);
+        let s = self.settings;
+        let pixels = fill::fill(&self.samples, &self.maps, s.first_order.spacing());
+        let pixels = blur::motion_blur(&pixels, &self.maps, s.ec.shutter as f32);
+        self.clock.lap(Stage::Filtering);
+        let n = self.samples.count.len().max(1) as f64;
+        let (accuracy, ec) = self.estimates.into_results();
+        let stats = FrameStats {
+            samples: self.budget.used,
+            rays: self.budget.rays,
+            refined_share: self.refined.len() as f64 / n,
+            reused_share: self.reused.iter().filter(|&&r| r).count() as f64 / n,
+            ec_max: ec.max(),
+            ec_mean: ec.mean(),
+            stop: self.stop.unwrap_or(Stop::Samples),
+            rounds: self.round.saturating_sub(1),
+            seconds: self.clock.seconds,
+        };
+        Frame {
+            pixels,
+            maps: self.maps,
+            samples: self.samples,
+            accuracy,
+            ec,
+            reused: self.reused,
+            stats,
+        }
+    }
+}

@@ -1,0 +1,273 @@
+//! The default estimator: the noise model of [`crate::noise`] (from the pilot, never from
+//! a pixel's own samples) and the per-pixel EC curves of
+//! [`attend_perception::Visibility`]. A pixel's error, EC and rank depend only on its
+//! own sample count and on what is fixed for the frame, so after a batch only the
+//! pixels it sampled are re-evaluated — no neighbours, no quadtree to re-pool.
+
+use attend_perception::{
+    Accuracy, EcMap, EcParams, Eccentricity, Fixation, Pursuit, Viewing, Visibility,
+    VisibilityInputs,
+};
+
+use crate::estimate::Samples;
+use crate::ibr::Reuse;
+use crate::maps::Maps;
+use crate::noise::NoiseModel;
+use crate::renderer::NO_OBJECT;
+use crate::schedule::{FirstOrderDensity, Priority};
+use crate::{Mode, Ranking};
+
+/// Most samples a reused estimate is taken to be worth (a still pixel refined frame after
+/// frame would otherwise grow without bound; its error is degraded every frame anyway).
+pub const MAX_PRIOR_WEIGHT: f32 = 65536.0;
+
+/// Rows per parallel task when re-evaluating a batch's pixels.
+const BAND_ROWS: usize = 8;
+
+/// A pixel's evaluation, from its sample count and what is fixed for the frame.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+struct Eval {
+    /// First refinement key, descending.
+    primary: f32,
+    /// Second refinement key, descending.
+    secondary: f32,
+    /// Relative noise of the estimate (∞: no sample yet; 0: exact).
+    x: f32,
+    /// Error conspicuity.
+    ec: f32,
+}
+
+/// What stays the same all frame long.
+struct Model {
+    mode: Mode,
+    ranking: Ranking,
+    /// β of the task mode's pooling.
+    pooling: f32,
+    noise: NoiseModel,
+    vis: Visibility,
+    background: Vec<bool>,
+    width: usize,
+}
+
+/// The default estimator's state for one frame.
+pub(crate) struct Pilot {
+    model: Model,
+    /// First refinement key per pixel, descending (task: the EC² a sample removes, or the
+    /// EC itself with [`Ranking::Level`]; adaptive: the squared error a sample removes, or
+    /// the error; uniform: minus the sample count).
+    primary: Vec<f32>,
+    /// Second key per pixel, descending (task: how close the error is to visible;
+    /// uniform: a fixed scatter).
+    secondary: Vec<f32>,
+    /// Relative noise per pixel.
+    x: Vec<f32>,
+    /// Error conspicuity per pixel.
+    ec: Vec<f32>,
+}
+
+/// A fixed pseudo-random number in [0, 1) per pixel: uniform mode's tie-break, spreading
+/// a fractional budget's extra samples evenly over the frame.
+fn scatter(i: usize) -> f32 {
+    let mut z = (i as u64).wrapping_add(0x9E37_79B9_7F4A_7C15);
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    ((z ^ (z >> 31)) >> 40) as f32 / (1u64 << 24) as f32
+}
+
+impl Pilot {
+    /// The model of a frame whose first-order pass (`pattern`, the pilot) is in
+    /// `samples`. Task mode sees the task map and the eccentricity from the task
+    /// objects; the other modes see every pixel at importance 1, foveally.
+    pub fn new(
+        (mode, ranking, pooling): (Mode, Ranking, f64),
+        samples: &Samples,
+        maps: &Maps,
+        pattern: FirstOrderDensity,
+        viewing: Viewing,
+        params: &EcParams,
+    ) -> Self {
+        use rayon::prelude::*;
+        let (w, h) = (maps.width, maps.height);
+        let half = ((params.cell_deg * 0.5 * viewing.ppd).round() as usize).max(1);
+        let noise = NoiseModel::estimate(samples, maps, pattern, half);
+        let blind = vec![1.0; w * h];
+        let task = mode == Mode::Task;
+        let importance = if task { &maps.task } else { &blind };
+        // The viewer looks at the nearest task object and follows it.
+        let fixation = task
+            .then(|| Fixation::new(&maps.task, w, h, viewing.ppd))
+            .flatten();
+        let pursuit: Option<Vec<[f32; 2]>> = fixation
+            .as_ref()
+            .filter(|_| params.tracking.pursuit == Pursuit::TaskObject)
+            .map(|f| f.nearest.iter().map(|&j| maps.motion[j as usize]).collect());
+        let inputs = VisibilityInputs {
+            width: w,
+            height: h,
+            motion: &maps.motion,
+            importance,
+            eccentricity: fixation.as_ref().map(|f| &f.eccentricity_deg[..]),
+            pursuit: pursuit.as_deref(),
+        };
+        let params = if task {
+            *params
+        } else {
+            EcParams {
+                eccentricity: Eccentricity::None,
+                ..*params
+            }
+        };
+        let vis =
+            Visibility::new(&inputs, viewing, &params).expect("the maps match the frame's size");
+        let model = Model {
+            mode,
+            ranking,
+            pooling: pooling as f32,
+            noise,
+            vis,
+            background: maps.object.iter().map(|&o| o == NO_OBJECT).collect(),
+            width: w,
+        };
+        let evals: Vec<Eval> = (0..w * h)
+            .into_par_iter()
+            .map(|i| model.evaluate(samples, i))
+            .collect();
+        Self {
+            model,
+            primary: evals.iter().map(|e| e.primary).collect(),
+            secondary: evals.iter().map(|e| e.secondary).collect(),
+            x: evals.iter().map(|e| e.x).collect(),
+            ec: evals.iter().map(|e| e.ec).collect(),
+        }
+    }
+
+    /// Re-evaluates the pixels of `list` (in pixel order), whose samples changed.
+    pub fn update(&mut self, samples: &Samples, list: &[usize]) {
+        use rayon::prelude::*;
+        debug_assert!(list.is_sorted());
+        let band = BAND_ROWS * self.model.width.max(1);
+        let model = &self.model;
+        self.primary
+            .par_chunks_mut(band)
+            .zip(self.secondary.par_chunks_mut(band))
+            .zip(self.x.par_chunks_mut(band))
+            .zip(self.ec.par_chunks_mut(band))
+            .enumerate()
+            .for_each(|(b, (((primary, secondary), x), ec))| {
+                let at = |p: usize| list.partition_point(|&i| i < p);
+                for &i in &list[at(b * band)..at((b + 1) * band)] {
+                    let e = model.evaluate(samples, i);
+                    let j = i - b * band;
+                    (primary[j], secondary[j], x[j], ec[j]) = (e.primary, e.secondary, e.x, e.ec);
+                }
+            });
+    }
+
+    /// The current accuracy of every pixel.
+    pub fn accuracy(&self) -> Vec<Accuracy> {
+        self.x
+            .iter()
+            .map(|&x| match x {
+                x if x == 0.0 => Accuracy::Exact,
+                x if x.is_finite() => Accuracy::Estimated(x),
+                _ => Accuracy::Unknown,
+            })
+            .collect()
+    }
+
+    /// Takes the reused estimates: each replaces its pixel's, worth as many samples as
+    /// its degraded error says.
+    pub fn reuse(&mut self, samples: &mut Samples, reuses: &[Reuse]) {
+        for r in reuses {
+            let worth = self.model.noise.worth(r.pixel, r.error);
+            let weight = if worth.is_finite() {
+                worth.clamp(f32::MIN_POSITIVE, MAX_PRIOR_WEIGHT)
+            } else {
+                1.0
+            };
+            samples.reuse(r.pixel, r.color, weight, false);
+        }
+        let list: Vec<usize> = reuses.iter().map(|r| r.pixel).collect();
+        self.update(samples, &list);
+    }
+
+    /// The first key of each pixel (see [`Pilot::key`]).
+    pub fn primary(&self) -> &[f32] {
+        &self.primary
+    }
+
+    /// Pixel `i`'s refinement key: first key ↓, second key ↓, sample count ↑, pixel ↑.
+    pub fn key(&self, samples: &Samples, i: usize) -> u128 {
+        Priority {
+            ec: self.primary[i],
+            error: self.secondary[i],
+            count: samples.count[i],
+            pixel: i as u32,
+        }
+        .packed()
+    }
+
+    /// Error conspicuity per pixel.
+    pub fn ec(&self) -> &[f32] {
+        &self.ec
+    }
+
+    /// Whether pixel `i` is known exactly (the background once sampled, a noiseless
+    /// object): refinement passes it over.
+    pub fn is_exact(&self, i: usize) -> bool {
+        self.x[i] == 0.0
+    }
+
+    /// The EC map (per-pixel EC and saliency).
+    pub fn ec_map(&self) -> EcMap {
+        let vis = &self.model.vis;
+        EcMap::from_parts(
+            vis.width(),
+            vis.height(),
+            self.ec.clone(),
+            vis.saliency.clone(),
+        )
+    }
+}
+
+impl Model {
+    /// Pixel `i`'s first key and rank, from its sample count alone.
+    fn evaluate(&self, samples: &Samples, i: usize) -> Eval {
+        let n = samples.worth(i);
+        let (x, ranked) = if self.background[i] {
+            (if n > 0.0 { 0.0 } else { f32::INFINITY }, 0.0)
+        } else {
+            // A pixel without a sample is filled from its neighbours: about as good as
+            // one sample, and ranked as such.
+            (
+                self.noise.relative(i, n),
+                self.noise.relative(i, n.max(1.0)),
+            )
+        };
+        let ec = self.vis.ec(i, ranked);
+        // The noise after one more sample.
+        let next = if self.background[i] {
+            0.0
+        } else {
+            self.noise.relative(i, n.max(1.0) + 1.0)
+        };
+        // What one more sample removes of Σ f(x)^β.
+        let gain = |f: &dyn Fn(f32) -> f32, beta: f32| f(ranked).powf(beta) - f(next).powf(beta);
+        let (primary, secondary) = match (self.mode, self.ranking) {
+            (Mode::Task, Ranking::Level) => (ec, self.vis.visibility(i, ranked)),
+            (Mode::Task, Ranking::Gain) => (
+                gain(&|x| self.vis.ec(i, x), self.pooling),
+                gain(&|x| self.vis.visibility(i, x), self.pooling),
+            ),
+            (Mode::Adaptive, Ranking::Level) => (ranked, 0.0),
+            (Mode::Adaptive, Ranking::Gain) => (gain(&|x| x, 2.0), 0.0),
+            (Mode::Uniform, _) => (-n, scatter(i)),
+        };
+        Eval {
+            primary,
+            secondary,
+            x,
+            ec,
+        }
+    }
+}

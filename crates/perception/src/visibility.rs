@@ -1,0 +1,511 @@
+//! How conspicuous a pixel's error is, as a function of that error alone: the EC map of
+//! SPEC §5 with everything that does not depend on the samples worked out once a frame.
+//!
+//! The EC map evaluates each quadtree node of a cell with the relative error of the
+//! node's mean. If the noise of a pixel's estimate is x (its standard error over the
+//! adaptation luminance), a node of N pixels with the same noise has error x/√N, so the
+//! node shows `S·max(x·K − 1, 0)` with `K = CSF(ρ, v_R)·F(ρ, e)/(ND·√N)`: saliency S,
+//! frequency ρ, retinal velocity v_R, eccentricity fall-off F and noticeable difference
+//! ND are the node's and fixed within a frame. A pixel shows the largest EC over the
+//! nodes that cover it, so its EC is the upper envelope of a few lines `a·x − b`
+//! (a = S·K, b = S), kept per pixel group. Refinement then re-evaluates only the pixels
+//! it sampled, whose x changed — and the pixel's EC never depends on its neighbours'
+//! samples, which is what keeps adaptive refinement from biasing the image (see the
+//! framework's noise model).
+//!
+//! ```
+//! use attend_perception::{EcParams, Viewing, visibility::{Visibility, VisibilityInputs}};
+//!
+//! let (w, h) = (64, 48);
+//! let inputs = VisibilityInputs {
+//!     width: w,
+//!     height: h,
+//!     motion: &vec![[0.0; 2]; w * h],
+//!     importance: &vec![1.0; w * h],
+//!     eccentricity: None,
+//!     pursuit: None,
+//! };
+//! let v = Visibility::new(&inputs, Viewing::paper(640), &EcParams::default()).unwrap();
+//! // 30 % noise is visible, 1 % is not; more noise is more conspicuous.
+//! assert!(v.ec(0, 0.30) > v.ec(0, 0.15));
+//! assert_eq!(v.ec(0, 0.01), 0.0);
+//! assert!(v.threshold(0) > 0.01 && v.threshold(0) < 0.30);
+//! ```
+
+use rayon::prelude::*;
+
+use crate::ec::{EcParams, MIN_RETINAL_VELOCITY, PerceptionError, saliency};
+use crate::viewing::Viewing;
+
+/// What the per-pixel curves are made from: the frame's maps.
+#[derive(Clone, Copy, Debug)]
+pub struct VisibilityInputs<'a> {
+    /// Image width in pixels.
+    pub width: usize,
+    /// Image height in pixels.
+    pub height: usize,
+    /// Image motion in pixels per frame (zero where unknown).
+    pub motion: &'a [[f32; 2]],
+    /// Task importance S(x) per pixel (the task map; 1 everywhere for a task-blind map).
+    pub importance: &'a [f32],
+    /// Eccentricity in degrees per pixel (see [`crate::eccentricity::eccentricity_deg`]);
+    /// `None`: every pixel seen foveally.
+    pub eccentricity: Option<&'a [f32]>,
+    /// Per pixel, the image motion (pixels per frame) of what the eye follows from there
+    /// — the nearest task object's, with [`crate::tracking::Pursuit::TaskObject`];
+    /// `None`: the paper's saliency-driven pursuit.
+    pub pursuit: Option<&'a [[f32; 2]]>,
+}
+
+/// One node's contribution to the EC of its pixels: `a·x − b`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct Line {
+    a: f32,
+    b: f32,
+}
+
+/// A chain of no lines: pixels whose error is never conspicuous.
+const NO_CHAIN: u32 = u32::MAX;
+
+/// Per pixel, EC as a function of the relative noise x of its estimate (module docs).
+#[derive(Clone, Debug, Default)]
+pub struct Visibility {
+    width: usize,
+    height: usize,
+    /// Per pixel, its chain ([`NO_CHAIN`]: none).
+    chain: Vec<u32>,
+    /// Per chain, its lines in `lines`.
+    ranges: Vec<(u32, u32)>,
+    lines: Vec<Line>,
+    /// Saliency per pixel (importance dilated by the 4-neighbour check; a diagnostic).
+    pub saliency: Vec<f32>,
+    ec_floor: f32,
+}
+
+/// One band of cells (a cell high) being built: its chains, local to the band, and its
+/// rows of the per-pixel chain ids.
+struct Band<'a> {
+    /// The band's first row.
+    y0: usize,
+    rows: &'a mut [u32],
+    ranges: Vec<(u32, u32)>,
+    lines: Vec<Line>,
+}
+
+struct Ctx<'a> {
+    inputs: &'a VisibilityInputs<'a>,
+    sal: &'a [f32],
+    params: &'a EcParams,
+    ppd: f64,
+    s_max: f64,
+}
+
+impl Visibility {
+    /// The curves of a frame.
+    pub fn new(
+        inputs: &VisibilityInputs,
+        viewing: Viewing,
+        params: &EcParams,
+    ) -> Result<Self, PerceptionError> {
+        params.check(&viewing)?;
+        let (w, h) = (inputs.width, inputs.height);
+        let n = w * h;
+        for (name, len) in [
+            ("motion", inputs.motion.len()),
+            ("importance", inputs.importance.len()),
+            ("eccentricity", inputs.eccentricity.map_or(n, <[f32]>::len)),
+            ("pursuit", inputs.pursuit.map_or(n, <[[f32; 2]]>::len)),
+        ] {
+            if len != n {
+                return Err(PerceptionError::BufferSize {
+                    name,
+                    len,
+                    expected: n,
+                });
+            }
+        }
+        let ppd = viewing.ppd;
+        let cell = ((params.cell_deg * ppd).round() as usize).max(1);
+        let half_cell = ((params.cell_deg * 0.5 * ppd).round() as usize).max(1);
+        let sal = saliency(inputs.importance, w, h, half_cell);
+        let highest = inputs.importance.iter().copied().fold(0.0f32, f32::max) as f64;
+        let ctx = Ctx {
+            inputs,
+            sal: &sal,
+            params,
+            ppd,
+            s_max: params.tracking.s_max(highest),
+        };
+        let mut chain = vec![NO_CHAIN; n];
+        let mut bands: Vec<(Vec<(u32, u32)>, Vec<Line>)> = Vec::new();
+        if w > 0 && h > 0 {
+            bands = chain
+                .par_chunks_mut(cell * w)
+                .enumerate()
+                .map(|(b, rows)| {
+                    let y0 = b * cell;
+                    let mut band = Band {
+                        y0,
+                        rows,
+                        ranges: Vec::new(),
+                        lines: Vec::new(),
+                    };
+                    let mut ancestors = Vec::new();
+                    for x0 in (0..w).step_by(cell) {
+                        let node = Node {
+                            x0,
+                            y0,
+                            w: cell.min(w - x0),
+                            h: cell.min(h - y0),
+                        };
+                        ctx.build(node, &mut ancestors, &mut band);
+                    }
+                    (band.ranges, band.lines)
+                })
+                .collect();
+        }
+        // Chain ids and line offsets were local to each band.
+        let mut chain_base = Vec::with_capacity(bands.len());
+        let (mut chains, mut lines) = (0u32, 0u32);
+        for (r, l) in &bands {
+            chain_base.push((chains, lines));
+            chains += r.len() as u32;
+            lines += l.len() as u32;
+        }
+        if w > 0 {
+            chain
+                .par_chunks_mut(cell * w)
+                .zip(&chain_base)
+                .for_each(|(rows, &(c0, _))| {
+                    for c in rows.iter_mut().filter(|c| **c != NO_CHAIN) {
+                        *c += c0;
+                    }
+                });
+        }
+        let mut ranges = Vec::with_capacity(chains as usize);
+        let mut all_lines = Vec::with_capacity(lines as usize);
+        for ((r, l), &(_, l0)) in bands.into_iter().zip(&chain_base) {
+            ranges.extend(r.iter().map(|&(s, len)| (s + l0, len)));
+            all_lines.extend(l);
+        }
+        Ok(Self {
+            width: w,
+            height: h,
+            chain,
+            ranges,
+            lines: all_lines,
+            saliency: sal,
+            ec_floor: params.ec_floor as f32,
+        })
+    }
+
+    /// Image width.
+    pub fn width(&self) -> usize {
+        self.width
+    }
+
+    /// Image height.
+    pub fn height(&self) -> usize {
+        self.height
+    }
+
+    fn lines_of(&self, i: usize) -> &[Line] {
+        match self.chain[i] {
+            NO_CHAIN => &[],
+            c => {
+                let (s, len) = self.ranges[c as usize];
+                &self.lines[s as usize..(s + len) as usize]
+            }
+        }
+    }
+
+    /// Error conspicuity of pixel `i` when its estimate has relative noise `x` (SPEC §5;
+    /// values below the EC floor count as 0).
+    pub fn ec(&self, i: usize, x: f32) -> f32 {
+        let e = self
+            .lines_of(i)
+            .iter()
+            .map(|l| l.a * x - l.b)
+            .fold(0.0f32, f32::max);
+        if e < self.ec_floor { 0.0 } else { e }
+    }
+
+    /// How close pixel `i`'s error is to being seen, weighted by saliency: the largest
+    /// S·x·K over its nodes (above S where the error is conspicuous). Ranks pixels whose
+    /// EC is 0.
+    pub fn visibility(&self, i: usize, x: f32) -> f32 {
+        self.lines_of(i).iter().map(|l| l.a * x).fold(0.0, f32::max)
+    }
+
+    /// The largest relative noise of pixel `i` that no viewer would see (∞ where none
+    /// ever would: importance 0, beyond the frequency cut-off, masked by blur).
+    pub fn threshold(&self, i: usize) -> f32 {
+        self.lines_of(i)
+            .iter()
+            .map(|l| l.b / l.a)
+            .fold(f32::INFINITY, f32::min)
+    }
+}
+
+/// A quadtree node: a rectangle of pixels.
+#[derive(Clone, Copy, Debug)]
+struct Node {
+    x0: usize,
+    y0: usize,
+    w: usize,
+    h: usize,
+}
+
+impl Node {
+    /// The children of the paper's quadtree: each side split into ⌈n/2⌉ and ⌊n/2⌋, a side
+    /// of 1 left whole.
+    fn children(self) -> impl Iterator<Item = Node> {
+        let halves = |s: usize, n: usize| -> [(usize, usize); 2] {
+            if n > 1 {
+                [(s, n.div_ceil(2)), (s + n.div_ceil(2), n / 2)]
+            } else {
+                [(s, n), (s, 0)]
+            }
+        };
+        let (xs, ys) = (halves(self.x0, self.w), halves(self.y0, self.h));
+        ys.into_iter()
+            .flat_map(move |(y0, h)| xs.into_iter().map(move |(x0, w)| Node { x0, y0, w, h }))
+            .filter(|c| c.w > 0 && c.h > 0)
+    }
+}
+
+impl Ctx<'_> {
+    /// This node's line, if its error can be seen at all.
+    fn line(&self, node: Node) -> Option<Line> {
+        let p = self.params;
+        let (nw, nh) = (node.w as f64, node.h as f64);
+        let rad2 = (nw * nw + nh * nh) / 8.0;
+        let rho = self.ppd / rad2.sqrt();
+        let (w, inputs) = (self.inputs.width, self.inputs);
+        // Per frame, one degree per second of motion is this many pixels.
+        let px_per_deg_s = self.ppd / p.fps;
+        let (mut m, mut rel, mut sal, mut ecc) = ([0.0f64; 2], [0.0f64; 2], 0.0f32, f32::INFINITY);
+        for y in node.y0..node.y0 + node.h {
+            for i in y * w + node.x0..y * w + node.x0 + node.w {
+                let mi = inputs.motion[i];
+                m[0] += mi[0] as f64;
+                m[1] += mi[1] as f64;
+                if let Some(target) = inputs.pursuit {
+                    let eye = p.tracking.eye_motion(target[i], px_per_deg_s);
+                    rel[0] += mi[0] as f64 - eye[0];
+                    rel[1] += mi[1] as f64 - eye[1];
+                }
+                sal = sal.max(self.sal[i]);
+                ecc = ecc.min(inputs.eccentricity.map_or(0.0, |e| e[i]));
+            }
+        }
+        if sal <= 0.0 {
+            return None;
+        }
+        let pixels = nw * nh;
+        let speed = (m[0] / pixels).hypot(m[1] / pixels);
+        let streak = p.shutter * speed;
+        if p.shutter > 0.0 && streak * streak >= 4.0 * rad2 {
+            return None;
+        }
+        let v_r = match inputs.pursuit {
+            Some(_) => p
+                .tracking
+                .relative_velocity((rel[0] / pixels).hypot(rel[1] / pixels) / px_per_deg_s),
+            None => p
+                .tracking
+                .retinal_velocity(speed / px_per_deg_s, sal as f64, self.s_max),
+        }
+        .max(MIN_RETINAL_VELOCITY);
+        let csf = p.csf.sensitivity(rho, v_r) * p.eccentricity.factor(rho, ecc as f64);
+        let k = csf / (p.nd * pixels.sqrt());
+        (k > 0.0 && k.is_finite()).then(|| Line {
+            a: (sal as f64 * k) as f32,
+            b: sal,
+        })
+    }
+
+    /// Walks `node`'s subtree with its `ancestors`' lines, writing a chain for every
+    /// terminal node (a single pixel, or one whose frequency is beyond the cut-off) and
+    /// its id for the node's pixels.
+    fn build(&self, node: Node, ancestors: &mut Vec<Line>, band: &mut Band) {
+        let (nw, nh) = (node.w as f64, node.h as f64);
+        let rho = self.ppd / ((nw * nw + nh * nh) / 8.0).sqrt();
+        let beyond = rho > self.params.max_cpd;
+        let pushed = match (!beyond).then(|| self.line(node)).flatten() {
+            Some(l) => {
+                ancestors.push(l);
+                true
+            }
+            None => false,
+        };
+        if beyond || (node.w == 1 && node.h == 1) {
+            self.terminal(node, ancestors, band);
+        } else {
+            for c in node.children() {
+                self.build(c, ancestors, band);
+            }
+        }
+        if pushed {
+            ancestors.pop();
+        }
+    }
+
+    fn terminal(&self, node: Node, lines: &[Line], band: &mut Band) {
+        let w = self.inputs.width;
+        // The upper envelope for x ≥ 0 keeps a line unless another is at least as steep
+        // and starts no later (identical lines: the first is kept).
+        let kept: Vec<Line> = lines
+            .iter()
+            .enumerate()
+            .filter(|&(i, l)| {
+                !lines.iter().enumerate().any(|(j, m)| {
+                    j != i && m.a >= l.a && m.b <= l.b && (m.a > l.a || m.b < l.b || j < i)
+                })
+            })
+            .map(|(_, &l)| l)
+            .collect();
+        let id = if kept.is_empty() {
+            NO_CHAIN
+        } else {
+            band.ranges
+                .push((band.lines.len() as u32, kept.len() as u32));
+            band.lines.extend(kept);
+            (band.ranges.len() - 1) as u32
+        };
+        for y in node.y0..node.y0 + node.h {
+            for x in node.x0..node.x0 + node.w {
+                // Importance 0 removes a pixel from the map entirely (SPEC §5).
+                let shown = self.inputs.importance[y * w + x] > 0.0;
+                band.rows[(y - band.y0) * w + x] = if shown { id } else { NO_CHAIN };
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::csf::Csf;
+    use crate::eccentricity::Eccentricity;
+
+    fn inputs<'a>(
+        w: usize,
+        h: usize,
+        motion: &'a [[f32; 2]],
+        importance: &'a [f32],
+    ) -> VisibilityInputs<'a> {
+        VisibilityInputs {
+            width: w,
+            height: h,
+            motion,
+            importance,
+            eccentricity: None,
+            pursuit: None,
+        }
+    }
+
+    /// A 2×2 image at 10 ppd with a 0.2° cell is one node of 2×2 pixels above four
+    /// single pixels: ρ = ppd/√((4+4)/8) = 10 cpd for the node, 20 cpd for the pixels.
+    /// With importance 1 (S_max = 1/0.82 floors it), a still image (v_I = 0, v_R = 0.15)
+    /// and ND = 2: K = CSF(ρ, 0.15)/(2·√N), so EC(x) = max(CSF(10)/4·x, CSF(20)/2·x) − 1.
+    #[test]
+    fn a_pixel_shows_its_most_conspicuous_node() {
+        let (motion, importance) = (vec![[0.0; 2]; 4], vec![1.0; 4]);
+        let params = EcParams {
+            cell_deg: 0.2,
+            ..EcParams::default()
+        };
+        let v = Visibility::new(
+            &inputs(2, 2, &motion, &importance),
+            Viewing::from_ppd(10.0),
+            &params,
+        )
+        .unwrap();
+        let csf = Csf::default();
+        let k = (csf.sensitivity(10.0, 0.15) / 4.0).max(csf.sensitivity(20.0, 0.15) / 2.0);
+        for x in [0.05f32, 0.2, 1.0] {
+            let expected = (k * x as f64 - 1.0).max(0.0);
+            let expected = if expected < params.ec_floor {
+                0.0
+            } else {
+                expected
+            };
+            assert!(
+                (v.ec(3, x) as f64 - expected).abs() < 1e-4 * expected.max(1.0),
+                "x = {x}"
+            );
+        }
+        assert!((v.threshold(0) as f64 - 1.0 / k).abs() < 1e-6);
+    }
+
+    /// Importance scales EC, importance 0 removes the pixel, and eccentricity lowers
+    /// sensitivity: pixels far from the task object need more noise to show.
+    #[test]
+    fn importance_and_eccentricity_shape_the_curves() {
+        let (w, h) = (60usize, 20usize);
+        let motion = vec![[0.0; 2]; w * h];
+        let mut importance = vec![1.0f32; w * h];
+        for y in 8..12 {
+            for x in 2..6 {
+                importance[y * w + x] = 3.0;
+            }
+        }
+        importance[10 * w + 59] = 0.0;
+        let ecc = crate::eccentricity::eccentricity_deg(&importance, w, h, 10.0).unwrap();
+        let mut i = inputs(w, h, &motion, &importance);
+        let flat = Visibility::new(&i, Viewing::from_ppd(10.0), &EcParams::default()).unwrap();
+        i.eccentricity = Some(&ecc);
+        let params = EcParams {
+            eccentricity: Eccentricity::geisler_perry(),
+            ..EcParams::default()
+        };
+        let foveated = Visibility::new(&i, Viewing::from_ppd(10.0), &params).unwrap();
+        let (task, near, far) = (10 * w + 3, 10 * w + 30, 10 * w + 57);
+        assert!(flat.ec(task, 0.5) > 2.0 * flat.ec(far, 0.5));
+        assert_eq!(flat.ec(10 * w + 59, 10.0), 0.0);
+        assert_eq!(flat.threshold(10 * w + 59), f32::INFINITY);
+        assert_eq!(foveated.threshold(task), flat.threshold(task));
+        assert!(foveated.threshold(near) > flat.threshold(near));
+        assert!(foveated.threshold(far) > foveated.threshold(near));
+    }
+
+    /// Fast motion masked by the motion blur it causes shows no error.
+    #[test]
+    fn blur_masks_the_streak() {
+        let (w, h) = (32usize, 32usize);
+        let motion = vec![[40.0, 0.0]; w * h];
+        let importance = vec![1.0; w * h];
+        let params = EcParams {
+            shutter: 1.0,
+            ..EcParams::default()
+        };
+        let v = Visibility::new(
+            &inputs(w, h, &motion, &importance),
+            Viewing::from_ppd(10.0),
+            &params,
+        )
+        .unwrap();
+        assert_eq!(v.ec(100, 5.0), 0.0);
+    }
+
+    #[test]
+    fn empty_and_mismatched_inputs() {
+        let v = Visibility::new(
+            &inputs(0, 0, &[], &[]),
+            Viewing::from_ppd(10.0),
+            &EcParams::default(),
+        )
+        .unwrap();
+        assert_eq!(v.width(), 0);
+        let err = Visibility::new(
+            &inputs(2, 2, &[[0.0; 2]; 3], &[1.0; 4]),
+            Viewing::from_ppd(10.0),
+            &EcParams::default(),
+        );
+        assert!(matches!(
+            err,
+            Err(PerceptionError::BufferSize { name: "motion", .. })
+        ));
+    }
+}
