@@ -166,18 +166,83 @@ fn next_carry(
 }
 
 /// The frame settings a shot asks for, budgets aside: viewing conditions, frame rate,
-/// shutter, noticeable difference and model.
+/// shutter, noticeable difference and the `[model]` section.
 pub fn frame_settings(shot: &Shot, shutter: f32, jnd: f64) -> FrameSettings {
-    FrameSettings {
-        viewing: viewing(shot),
-        ec: attend_perception::EcParams {
-            fps: shot.frames.fps as f64,
-            shutter: shutter as f64,
-            nd: jnd,
-            ..attend_perception::EcParams::default()
-        },
-        ..FrameSettings::default()
+    use attend_framework::{Estimator, FirstOrderDensity, Ranking};
+    use attend_perception::{CsfVariant, Eccentricity, Pursuit};
+    use attend_scene::shot::{
+        CsfSpec, EccentricitySpec, EstimatorSpec, FirstOrderSpec, ModelPreset, PursuitSpec,
+        RankingSpec,
+    };
+    let m = shot.model;
+    let mut s = match m.preset {
+        ModelPreset::Attend => FrameSettings::default(),
+        ModelPreset::Paper => FrameSettings::paper(),
+    };
+    s.viewing = viewing(shot);
+    s.ec.fps = shot.frames.fps as f64;
+    s.ec.shutter = shutter as f64;
+    s.ec.nd = jnd;
+    if let Some(e) = m.estimator {
+        s.estimator = match e {
+            EstimatorSpec::Pilot => Estimator::Pilot,
+            EstimatorSpec::Paper => Estimator::Paper,
+        };
+        if e == EstimatorSpec::Pilot {
+            s.pilot_samples = s.pilot_samples.max(attend_framework::PILOT_SAMPLES);
+        }
     }
+    if let Some(r) = m.ranking {
+        s.ranking = match r {
+            RankingSpec::Gain => Ranking::Gain,
+            RankingSpec::Level => Ranking::Level,
+        };
+    }
+    s.pooling = m.pooling.unwrap_or(s.pooling);
+    s.equal_share = m.equal_share.unwrap_or(s.equal_share);
+    use attend_perception::eccentricity as ecc;
+    s.ec.eccentricity = match m.eccentricity {
+        None => s.ec.eccentricity,
+        Some(EccentricitySpec::None) => Eccentricity::None,
+        Some(EccentricitySpec::GeislerPerry) => Eccentricity::GeislerPerry {
+            alpha: ecc::GEISLER_PERRY_ALPHA,
+            e2_deg: ecc::GEISLER_PERRY_E2_DEG,
+        },
+        Some(EccentricitySpec::Magnification) => Eccentricity::magnification(),
+    };
+    s.ec.eccentricity = match s.ec.eccentricity {
+        Eccentricity::GeislerPerry { alpha, e2_deg } => Eccentricity::GeislerPerry {
+            alpha: m.eccentricity_alpha.unwrap_or(alpha),
+            e2_deg: m.eccentricity_e2_deg.unwrap_or(e2_deg),
+        },
+        Eccentricity::Magnification { c, q } => Eccentricity::Magnification {
+            c: m.eccentricity_c.unwrap_or(c),
+            q: m.eccentricity_q.unwrap_or(q),
+        },
+        Eccentricity::None => Eccentricity::None,
+    };
+    if let Some(p) = m.pursuit {
+        s.ec.tracking.pursuit = match p {
+            PursuitSpec::TaskObject => Pursuit::TaskObject,
+            PursuitSpec::Saliency => Pursuit::Saliency,
+        };
+    }
+    s.ec.tracking.drift_floor = m.drift_floor.unwrap_or(s.ec.tracking.drift_floor);
+    if let Some(c) = m.csf {
+        s.ec.csf.variant = match c {
+            CsfSpec::Paper => CsfVariant::Paper,
+            CsfSpec::Ranimove => CsfVariant::Ranimove,
+        };
+    }
+    s.ec.cell_deg = m.cell_deg.unwrap_or(s.ec.cell_deg);
+    if let Some(f) = m.first_order {
+        s.first_order = match f {
+            FirstOrderSpec::OneInEight => FirstOrderDensity::OneInEight,
+            FirstOrderSpec::OneInSixteen => FirstOrderDensity::OneInSixteen,
+        };
+    }
+    s.pilot_samples = m.pilot_samples.unwrap_or(s.pilot_samples);
+    s
 }
 
 /// Pixels per degree of the shot's viewing conditions.
@@ -306,7 +371,7 @@ pub fn render(job: &RenderJob) -> Result<String> {
     // first frame too: it starts without a previous frame to reuse), not the last frame,
     // so a run can also be extended.
     let key = format!(
-        "shot {} {}x{} from frame {} samples {} rays {:?} seconds {:?} mode {:?} seed {} shutter {} jnd {} until_invisible {} carry_over {}",
+        "shot {} {}x{} from frame {} samples {} rays {:?} seconds {:?} mode {:?} seed {} shutter {} jnd {} until_invisible {} carry_over {} model {:?}",
         shot.path.display(),
         shot.resolution[0],
         shot.resolution[1],
@@ -319,7 +384,8 @@ pub fn render(job: &RenderJob) -> Result<String> {
         job.shutter,
         job.jnd,
         job.until_invisible,
-        job.carry_over
+        job.carry_over,
+        shot.model
     );
     let mut previous_frame = None;
     let mut carry = Carry::default();

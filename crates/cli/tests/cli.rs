@@ -345,7 +345,7 @@ fn render_writes_frames_maps_and_stats_deterministically() {
         (vec!["render", "--demo", "--frames", "5..5"], "empty"),
         (
             vec!["render", "--demo", "--mode", "fast"],
-            "task or uniform",
+            "possible values: task, adaptive, uniform",
         ),
         (vec!["render"], "--demo"),
     ] {

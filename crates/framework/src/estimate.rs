@@ -52,6 +52,19 @@ pub struct Note<'a> {
     pub changes: &'a mut Changes,
 }
 
+/// Several samples of one pixel, summed.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Run {
+    /// The pixel.
+    pub pixel: usize,
+    /// How many samples.
+    pub samples: u32,
+    /// Their Σc.
+    pub sum: [f32; 3],
+    /// Their Σc² per channel.
+    pub sum_sq: [f32; 3],
+}
+
 /// A pixel's estimate carried over from the previous frame by image-based reuse, worth
 /// `weight` samples of this frame (0: none).
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
@@ -210,6 +223,30 @@ impl Samples {
                     }
                 },
             );
+    }
+
+    /// Adds runs of samples — (pixel, samples, Σc, Σc²), each pixel at most once, in pixel
+    /// order — in parallel over bands of rows, `width` pixels a row.
+    pub fn add_runs(&mut self, width: usize, runs: &[Run]) {
+        use rayon::prelude::*;
+        debug_assert!(runs.is_sorted_by_key(|r| r.pixel), "runs in pixel order");
+        let bp = BATCH_BAND_ROWS * width.max(1);
+        self.sum
+            .par_chunks_mut(bp)
+            .zip(self.sum_sq.par_chunks_mut(bp))
+            .zip(self.count.par_chunks_mut(bp))
+            .enumerate()
+            .for_each(|(b, ((sum, sq), count))| {
+                let at = |p: usize| runs.partition_point(|r| r.pixel < p);
+                for r in &runs[at(b * bp)..at((b + 1) * bp)] {
+                    let j = r.pixel - b * bp;
+                    for c in 0..3 {
+                        sum[j][c] += r.sum[c];
+                        sq[j][c] += r.sum_sq[c];
+                    }
+                    count[j] += r.samples;
+                }
+            });
     }
 
     /// Mean colour of pixel `i`, its prior weighted in (black without either).

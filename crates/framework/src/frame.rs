@@ -7,7 +7,7 @@ use std::time::{Duration, Instant};
 
 use attend_perception::{Accuracy, EcMap, PixelMask};
 
-use crate::estimate::Samples;
+use crate::estimate::{Run, Samples};
 use crate::maps::Maps;
 use crate::paper::Paper;
 use crate::pilot::Pilot;
@@ -58,6 +58,7 @@ struct Budget {
     used: u64,
     ray_limit: Option<u64>,
     rays: u64,
+    started: Instant,
     deadline: Option<Instant>,
     /// The limit reached, once one is.
     spent: Option<Stop>,
@@ -70,6 +71,7 @@ impl Budget {
             used: 0,
             ray_limit: settings.rays,
             rays: 0,
+            started: Instant::now(),
             deadline: settings
                 .seconds
                 .map(|s| Instant::now() + Duration::from_secs_f64(s)),
@@ -81,6 +83,35 @@ impl Budget {
     /// must be shaded in rank order; else any order gives the same frame.
     fn may_end_within(&mut self, len: usize) -> bool {
         self.ray_limit.is_some() || self.left() < len as u64
+    }
+
+    /// How many samples may still go into the equal passes that spend the first `share` of
+    /// the budget (`None`: no more): exactly as many as keep the samples within that share
+    /// of their limit; for a ray or time limit, any number while less than that share of
+    /// it is spent (a pass may then overrun the share, never the budget).
+    fn equal_passes_allow(&mut self, share: f64, explicit_samples: bool) -> Option<u64> {
+        if self.left() == 0 {
+            return None;
+        }
+        let within = |used: f64, limit: f64| used < share * limit;
+        if let Some(d) = self.deadline
+            && !within(
+                self.started.elapsed().as_secs_f64(),
+                (d - self.started).as_secs_f64(),
+            )
+        {
+            return None;
+        }
+        if let Some(r) = self.ray_limit
+            && !within(self.rays as f64, r as f64)
+        {
+            return None;
+        }
+        if !explicit_samples {
+            return Some(u64::MAX);
+        }
+        let allowed = (share * self.limit as f64).floor() as u64;
+        (allowed > self.used).then(|| allowed - self.used)
     }
 
     /// Samples that may still be taken (0 once any limit is reached).
@@ -150,10 +181,53 @@ fn shade(
     budget.used += kept as u64;
 }
 
+/// Shades runs of samples — pixel `list[k]` takes `runs[k]` consecutive samples — at
+/// full quality: for a round the budget covers whole, with no ray limit (the caller
+/// checks), so every run is kept.
+fn shade_runs(
+    r: &dyn Renderer,
+    s: &Samples,
+    budget: &mut Budget,
+    list: &[usize],
+    runs: &[u32],
+) -> Vec<Run> {
+    use rayon::prelude::*;
+    let w = r.size()[0] as usize;
+    let shaded: Vec<(Run, u64)> = list
+        .par_iter()
+        .zip(runs)
+        .map(|(&i, &k)| {
+            let mut run = Run {
+                pixel: i,
+                samples: k,
+                ..Run::default()
+            };
+            let mut rays = 0u64;
+            for j in 0..k {
+                let sh = r.shade(
+                    (i % w) as u32,
+                    (i / w) as u32,
+                    s.count[i] + j,
+                    Quality::Full,
+                );
+                for c in 0..3 {
+                    run.sum[c] += sh.color[c];
+                    run.sum_sq[c] += sh.color[c] * sh.color[c];
+                }
+                rays += sh.rays as u64;
+            }
+            (run, rays)
+        })
+        .collect();
+    budget.used += runs.iter().map(|&k| k as u64).sum::<u64>();
+    budget.rays += shaded.iter().map(|s| s.1).sum::<u64>();
+    shaded.into_iter().map(|s| s.0).collect()
+}
+
 /// The error estimates, whichever estimator keeps them.
 enum Estimates {
-    Pilot(Pilot),
-    Paper(Paper),
+    Pilot(Box<Pilot>),
+    Paper(Box<Paper>),
 }
 
 impl Estimates {
@@ -345,21 +419,17 @@ impl<'a> FirstOrder<'a> {
         } = self.mapped;
         let task = settings.mode == Mode::Task;
         let estimates = match settings.estimator {
-            Estimator::Paper if settings.mode != Mode::Uniform => Estimates::Paper(Paper::new(
-                task,
-                &self.samples,
-                &maps,
-                settings.viewing,
-                &settings.ec,
+            Estimator::Paper if settings.mode != Mode::Uniform => Estimates::Paper(Box::new(
+                Paper::new(task, &self.samples, &maps, settings.viewing, &settings.ec),
             )),
-            _ => Estimates::Pilot(Pilot::new(
+            _ => Estimates::Pilot(Box::new(Pilot::new(
                 (settings.mode, settings.ranking, settings.pooling),
                 &self.samples,
                 &maps,
                 settings.first_order,
                 settings.viewing,
                 &settings.ec,
-            )),
+            ))),
         };
         clock.lap(Stage::Error);
         let (w, h) = (maps.width, maps.height);
@@ -429,6 +499,21 @@ impl FrameState<'_> {
         self.clock.lap(Stage::Error);
     }
 
+    /// [`Self::refine`] with several samples per pixel (`list` in pixel order).
+    fn refine_runs(&mut self, list: &[usize], runs: &[u32]) {
+        self.clock.lap(Stage::Ordering);
+        let shaded = shade_runs(self.renderer, &self.samples, &mut self.budget, list, runs);
+        self.clock.lap(Stage::Refinement);
+        self.samples.add_runs(self.maps.width, &shaded);
+        for &i in list {
+            self.refined.insert(i);
+        }
+        if let Estimates::Pilot(p) = &mut self.estimates {
+            p.update(&self.samples, list);
+        }
+        self.clock.lap(Stage::Error);
+    }
+
     fn report(&self, progress: &(dyn Fn(Progress<'_>) + Sync)) {
         progress(Progress {
             samples: self.budget.used,
@@ -472,6 +557,48 @@ impl FrameState<'_> {
         self.round = 1;
     }
 
+    /// The equal passes (task and adaptive modes): while less than
+    /// [`FrameSettings::equal_share`] of the budget is spent, every pixel not yet exact
+    /// with the fewest samples gets one more (at most as many as the share allows, chosen
+    /// by a fixed scatter), as plain rendering would — the paper's first full pass carried
+    /// on, so that the rest of the frame keeps that share of its plain quality whatever
+    /// the task asks. Not with the invisible-error stop, which must be free to stop.
+    pub fn equal_passes(&mut self) {
+        let s = self.settings;
+        if s.mode == Mode::Uniform || s.until_invisible || s.equal_share <= 0.0 {
+            return;
+        }
+        let n = self.samples.count.len();
+        let explicit = s.samples < n as u64 * MAX_SAMPLES_PER_PIXEL;
+        while let Some(allowed) = self.budget.equal_passes_allow(s.equal_share, explicit) {
+            // (The paper's estimator says which pixels are exact once it has estimated.)
+            self.estimates
+                .evaluate(&self.samples, &self.maps, &mut self.clock);
+            let (samples, estimates) = (&self.samples, &self.estimates);
+            let open = |i: usize| !estimates.is_exact(i);
+            let Some(least) = (0..n)
+                .filter(|&i| open(i))
+                .map(|i| samples.worth(i))
+                .min_by(f32::total_cmp)
+            else {
+                return;
+            };
+            let mut list: Vec<usize> = (0..n)
+                .filter(|&i| open(i) && samples.worth(i) < least + 1.0)
+                .collect();
+            if list.len() as u64 > allowed {
+                list.sort_by(|&a, &b| {
+                    crate::pilot::scatter(a)
+                        .total_cmp(&crate::pilot::scatter(b))
+                        .then(a.cmp(&b))
+                });
+                list.truncate(allowed as usize);
+                list.sort_unstable();
+            }
+            self.refine(&list, true);
+        }
+    }
+
     /// One refinement round (SPEC §6): re-estimate, re-sort, refine the top 1/8 of the
     /// pixels. Returns whether the frame may go on.
     pub fn refine_round(&mut self, progress: &(dyn Fn(Progress<'_>) + Sync)) -> bool {
@@ -504,7 +631,22 @@ impl FrameState<'_> {
             self.stop = Some(Stop::Exhausted);
             return false;
         }
-        self.refine(&list, !exact);
+        // A round the budget covers whole may give a pixel several samples (the pilot
+        // estimator knows each pixel's keys at any count), at most twice the round.
+        let runs = match &self.estimates {
+            Estimates::Pilot(p) if !exact => p.runs(&self.samples, &list, 2 * batch),
+            _ => None,
+        };
+        match runs {
+            Some(runs)
+                if !self
+                    .budget
+                    .may_end_within(runs.iter().map(|&k| k as usize).sum()) =>
+            {
+                self.refine_runs(&list, &runs)
+            }
+            _ => self.refine(&list, !exact),
+        }
         self.round += 1;
         self.pool.recycle(list);
         true

@@ -116,6 +116,14 @@ pub enum Estimator {
 /// (Neyman allocation), β → ∞ the paper's ranking by EC level.
 pub const POOLING_EXPONENT: f64 = 4.0;
 
+/// Share of a frame's budget the task and adaptive modes first spend on equal passes
+/// ([`FrameSettings::equal_share`]). The rest of the frame then keeps at least this share
+/// of plain rendering's samples whatever the task asks, which bounds what the periphery
+/// loses: measured with FovVideoVDP (foveated, fixating the task object) on the demo and
+/// the conference room, see BENCHMARKS.md. 0 lets the model spend everything after the
+/// paper's first full pass.
+pub const EQUAL_SHARE: f64 = 0.75;
+
 /// How the default estimator ranks pixels by their error (task and adaptive modes).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
 pub enum Ranking {
@@ -152,6 +160,9 @@ pub struct FrameSettings {
     pub ranking: Ranking,
     /// β of [`Ranking::Gain`]'s pooling in task mode (≥ 1).
     pub pooling: f64,
+    /// Share of the budget spent on equal passes before the model ranks (0..1; see
+    /// [`EQUAL_SHARE`]).
+    pub equal_share: f64,
     /// First-order pattern.
     pub first_order: FirstOrderDensity,
     /// Samples per first-order pixel (at least 2 for the pilot estimator).
@@ -173,10 +184,27 @@ impl Default for FrameSettings {
             estimator: Estimator::Pilot,
             ranking: Ranking::Gain,
             pooling: POOLING_EXPONENT,
+            equal_share: EQUAL_SHARE,
             first_order: FirstOrderDensity::default(),
             pilot_samples: PILOT_SAMPLES,
             viewing: Viewing::paper(640),
             ec: EcParams::default(),
+        }
+    }
+}
+
+impl FrameSettings {
+    /// The paper's model exactly (SPEC §3–§6): its estimate from each pixel's own samples,
+    /// ranking by EC level, no equal passes, the paper's CSF tracking and no
+    /// eccentricity; one first-order sample a pixel.
+    pub fn paper() -> Self {
+        Self {
+            estimator: Estimator::Paper,
+            ranking: Ranking::Level,
+            equal_share: 0.0,
+            pilot_samples: 1,
+            ec: EcParams::paper(),
+            ..Self::default()
         }
     }
 }
@@ -319,6 +347,7 @@ pub fn render_frame_with_progress(
         // Every pixel sampled once, then the most conspicuous refined until the frame is
         // ready: error estimate → error conspicuity → order → refine, round after round.
         f.first_full_pass();
+        f.equal_passes();
         while f.refine_round(progress) {}
         // Fill unsampled pixels, motion blur.
         f.finish()

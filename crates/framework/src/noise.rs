@@ -48,6 +48,11 @@ pub const NOISE_NEIGHBOURS: usize = 32;
 /// mean is taken (a winsorised mean; see [`NoiseModel`]): one pilot pixel in ten.
 pub const WINSORISED_SHARE: f64 = 0.1;
 
+/// Share of display white below which the adaptive mode weighs a pixel's relative error
+/// as if its value were that: relMSE's ε = 0.01 for a white of 1 (the usual convention;
+/// Rousselle et al. 2011 minimise the same error).
+pub const RELATIVE_ERROR_FLOOR: f32 = 0.1;
+
 /// Weight, in pilot pixels, of the prior that each pixel's pooled noise is shrunk
 /// towards (empirical Bayes): the frame's typical relative variance times the pixel's
 /// adaptation luminance squared. Where every pilot pixel within reach happened to
@@ -77,6 +82,11 @@ pub struct NoiseModel {
     pub sigma: Vec<f32>,
     /// Adaptation luminance per pixel (> 0).
     pub adaptation: Vec<f32>,
+    /// Luminance of the pixel's object around it (from the same pilot pixels as its
+    /// noise, itself left out): what its value is expected to be.
+    pub level: Vec<f32>,
+    /// Display white: the frame's mean luminance over [`ADAPTATION_KEY`].
+    pub white: f32,
 }
 
 fn luminance(c: [f32; 3]) -> f64 {
@@ -177,20 +187,31 @@ impl NoiseModel {
             .collect();
         let prior = (!relative.is_empty()).then(|| winsorised_mean(&mut relative));
         let reach = Reach::new(pattern, half_window.max(MIN_NOISE_RADIUS));
-        let sigma = (0..n)
+        let pilot_lum: Vec<f64> = (0..n)
+            .into_par_iter()
+            .map(|i| {
+                if variance[i].is_some() {
+                    luminance(samples.mean(i))
+                } else {
+                    0.0
+                }
+            })
+            .collect();
+        let (sigma, level): (Vec<f32>, Vec<f32>) = (0..n)
             .into_par_iter()
             .map(|i| {
                 let o = maps.object[i];
                 if o == NO_OBJECT {
-                    return 0.0;
+                    return (0.0, adaptation[i]);
                 }
                 let Some(prior) = prior else {
-                    return f32::INFINITY;
+                    return (f32::INFINITY, adaptation[i]);
                 };
                 let (x, y) = ((i % w) as i32, (i / w) as i32);
                 let class =
                     (x as usize % reach.period) + (y as usize % reach.period) * reach.period;
                 let mut near = [0.0f64; NOISE_NEIGHBOURS];
+                let mut lum = [0.0f64; NOISE_NEIGHBOURS];
                 let mut k = 0;
                 for &(dx, dy) in &reach.offsets[class] {
                     let (nx, ny) = (x + dx, y + dy);
@@ -202,6 +223,7 @@ impl NoiseModel {
                         && let Some(v) = variance[j]
                     {
                         near[k] = v;
+                        lum[k] = pilot_lum[j];
                         k += 1;
                         if k == NOISE_NEIGHBOURS {
                             break;
@@ -214,11 +236,27 @@ impl NoiseModel {
                     0.0
                 };
                 let prior = prior * (adaptation[i] as f64).powi(2);
-                ((pooled + NOISE_PRIOR_WEIGHT * prior) / (k as f64 + NOISE_PRIOR_WEIGHT)).sqrt()
-                    as f32
+                let sigma = ((pooled + NOISE_PRIOR_WEIGHT * prior)
+                    / (k as f64 + NOISE_PRIOR_WEIGHT))
+                    .sqrt() as f32;
+                // The object's own level there, shrunk towards the adaptation alike.
+                let local = if k > 0 {
+                    winsorised_mean(&mut lum[..k]) * k as f64
+                } else {
+                    0.0
+                };
+                let level = (local + NOISE_PRIOR_WEIGHT * adaptation[i] as f64)
+                    / (k as f64 + NOISE_PRIOR_WEIGHT);
+                (sigma, level as f32)
             })
-            .collect();
-        Self { sigma, adaptation }
+            .unzip();
+        let white = (frame_mean_lum / ADAPTATION_KEY) as f32;
+        Self {
+            sigma,
+            adaptation,
+            level,
+            white,
+        }
     }
 
     /// Relative noise x = σ/(√n·L) of pixel `i`'s estimate from `n` samples (∞ for none).
@@ -230,6 +268,21 @@ impl NoiseModel {
             f32::INFINITY
         } else {
             s / (n.sqrt() * self.adaptation[i])
+        }
+    }
+
+    /// Pixel `i`'s noise relative to its own expected value: σ/(√n·√(level² + (f·white)²))
+    /// with f = [`RELATIVE_ERROR_FLOOR`] — the error relMSE measures, without reading the
+    /// pixel's samples (∞ for none).
+    pub fn relative_to_value(&self, i: usize, n: f32) -> f32 {
+        let s = self.sigma[i];
+        if s == 0.0 {
+            0.0
+        } else if n <= 0.0 {
+            f32::INFINITY
+        } else {
+            let floor = RELATIVE_ERROR_FLOOR * self.white;
+            s / (n.sqrt() * self.level[i].hypot(floor))
         }
     }
 

@@ -21,6 +21,12 @@ use crate::{Mode, Ranking};
 /// frame would otherwise grow without bound; its error is degraded every frame anyway).
 pub const MAX_PRIOR_WEIGHT: f32 = 65536.0;
 
+/// Most samples a pixel takes in one refinement round (see [`Pilot::runs`]).
+pub const MAX_RUN: u32 = 16;
+
+/// Most times a round's cut-off is raised to keep the round within its size.
+const MAX_CUT_STEPS: usize = 24;
+
 /// Rows per parallel task when re-evaluating a batch's pixels.
 const BAND_ROWS: usize = 8;
 
@@ -67,7 +73,7 @@ pub(crate) struct Pilot {
 
 /// A fixed pseudo-random number in [0, 1) per pixel: uniform mode's tie-break, spreading
 /// a fractional budget's extra samples evenly over the frame.
-fn scatter(i: usize) -> f32 {
+pub(crate) fn scatter(i: usize) -> f32 {
     let mut z = (i as u64).wrapping_add(0x9E37_79B9_7F4A_7C15);
     z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
     z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
@@ -163,12 +169,46 @@ impl Pilot {
             });
     }
 
+    /// How many samples each pixel of a round's `list` (its top pixels by first key)
+    /// takes: one, and more where its key stays above the round's cut-off as samples are
+    /// added (see [`Model::extra`]) — the round's greedy allocation, so that a small
+    /// region whose error dominates is not held to one sample per round (with rounds of
+    /// W·H/8 pixels, a region of a share f of the frame could otherwise take at most 8f
+    /// of the refinement). The cut-off is raised until the round takes at most `most`
+    /// samples. `None`: one each (uniform mode, which evens counts out anyway).
+    pub fn runs(&self, samples: &Samples, list: &[usize], most: usize) -> Option<Vec<u32>> {
+        use rayon::prelude::*;
+        if self.model.mode == Mode::Uniform || list.is_empty() {
+            return None;
+        }
+        // Keys compare by the first; it rarely ties (see `Model::keys`).
+        let first = |i: usize| self.primary[i];
+        let mut cut = list.iter().map(|&i| first(i)).fold(f32::INFINITY, f32::min);
+        let top = list
+            .iter()
+            .map(|&i| first(i))
+            .fold(f32::NEG_INFINITY, f32::max);
+        for _ in 0..MAX_CUT_STEPS {
+            let runs: Vec<u32> = list
+                .par_iter()
+                .map(|&i| 1 + self.model.extra(samples, i, cut, MAX_RUN - 1))
+                .collect();
+            let total: usize = runs.iter().map(|&k| k as usize).sum();
+            if total <= most || cut >= top {
+                return Some(runs);
+            }
+            // Raise the cut-off halfway to the top key.
+            cut = cut + 0.5 * (top - cut);
+        }
+        None
+    }
+
     /// The current accuracy of every pixel.
     pub fn accuracy(&self) -> Vec<Accuracy> {
         self.x
             .iter()
             .map(|&x| match x {
-                x if x == 0.0 => Accuracy::Exact,
+                0.0 => Accuracy::Exact,
                 x if x.is_finite() => Accuracy::Estimated(x),
                 _ => Accuracy::Unknown,
             })
@@ -231,43 +271,88 @@ impl Pilot {
 }
 
 impl Model {
-    /// Pixel `i`'s first key and rank, from its sample count alone.
+    /// Pixel `i`'s evaluation, from its sample count alone.
     fn evaluate(&self, samples: &Samples, i: usize) -> Eval {
         let n = samples.worth(i);
-        let (x, ranked) = if self.background[i] {
-            (if n > 0.0 { 0.0 } else { f32::INFINITY }, 0.0)
+        let x = if self.background[i] {
+            if n > 0.0 { 0.0 } else { f32::INFINITY }
         } else {
-            // A pixel without a sample is filled from its neighbours: about as good as
-            // one sample, and ranked as such.
-            (
-                self.noise.relative(i, n),
-                self.noise.relative(i, n.max(1.0)),
-            )
+            self.noise.relative(i, n)
         };
-        let ec = self.vis.ec(i, ranked);
-        // The noise after one more sample.
-        let next = if self.background[i] {
-            0.0
-        } else {
-            self.noise.relative(i, n.max(1.0) + 1.0)
-        };
-        // What one more sample removes of Σ f(x)^β.
-        let gain = |f: &dyn Fn(f32) -> f32, beta: f32| f(ranked).powf(beta) - f(next).powf(beta);
-        let (primary, secondary) = match (self.mode, self.ranking) {
-            (Mode::Task, Ranking::Level) => (ec, self.vis.visibility(i, ranked)),
-            (Mode::Task, Ranking::Gain) => (
-                gain(&|x| self.vis.ec(i, x), self.pooling),
-                gain(&|x| self.vis.visibility(i, x), self.pooling),
-            ),
-            (Mode::Adaptive, Ranking::Level) => (ranked, 0.0),
-            (Mode::Adaptive, Ranking::Gain) => (gain(&|x| x, 2.0), 0.0),
-            (Mode::Uniform, _) => (-n, scatter(i)),
-        };
+        let (primary, secondary) = self.keys(i, n);
         Eval {
             primary,
             secondary,
             x,
-            ec,
+            ec: self.vis.ec(i, self.ranked(i, n)),
         }
+    }
+
+    /// The relative noise pixel `i` is ranked by with `n` samples: a pixel without any is
+    /// filled from its neighbours, about as good as one sample, and ranked as such.
+    fn ranked(&self, i: usize, n: f32) -> f32 {
+        if self.background[i] {
+            0.0
+        } else {
+            self.noise.relative(i, n.max(1.0))
+        }
+    }
+
+    /// Pixel `i`'s two refinement keys with `n` samples. Where the first would be 0 (an
+    /// error below threshold), it is −1/(1 + second) instead: below every positive one
+    /// and still ordered by the second, so that pixels rarely tie on the first key — the
+    /// selection then reads it alone (see [`crate::schedule::top_pixels`]).
+    fn keys(&self, i: usize, n: f32) -> (f32, f32) {
+        let (first, second) = self.raw_keys(i, n);
+        if first > 0.0 || self.mode == Mode::Uniform {
+            (first, second)
+        } else {
+            (-1.0 / (1.0 + second.max(0.0)), second)
+        }
+    }
+
+    fn raw_keys(&self, i: usize, n: f32) -> (f32, f32) {
+        let bg = self.background[i];
+        let (now, next) = (n.max(1.0), n.max(1.0) + 1.0);
+        match (self.mode, self.ranking) {
+            (Mode::Task, Ranking::Level) => {
+                let x = self.ranked(i, n);
+                (self.vis.ec(i, x), self.vis.visibility(i, x))
+            }
+            (Mode::Task, Ranking::Gain) => {
+                // What one more sample removes of Σ f(x)^β.
+                let (a, b) = (self.ranked(i, n), self.ranked(i, next));
+                let gain =
+                    |f: &dyn Fn(f32) -> f32| f(a).powf(self.pooling) - f(b).powf(self.pooling);
+                (
+                    gain(&|x| self.vis.ec(i, x)),
+                    gain(&|x| self.vis.visibility(i, x)),
+                )
+            }
+            // Greedy relMSE minimisation: the error against the pixel's own value.
+            (Mode::Adaptive, _) if bg => (0.0, 0.0),
+            (Mode::Adaptive, Ranking::Level) => (self.noise.relative_to_value(i, now), 0.0),
+            (Mode::Adaptive, Ranking::Gain) => {
+                let (a, b) = (
+                    self.noise.relative_to_value(i, now),
+                    self.noise.relative_to_value(i, next),
+                );
+                (a * a - b * b, 0.0)
+            }
+            // (Counts are whole in uniform mode, which reuses nothing: the scatter breaks
+            // their ties and keeps them apart.)
+            (Mode::Uniform, _) => (-n - 1.0 + 0.5 * scatter(i), scatter(i)),
+        }
+    }
+
+    /// How many more samples than one pixel `i` takes in a round whose cut-off first key
+    /// is `cut`: those whose first key, at the count they would find, stays above it — at
+    /// most `cap`. (Keys fall with the count, so this is the greedy allocation of the
+    /// round: a pixel far above the cut-off takes several samples at once.)
+    fn extra(&self, samples: &Samples, i: usize, cut: f32, cap: u32) -> u32 {
+        let n = samples.worth(i);
+        (1..=cap)
+            .take_while(|&j| self.keys(i, n + j as f32).0 > cut)
+            .count() as u32
     }
 }

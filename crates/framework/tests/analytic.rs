@@ -112,11 +112,13 @@ fn sample_budget_is_respected_exactly() {
     }
 }
 
+/// The task model's own allocation (no equal passes first).
 #[test]
 fn refinement_goes_where_importance_is_high() {
     let r = bands(0.3);
     let settings = FrameSettings {
         samples: 96 * 64 * 4,
+        equal_share: 0.0,
         ..FrameSettings::default()
     };
     let f = render_frame(&r, &[3.0, 1.0], &settings, None);
@@ -361,8 +363,7 @@ fn incremental_estimates_equal_a_full_recomputation() {
     for budget in [96 * 64 * 2, 96 * 64 * 5 + 311] {
         let settings = FrameSettings {
             samples: budget,
-            estimator: attend_framework::Estimator::Paper,
-            ..FrameSettings::default()
+            ..FrameSettings::paper()
         };
         let f = render_frame(&r, &[3.0, 1.0], &settings, None);
         assert!(f.stats.rounds > 3, "{} rounds", f.stats.rounds);
@@ -490,12 +491,12 @@ fn relative_mean(settings: &FrameSettings, seeds: u64) -> (f64, f64) {
 
 /// Refinement that chooses pixels from their own samples skews every mean (a pixel left
 /// alone after lucky samples keeps its luck). Under heavy-tailed noise the frame's mean,
-/// over many seeds, equals the true one in every mode of the default estimator — within
-/// 3.5 standard errors of the seeds' spread — while the paper's literal estimate, which
-/// reads each pixel's own σ/μ, is off by many standard errors (the test can tell).
+/// over many seeds, equals the true one in every mode of the default estimator, with and
+/// without equal passes first — within 3.5 standard errors of the seeds' spread — while
+/// the paper's literal estimate, which reads each pixel's own σ/μ, is off by many
+/// standard errors (the test can tell).
 #[test]
 fn adaptive_refinement_is_unbiased() {
-    use attend_framework::Estimator;
     let seeds = 48;
     for spp in [4u64, 12] {
         let base = FrameSettings {
@@ -503,16 +504,23 @@ fn adaptive_refinement_is_unbiased() {
             ..FrameSettings::default()
         };
         for mode in [Mode::Task, Mode::Adaptive, Mode::Uniform] {
-            let (mean, se) = relative_mean(&FrameSettings { mode, ..base }, seeds);
-            assert!(
-                (mean - 1.0).abs() < 3.5 * se,
-                "{mode:?} at {spp} spp: mean {mean:.4} ± {se:.4} of the truth"
-            );
+            for equal_share in [0.0, attend_framework::EQUAL_SHARE] {
+                let s = FrameSettings {
+                    mode,
+                    equal_share,
+                    ..base
+                };
+                let (mean, se) = relative_mean(&s, seeds);
+                assert!(
+                    (mean - 1.0).abs() < 3.5 * se,
+                    "{mode:?} at {spp} spp, equal share {equal_share}: mean {mean:.4} ± {se:.4} of the truth"
+                );
+            }
         }
         let (mean, se) = relative_mean(
             &FrameSettings {
-                estimator: Estimator::Paper,
-                ..base
+                samples: base.samples,
+                ..FrameSettings::paper()
             },
             seeds,
         );
@@ -521,4 +529,71 @@ fn adaptive_refinement_is_unbiased() {
             "the paper's estimate at {spp} spp: {mean:.4} ± {se:.4}"
         );
     }
+}
+
+/// The equal passes: with a share φ of the budget spent on them first, every pixel not
+/// exact has at least ⌊φ·B⌋ samples (B the budget per pixel), and the rest of the budget
+/// still goes where the task is.
+#[test]
+fn equal_passes_keep_a_floor_under_every_pixel() {
+    let r = bands(0.3);
+    let settings = FrameSettings {
+        samples: 96 * 64 * 8,
+        equal_share: 0.75,
+        ..FrameSettings::default()
+    };
+    let f = render_frame(&r, &[3.0, 1.0], &settings, None);
+    for (i, &c) in f.samples.count.iter().enumerate() {
+        if r.object((i % 96) as u32) != NO_OBJECT {
+            assert!(c >= 6, "pixel {i}: {c} samples");
+        }
+    }
+    let [a, b] = per_object_spp(&f, &r);
+    assert!(a > b + 1.0, "important {a:.2} spp, ordinary {b:.2}");
+    assert_eq!(f.stats.samples, settings.samples);
+}
+
+/// A round gives a pixel several samples where its error dominates: a task object of
+/// 1 % of the frame, ten times as important as the rest, is not held to one sample per
+/// round of W·H/8 (which would cap a region's share of the refinement at 8 times its
+/// area; its share here is about a fifth).
+#[test]
+fn rounds_give_dominant_pixels_several_samples() {
+    struct Spot;
+    impl Renderer for Spot {
+        fn size(&self) -> [u32; 2] {
+            [96, 64]
+        }
+        fn primary(&self, x: u32, y: u32) -> Primary {
+            let spot = (40..48).contains(&x) && (28..36).contains(&y);
+            Primary {
+                object: u32::from(spot),
+                depth: 1.0,
+                motion: Some([0.0, 0.0]),
+                previous_depth: Some(1.0),
+            }
+        }
+        fn shade(&self, x: u32, y: u32, k: u32, _q: Quality) -> Shaded {
+            let u = hash(((y as u64) << 40) ^ ((x as u64) << 20) ^ k as u64);
+            // Noise that stays visible for a hundred samples.
+            Shaded {
+                color: [0.5 + 0.9 * (u - 0.5); 3],
+                rays: 1,
+            }
+        }
+    }
+    let settings = FrameSettings {
+        samples: 96 * 64 * 6,
+        equal_share: 0.0,
+        ..FrameSettings::default()
+    };
+    let f = render_frame(&Spot, &[1.0, 10.0], &settings, None);
+    let most = f.samples.count.iter().copied().max().unwrap();
+    // The first-order pixels' two samples, the first full pass and one a round.
+    assert!(
+        most > f.stats.rounds + 3,
+        "the most sampled pixel has {most} samples after {} rounds",
+        f.stats.rounds
+    );
+    assert_eq!(f.stats.samples, settings.samples);
 }

@@ -165,7 +165,7 @@ impl Default for EcParams {
             fps: 24.0,
             csf: Csf::default(),
             tracking: Tracking::default(),
-            eccentricity: Eccentricity::geisler_perry(),
+            eccentricity: Eccentricity::magnification(),
         }
     }
 }

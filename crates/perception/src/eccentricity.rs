@@ -23,6 +23,15 @@
 pub const GEISLER_PERRY_ALPHA: f64 = 0.106;
 /// Geisler & Perry's half-resolution eccentricity e₂, degrees (same source).
 pub const GEISLER_PERRY_E2_DEG: f64 = 2.3;
+/// c of the cortical-magnification fall-off S(ρ, e)/S(ρ, 0) = 1/(1 + c·e·ρ^q) (e in
+/// degrees, ρ in cycles/degree): fitted by us to the foveated CSF of FovVideoVDP 1.2
+/// (Mantiuk et al. 2021, "FovVideoVDP: a visible difference predictor for wide
+/// field-of-view video"), whose ratios it matches within about 15 % for 2–16 cycles/degree,
+/// 1–20° and 10–50 cd/m² (BENCHMARKS.md lists the comparison).
+pub const MAGNIFICATION_C: f64 = 0.1;
+/// q of the cortical-magnification fall-off (see [`MAGNIFICATION_C`]).
+pub const MAGNIFICATION_Q: f64 = 0.72;
+
 /// Importance above which an object is a task object, the viewer's point of gaze (SPEC
 /// §1: 1 is an ordinary object, 1.5–3 task-relevant).
 pub const TASK_IMPORTANCE: f32 = 1.0;
@@ -34,12 +43,21 @@ pub enum Eccentricity {
     #[default]
     None,
     /// Geisler & Perry (1998): the CSF at eccentricity e is the foveal one times
-    /// exp(−α·ρ·e/e₂).
+    /// exp(−α·ρ·e/e₂). Steep at high frequencies: at 8 cycles/degree and 10° it leaves
+    /// 2.5 % of the foveal sensitivity where FovVideoVDP's CSF leaves 16–19 %.
     GeislerPerry {
         /// α (default [`GEISLER_PERRY_ALPHA`]).
         alpha: f64,
         /// e₂ in degrees (default [`GEISLER_PERRY_E2_DEG`]).
         e2_deg: f64,
+    },
+    /// Cortical magnification: the foveal CSF times 1/(1 + c·e·ρ^q), sensitivity falling
+    /// with eccentricity, faster at high frequencies, as FovVideoVDP's does.
+    Magnification {
+        /// c (default [`MAGNIFICATION_C`]).
+        c: f64,
+        /// q (default [`MAGNIFICATION_Q`]).
+        q: f64,
     },
 }
 
@@ -52,12 +70,22 @@ impl Eccentricity {
         }
     }
 
+    /// The cortical-magnification fall-off with its fitted constants.
+    pub fn magnification() -> Self {
+        Self::Magnification {
+            c: MAGNIFICATION_C,
+            q: MAGNIFICATION_Q,
+        }
+    }
+
     /// Sensitivity at eccentricity `e_deg` relative to the fovea, at `rho` cycles/degree:
     /// CT(ρ, 0) / CT(ρ, e), in (0, 1].
     pub fn factor(&self, rho: f64, e_deg: f64) -> f64 {
+        let e = e_deg.max(0.0);
         match *self {
             Self::None => 1.0,
-            Self::GeislerPerry { alpha, e2_deg } => (-alpha * rho * e_deg.max(0.0) / e2_deg).exp(),
+            Self::GeislerPerry { alpha, e2_deg } => (-alpha * rho * e / e2_deg).exp(),
+            Self::Magnification { c, q } => 1.0 / (1.0 + c * e * rho.max(0.0).powf(q)),
         }
     }
 }
@@ -262,6 +290,20 @@ mod tests {
     fn no_task_object_no_eccentricity() {
         assert_eq!(eccentricity_deg(&[1.0; 6], 3, 2, 10.0), None);
         assert_eq!(squared_distance(&[false; 4], 2, 2), vec![f64::INFINITY; 4]);
+    }
+
+    /// The cortical-magnification fall-off by hand: at 8 cycles/degree and 10°,
+    /// 1/(1 + 0.1·10·8^0.72) = 1/(1 + 4.4691) = 0.182845 (FovVideoVDP 1.2's CSF gives
+    /// 0.158 at 10 cd/m² and 0.191 at 50 cd/m² there).
+    #[test]
+    fn magnification_by_hand() {
+        let m = Eccentricity::magnification();
+        assert!(
+            (m.factor(8.0, 10.0) - 0.182_845).abs() < 1e-5,
+            "{}",
+            m.factor(8.0, 10.0)
+        );
+        assert_eq!(m.factor(8.0, 0.0), 1.0);
     }
 
     /// Geisler & Perry's threshold ratio by hand: at 10 cycles/degree and 4.6° (twice e₂),

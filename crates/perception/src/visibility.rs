@@ -3,15 +3,18 @@
 //!
 //! The EC map evaluates each quadtree node of a cell with the relative error of the
 //! node's mean. If the noise of a pixel's estimate is x (its standard error over the
-//! adaptation luminance), a node of N pixels with the same noise has error x/√N, so the
-//! node shows `S·max(x·K − 1, 0)` with `K = CSF(ρ, v_R)·F(ρ, e)/(ND·√N)`: saliency S,
-//! frequency ρ, retinal velocity v_R, eccentricity fall-off F and noticeable difference
-//! ND are the node's and fixed within a frame. A pixel shows the largest EC over the
-//! nodes that cover it, so its EC is the upper envelope of a few lines `a·x − b`
-//! (a = S·K, b = S), kept per pixel group. Refinement then re-evaluates only the pixels
-//! it sampled, whose x changed — and the pixel's EC never depends on its neighbours'
-//! samples, which is what keeps adaptive refinement from biasing the image (see the
-//! framework's noise model).
+//! adaptation luminance), a node of N pixels with the same noise has error x/√N, seen
+//! with sensitivity `K = CSF(ρ, v_R)·F(ρ, e)/(ND·√N)`: frequency ρ, retinal velocity
+//! v_R, eccentricity fall-off F and noticeable difference ND are the node's and fixed
+//! within a frame. The pixel's error is weighted by the pixel's own saliency S (its
+//! importance dilated by the paper's 4-neighbour check): the paper weights a node by
+//! the largest saliency in it, which spreads a task object's weight over every pixel of
+//! each cell it touches (measured on the demo: blocky 2° halos took two thirds of the
+//! samples meant for the teapots). A pixel's EC is then the largest over its nodes,
+//! `S·max(x·K − 1, 0)` with K the largest over them: two numbers a pixel, fixed for the
+//! frame. Refinement re-evaluates only the pixels it sampled, whose x changed — and a
+//! pixel's EC never depends on its neighbours' samples, which is what keeps adaptive
+//! refinement from biasing the image (see the framework's noise model).
 //!
 //! ```
 //! use attend_perception::{EcParams, Viewing, visibility::{Visibility, VisibilityInputs}};
@@ -57,39 +60,17 @@ pub struct VisibilityInputs<'a> {
     pub pursuit: Option<&'a [[f32; 2]]>,
 }
 
-/// One node's contribution to the EC of its pixels: `a·x − b`.
-#[derive(Clone, Copy, Debug, PartialEq)]
-struct Line {
-    a: f32,
-    b: f32,
-}
-
-/// A chain of no lines: pixels whose error is never conspicuous.
-const NO_CHAIN: u32 = u32::MAX;
-
 /// Per pixel, EC as a function of the relative noise x of its estimate (module docs).
 #[derive(Clone, Debug, Default)]
 pub struct Visibility {
     width: usize,
     height: usize,
-    /// Per pixel, its chain ([`NO_CHAIN`]: none).
-    chain: Vec<u32>,
-    /// Per chain, its lines in `lines`.
-    ranges: Vec<(u32, u32)>,
-    lines: Vec<Line>,
-    /// Saliency per pixel (importance dilated by the 4-neighbour check; a diagnostic).
+    /// Per pixel, the sensitivity of its most sensitive node (0: never seen).
+    sensitivity: Vec<f32>,
+    /// Saliency per pixel (importance dilated by the 4-neighbour check; 0 where the
+    /// importance is 0).
     pub saliency: Vec<f32>,
     ec_floor: f32,
-}
-
-/// One band of cells (a cell high) being built: its chains, local to the band, and its
-/// rows of the per-pixel chain ids.
-struct Band<'a> {
-    /// The band's first row.
-    y0: usize,
-    rows: &'a mut [u32],
-    ranges: Vec<(u32, u32)>,
-    lines: Vec<Line>,
 }
 
 struct Ctx<'a> {
@@ -136,21 +117,13 @@ impl Visibility {
             ppd,
             s_max: params.tracking.s_max(highest),
         };
-        let mut chain = vec![NO_CHAIN; n];
-        let mut bands: Vec<(Vec<(u32, u32)>, Vec<Line>)> = Vec::new();
+        let mut sensitivity = vec![0.0f32; n];
         if w > 0 && h > 0 {
-            bands = chain
+            sensitivity
                 .par_chunks_mut(cell * w)
                 .enumerate()
-                .map(|(b, rows)| {
+                .for_each(|(b, rows)| {
                     let y0 = b * cell;
-                    let mut band = Band {
-                        y0,
-                        rows,
-                        ranges: Vec::new(),
-                        lines: Vec::new(),
-                    };
-                    let mut ancestors = Vec::new();
                     for x0 in (0..w).step_by(cell) {
                         let node = Node {
                             x0,
@@ -158,42 +131,14 @@ impl Visibility {
                             w: cell.min(w - x0),
                             h: cell.min(h - y0),
                         };
-                        ctx.build(node, &mut ancestors, &mut band);
-                    }
-                    (band.ranges, band.lines)
-                })
-                .collect();
-        }
-        // Chain ids and line offsets were local to each band.
-        let mut chain_base = Vec::with_capacity(bands.len());
-        let (mut chains, mut lines) = (0u32, 0u32);
-        for (r, l) in &bands {
-            chain_base.push((chains, lines));
-            chains += r.len() as u32;
-            lines += l.len() as u32;
-        }
-        if w > 0 {
-            chain
-                .par_chunks_mut(cell * w)
-                .zip(&chain_base)
-                .for_each(|(rows, &(c0, _))| {
-                    for c in rows.iter_mut().filter(|c| **c != NO_CHAIN) {
-                        *c += c0;
+                        ctx.build(node, y0, rows);
                     }
                 });
-        }
-        let mut ranges = Vec::with_capacity(chains as usize);
-        let mut all_lines = Vec::with_capacity(lines as usize);
-        for ((r, l), &(_, l0)) in bands.into_iter().zip(&chain_base) {
-            ranges.extend(r.iter().map(|&(s, len)| (s + l0, len)));
-            all_lines.extend(l);
         }
         Ok(Self {
             width: w,
             height: h,
-            chain,
-            ranges,
-            lines: all_lines,
+            sensitivity,
             saliency: sal,
             ec_floor: params.ec_floor as f32,
         })
@@ -209,41 +154,27 @@ impl Visibility {
         self.height
     }
 
-    fn lines_of(&self, i: usize) -> &[Line] {
-        match self.chain[i] {
-            NO_CHAIN => &[],
-            c => {
-                let (s, len) = self.ranges[c as usize];
-                &self.lines[s as usize..(s + len) as usize]
-            }
-        }
-    }
-
     /// Error conspicuity of pixel `i` when its estimate has relative noise `x` (SPEC §5;
     /// values below the EC floor count as 0).
     pub fn ec(&self, i: usize, x: f32) -> f32 {
-        let e = self
-            .lines_of(i)
-            .iter()
-            .map(|l| l.a * x - l.b)
-            .fold(0.0f32, f32::max);
+        let e = self.saliency[i] * (x * self.sensitivity[i] - 1.0).max(0.0);
         if e < self.ec_floor { 0.0 } else { e }
     }
 
-    /// How close pixel `i`'s error is to being seen, weighted by saliency: the largest
-    /// S·x·K over its nodes (above S where the error is conspicuous). Ranks pixels whose
-    /// EC is 0.
+    /// How close pixel `i`'s error is to being seen, weighted by saliency: S·x·K (above
+    /// S where the error is conspicuous). Ranks pixels whose EC is 0.
     pub fn visibility(&self, i: usize, x: f32) -> f32 {
-        self.lines_of(i).iter().map(|l| l.a * x).fold(0.0, f32::max)
+        self.saliency[i] * x * self.sensitivity[i]
     }
 
     /// The largest relative noise of pixel `i` that no viewer would see (∞ where none
     /// ever would: importance 0, beyond the frequency cut-off, masked by blur).
     pub fn threshold(&self, i: usize) -> f32 {
-        self.lines_of(i)
-            .iter()
-            .map(|l| l.b / l.a)
-            .fold(f32::INFINITY, f32::min)
+        if self.saliency[i] > 0.0 && self.sensitivity[i] > 0.0 {
+            1.0 / self.sensitivity[i]
+        } else {
+            f32::INFINITY
+        }
     }
 }
 
@@ -275,8 +206,9 @@ impl Node {
 }
 
 impl Ctx<'_> {
-    /// This node's line, if its error can be seen at all.
-    fn line(&self, node: Node) -> Option<Line> {
+    /// This node's sensitivity K to the relative noise of one of its pixels, if its
+    /// error can be seen at all.
+    fn sensitivity(&self, node: Node) -> Option<f32> {
         let p = self.params;
         let (nw, nh) = (node.w as f64, node.h as f64);
         let rad2 = (nw * nw + nh * nh) / 8.0;
@@ -319,65 +251,29 @@ impl Ctx<'_> {
         .max(MIN_RETINAL_VELOCITY);
         let csf = p.csf.sensitivity(rho, v_r) * p.eccentricity.factor(rho, ecc as f64);
         let k = csf / (p.nd * pixels.sqrt());
-        (k > 0.0 && k.is_finite()).then(|| Line {
-            a: (sal as f64 * k) as f32,
-            b: sal,
-        })
+        (k > 0.0 && k.is_finite()).then_some(k as f32)
     }
 
-    /// Walks `node`'s subtree with its `ancestors`' lines, writing a chain for every
-    /// terminal node (a single pixel, or one whose frequency is beyond the cut-off) and
-    /// its id for the node's pixels.
-    fn build(&self, node: Node, ancestors: &mut Vec<Line>, band: &mut Band) {
+    /// Walks `node`'s subtree, raising each pixel's sensitivity in `rows` (the band of
+    /// rows from `y0`) to its nodes'; a node beyond the frequency cut-off ends the walk
+    /// (its children lie further beyond).
+    fn build(&self, node: Node, y0: usize, rows: &mut [f32]) {
         let (nw, nh) = (node.w as f64, node.h as f64);
         let rho = self.ppd / ((nw * nw + nh * nh) / 8.0).sqrt();
-        let beyond = rho > self.params.max_cpd;
-        let pushed = match (!beyond).then(|| self.line(node)).flatten() {
-            Some(l) => {
-                ancestors.push(l);
-                true
+        if rho > self.params.max_cpd {
+            return;
+        }
+        if let Some(k) = self.sensitivity(node) {
+            let w = self.inputs.width;
+            for y in node.y0..node.y0 + node.h {
+                for s in &mut rows[(y - y0) * w + node.x0..(y - y0) * w + node.x0 + node.w] {
+                    *s = s.max(k);
+                }
             }
-            None => false,
-        };
-        if beyond || (node.w == 1 && node.h == 1) {
-            self.terminal(node, ancestors, band);
-        } else {
+        }
+        if node.w > 1 || node.h > 1 {
             for c in node.children() {
-                self.build(c, ancestors, band);
-            }
-        }
-        if pushed {
-            ancestors.pop();
-        }
-    }
-
-    fn terminal(&self, node: Node, lines: &[Line], band: &mut Band) {
-        let w = self.inputs.width;
-        // The upper envelope for x ≥ 0 keeps a line unless another is at least as steep
-        // and starts no later (identical lines: the first is kept).
-        let kept: Vec<Line> = lines
-            .iter()
-            .enumerate()
-            .filter(|&(i, l)| {
-                !lines.iter().enumerate().any(|(j, m)| {
-                    j != i && m.a >= l.a && m.b <= l.b && (m.a > l.a || m.b < l.b || j < i)
-                })
-            })
-            .map(|(_, &l)| l)
-            .collect();
-        let id = if kept.is_empty() {
-            NO_CHAIN
-        } else {
-            band.ranges
-                .push((band.lines.len() as u32, kept.len() as u32));
-            band.lines.extend(kept);
-            (band.ranges.len() - 1) as u32
-        };
-        for y in node.y0..node.y0 + node.h {
-            for x in node.x0..node.x0 + node.w {
-                // Importance 0 removes a pixel from the map entirely (SPEC §5).
-                let shown = self.inputs.importance[y * w + x] > 0.0;
-                band.rows[(y - band.y0) * w + x] = if shown { id } else { NO_CHAIN };
+                self.build(c, y0, rows);
             }
         }
     }

@@ -535,6 +535,7 @@ pub fn demo_shot() -> Shot {
             importance,
         },
         budget: crate::shot::BudgetSpec::default(),
+        model: crate::shot::ModelSpec::default(),
     }
 }
 

@@ -40,7 +40,7 @@ use std::path::Path;
 pub use error::{Result, SceneError};
 pub use eval::{CameraView, Emitter, Instance, PlacedLight, SceneAt};
 pub use model::*;
-pub use shot::{BudgetSpec, CameraRig, Frames, Shot, ViewingSpec};
+pub use shot::{BudgetSpec, CameraRig, Frames, ModelSpec, Shot, ViewingSpec};
 pub use task::{Importance, Task};
 
 /// Loads a scene file (`.gltf`, `.glb` or `.obj`), chosen by extension.

@@ -161,6 +161,165 @@ pub struct Shot {
     pub task: Task,
     /// Per-frame budget of the progressive renderer.
     pub budget: BudgetSpec,
+    /// The perceptual model that drives refinement.
+    pub model: ModelSpec,
+}
+
+/// Which model a shot's `[model]` section starts from.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum ModelPreset {
+    /// attend's model: the unbiased pilot estimator, pooled visible error, equal passes
+    /// first, eccentricity from the task objects, pursuit of the nearest one.
+    #[default]
+    Attend,
+    /// The paper's model exactly (SPEC §3–§6).
+    Paper,
+}
+
+/// The error estimate (`estimator`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum EstimatorSpec {
+    /// Noise learnt from the first-order pixels, never from a pixel's own samples.
+    Pilot,
+    /// Each pixel's σ/μ from its own samples (biased).
+    Paper,
+}
+
+/// How pixels are ranked (`ranking`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum RankingSpec {
+    /// By the visible error one more sample removes.
+    Gain,
+    /// By the error conspicuity itself (the paper).
+    Level,
+}
+
+/// How sensitivity falls away from the task objects (`eccentricity`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum EccentricitySpec {
+    /// Foveal everywhere (the paper).
+    None,
+    /// Geisler & Perry (1998).
+    GeislerPerry,
+    /// Cortical magnification, fitted to FovVideoVDP's foveated CSF.
+    Magnification,
+}
+
+/// What the eye follows (`pursuit`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum PursuitSpec {
+    /// The nearest task object.
+    TaskObject,
+    /// Each region in proportion to its saliency (the paper's eq. 3).
+    Saliency,
+}
+
+/// Which CSF formula (`csf`; SPEC §9).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum CsfSpec {
+    /// Daly's, as the paper prints it.
+    Paper,
+    /// Radiance ranimove's code (natural log, no v_R factor).
+    Ranimove,
+}
+
+/// The first-order pattern (`first_order`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Deserialize)]
+pub enum FirstOrderSpec {
+    /// ranimove's 1 pixel in 8.
+    #[serde(rename = "1/8")]
+    OneInEight,
+    /// The paper's 1 in 16.
+    #[serde(rename = "1/16")]
+    OneInSixteen,
+}
+
+/// The shot's `[model]` section: a preset and any of its terms changed. Every key left
+/// out takes the preset's value.
+#[derive(Clone, Copy, Debug, PartialEq, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ModelSpec {
+    /// The starting point (default `attend`).
+    #[serde(default)]
+    pub preset: ModelPreset,
+    /// The error estimate.
+    pub estimator: Option<EstimatorSpec>,
+    /// The ranking.
+    pub ranking: Option<RankingSpec>,
+    /// β of the pooled visible error Σ EC^β (≥ 1).
+    pub pooling: Option<f64>,
+    /// Share of the budget spent on equal passes first, in [0, 1).
+    pub equal_share: Option<f64>,
+    /// The eccentricity model.
+    pub eccentricity: Option<EccentricitySpec>,
+    /// Geisler & Perry's α (> 0).
+    pub eccentricity_alpha: Option<f64>,
+    /// Geisler & Perry's e₂ in degrees (> 0).
+    pub eccentricity_e2_deg: Option<f64>,
+    /// The cortical-magnification fall-off's c (> 0).
+    pub eccentricity_c: Option<f64>,
+    /// The cortical-magnification fall-off's q (> 0).
+    pub eccentricity_q: Option<f64>,
+    /// What the eye follows.
+    pub pursuit: Option<PursuitSpec>,
+    /// Floor the retinal velocity at the eye's drift.
+    pub drift_floor: Option<bool>,
+    /// The CSF formula.
+    pub csf: Option<CsfSpec>,
+    /// EC cell size in degrees (> 0; the paper's 2, ranimove's 1).
+    pub cell_deg: Option<f64>,
+    /// The first-order pattern.
+    pub first_order: Option<FirstOrderSpec>,
+    /// Samples per first-order pixel (1..=16; the pilot estimator needs 2 or more).
+    pub pilot_samples: Option<u32>,
+}
+
+impl ModelSpec {
+    fn check(self) -> std::result::Result<Self, String> {
+        let positive = |name: &str, v: Option<f64>| match v {
+            Some(x) if !(x > 0.0 && x.is_finite()) => {
+                Err(format!("{name} = {x}: expected a positive number"))
+            }
+            _ => Ok(()),
+        };
+        positive("eccentricity_alpha", self.eccentricity_alpha)?;
+        positive("eccentricity_e2_deg", self.eccentricity_e2_deg)?;
+        positive("eccentricity_c", self.eccentricity_c)?;
+        positive("eccentricity_q", self.eccentricity_q)?;
+        positive("cell_deg", self.cell_deg)?;
+        if let Some(b) = self.pooling
+            && !(b >= 1.0 && b.is_finite())
+        {
+            return Err(format!("pooling = {b}: expected an exponent of at least 1"));
+        }
+        if let Some(e) = self.equal_share
+            && !(0.0..1.0).contains(&e)
+        {
+            return Err(format!("equal_share = {e}: expected a share in [0, 1)"));
+        }
+        if let Some(k) = self.pilot_samples
+            && !(1..=16).contains(&k)
+        {
+            return Err(format!("pilot_samples = {k}: expected 1 to 16"));
+        }
+        let pilot = match self.estimator {
+            Some(e) => e == EstimatorSpec::Pilot,
+            None => self.preset == ModelPreset::Attend,
+        };
+        if pilot && self.pilot_samples == Some(1) {
+            return Err(
+                "pilot_samples = 1: the pilot estimator learns each region's noise from 2 or more samples per first-order pixel"
+                    .into(),
+            );
+        }
+        Ok(self)
+    }
 }
 
 impl Shot {
@@ -190,6 +349,7 @@ impl Shot {
             viewing: ViewingSpec::default(),
             task,
             budget: BudgetSpec::default(),
+            model: ModelSpec::default(),
         }
     }
 
@@ -261,6 +421,12 @@ impl Shot {
             .transpose()
             .map_err(|m| err(format!("budget: {m}")))?
             .unwrap_or_default();
+        let model = raw
+            .model
+            .map(ModelSpec::check)
+            .transpose()
+            .map_err(|m| err(format!("model: {m}")))?
+            .unwrap_or_default();
         Ok(Self {
             path: path.to_path_buf(),
             scene,
@@ -270,6 +436,7 @@ impl Shot {
             viewing,
             task,
             budget,
+            model,
         })
     }
 
@@ -414,6 +581,7 @@ struct RawShot {
     viewing: Option<RawViewing>,
     task: Option<TaskSpec>,
     budget: Option<RawBudget>,
+    model: Option<ModelSpec>,
 }
 
 #[derive(Deserialize)]
