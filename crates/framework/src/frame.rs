@@ -263,6 +263,33 @@ impl Estimates {
         }
     }
 
+    /// [`Self::add`] for a batch in pixel order whose ranking is not read before the next
+    /// [`Self::rerank`] (the pilot estimator then re-evaluates every pixel once).
+    fn add_unranked(
+        &mut self,
+        samples: &mut Samples,
+        w: usize,
+        batch: &mut [(usize, [f32; 3])],
+        refined: &mut PixelMask,
+    ) {
+        match self {
+            Self::Pilot(_) => {
+                samples.add_batch(w, batch, true, None);
+                for &(i, _) in batch.iter() {
+                    refined.insert(i);
+                }
+            }
+            Self::Paper(p) => p.add(samples, w, batch, true, refined),
+        }
+    }
+
+    /// Brings the pilot estimator's ranking up to date with every pixel's samples.
+    fn rerank(&mut self, samples: &Samples) {
+        if let Self::Pilot(p) = self {
+            p.update_all(samples);
+        }
+    }
+
     /// Per-pixel error conspicuity (empty before the paper estimator's first estimate).
     fn ec(&self) -> &[f32] {
         match self {
@@ -570,6 +597,7 @@ impl FrameState<'_> {
         }
         let n = self.samples.count.len();
         let explicit = s.samples < n as u64 * MAX_SAMPLES_PER_PIXEL;
+        use rayon::prelude::*;
         while let Some(allowed) = self.budget.equal_passes_allow(s.equal_share, explicit) {
             // (The paper's estimator says which pixels are exact once it has estimated.)
             self.estimates
@@ -577,26 +605,48 @@ impl FrameState<'_> {
             let (samples, estimates) = (&self.samples, &self.estimates);
             let open = |i: usize| !estimates.is_exact(i);
             let Some(least) = (0..n)
+                .into_par_iter()
                 .filter(|&i| open(i))
                 .map(|i| samples.worth(i))
                 .min_by(f32::total_cmp)
             else {
-                return;
+                break;
             };
             let mut list: Vec<usize> = (0..n)
+                .into_par_iter()
                 .filter(|&i| open(i) && samples.worth(i) < least + 1.0)
                 .collect();
             if list.len() as u64 > allowed {
-                list.sort_by(|&a, &b| {
-                    crate::pilot::scatter(a)
-                        .total_cmp(&crate::pilot::scatter(b))
-                        .then(a.cmp(&b))
-                });
-                list.truncate(allowed as usize);
-                list.sort_unstable();
+                let mut keyed: Vec<(u32, usize)> = list
+                    .par_iter()
+                    .map(|&i| (crate::pilot::scatter(i).to_bits(), i))
+                    .collect();
+                keyed.select_nth_unstable(allowed as usize);
+                list = keyed[..allowed as usize].iter().map(|k| k.1).collect();
+                list.par_sort_unstable();
             }
-            self.refine(&list, true);
+            self.clock.lap(Stage::Ordering);
+            shade(
+                self.renderer,
+                &self.samples,
+                &mut self.budget,
+                &list,
+                Quality::Full,
+                &mut self.pending,
+            );
+            self.clock.lap(Stage::Refinement);
+            let w = self.maps.width;
+            self.estimates.add_unranked(
+                &mut self.samples,
+                w,
+                &mut self.pending.batch,
+                &mut self.refined,
+            );
+            self.clock.lap(Stage::Error);
         }
+        // The rounds rank by the counts the passes left.
+        self.estimates.rerank(&self.samples);
+        self.clock.lap(Stage::Error);
     }
 
     /// One refinement round (SPEC §6): re-estimate, re-sort, refine the top 1/8 of the

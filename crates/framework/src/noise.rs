@@ -17,7 +17,9 @@
 //!   [`MIN_NOISE_RADIUS`]), p itself left out: their mean with the largest
 //!   [`WINSORISED_SHARE`] clamped to the largest of the rest, shrunk towards the frame's
 //!   typical relative variance at p's adaptation luminance with the weight of
-//!   [`NOISE_PRIOR_WEIGHT`] pilot pixels. Path-traced noise is heavy-tailed: one pilot pixel that
+//!   [`NOISE_PRIOR_WEIGHT`] pilot pixels. A pixel outside the pilot takes the pool of
+//!   its nearest pilot pixel on the object, that pixel included (its own samples are in
+//!   no pool, so it may): an eighth of the pools to take. Path-traced noise is heavy-tailed: one pilot pixel that
 //!   met a firefly would make the plain mean of every pixel around it many times its
 //!   neighbours', refinement drawing discs of samples around it; the median is robust
 //!   but 0 in dark regions where most paths find nothing, which would take their noise
@@ -110,6 +112,15 @@ fn sample_variance(s: &Samples, i: usize) -> Option<f64> {
     })
 }
 
+/// What a pilot pixel's neighbourhood pools: the winsorised means of its pilot pixels'
+/// variances and luminances, and how many pilot pixels there were.
+#[derive(Clone, Copy, Debug, Default)]
+struct Pooled {
+    variance: f64,
+    level: f64,
+    pilots: f64,
+}
+
 /// The pilot pattern's offsets within reach, nearest first, for each position of a
 /// pixel within the pattern's period.
 struct Reach {
@@ -197,57 +208,83 @@ impl NoiseModel {
                 }
             })
             .collect();
+        // Each pilot pixel pools its neighbourhood twice: with itself, for the pixels that
+        // borrow its pool, and without, for itself.
+        let pool_at = |i: usize, with_self: bool| -> Pooled {
+            let o = maps.object[i];
+            let (x, y) = ((i % w) as i32, (i / w) as i32);
+            let class = (x as usize % reach.period) + (y as usize % reach.period) * reach.period;
+            let mut near = [0.0f64; NOISE_NEIGHBOURS];
+            let mut lum = [0.0f64; NOISE_NEIGHBOURS];
+            let mut k = 0;
+            let own = with_self.then_some((0, 0));
+            for &(dx, dy) in own.iter().chain(&reach.offsets[class]) {
+                let (nx, ny) = (x + dx, y + dy);
+                if nx < 0 || ny < 0 || nx >= w as i32 || ny >= h as i32 {
+                    continue;
+                }
+                let j = ny as usize * w + nx as usize;
+                if maps.object[j] == o
+                    && let Some(v) = variance[j]
+                {
+                    near[k] = v;
+                    lum[k] = pilot_lum[j];
+                    k += 1;
+                    if k == NOISE_NEIGHBOURS {
+                        break;
+                    }
+                }
+            }
+            if k == 0 {
+                return Pooled::default();
+            }
+            Pooled {
+                variance: winsorised_mean(&mut near[..k]),
+                level: winsorised_mean(&mut lum[..k]),
+                pilots: k as f64,
+            }
+        };
+        let pools: Vec<Option<[Pooled; 2]>> = (0..n)
+            .into_par_iter()
+            .map(|i| variance[i].map(|_| [pool_at(i, true), pool_at(i, false)]))
+            .collect();
         let (sigma, level): (Vec<f32>, Vec<f32>) = (0..n)
             .into_par_iter()
             .map(|i| {
                 let o = maps.object[i];
+                let a = adaptation[i] as f64;
                 if o == NO_OBJECT {
-                    return (0.0, adaptation[i]);
+                    return (0.0, a as f32);
                 }
                 let Some(prior) = prior else {
-                    return (f32::INFINITY, adaptation[i]);
+                    return (f32::INFINITY, a as f32);
                 };
-                let (x, y) = ((i % w) as i32, (i / w) as i32);
-                let class =
-                    (x as usize % reach.period) + (y as usize % reach.period) * reach.period;
-                let mut near = [0.0f64; NOISE_NEIGHBOURS];
-                let mut lum = [0.0f64; NOISE_NEIGHBOURS];
-                let mut k = 0;
-                for &(dx, dy) in &reach.offsets[class] {
-                    let (nx, ny) = (x + dx, y + dy);
-                    if nx < 0 || ny < 0 || nx >= w as i32 || ny >= h as i32 {
-                        continue;
+                // A pilot pixel pools its neighbours; any other pixel borrows the pool of its
+                // nearest pilot pixel on the object, that pixel included.
+                let pooled = match &pools[i] {
+                    Some([_, without]) => *without,
+                    None => {
+                        let (x, y) = ((i % w) as i32, (i / w) as i32);
+                        let class = (x as usize % reach.period)
+                            + (y as usize % reach.period) * reach.period;
+                        reach.offsets[class]
+                            .iter()
+                            .map(|&(dx, dy)| (x + dx, y + dy))
+                            .filter(|&(nx, ny)| {
+                                nx >= 0 && ny >= 0 && nx < w as i32 && ny < h as i32
+                            })
+                            .map(|(nx, ny)| ny as usize * w + nx as usize)
+                            .find(|&j| maps.object[j] == o && pools[j].is_some())
+                            .and_then(|j| pools[j].map(|p| p[0]))
+                            .unwrap_or_default()
                     }
-                    let j = ny as usize * w + nx as usize;
-                    if maps.object[j] == o
-                        && let Some(v) = variance[j]
-                    {
-                        near[k] = v;
-                        lum[k] = pilot_lum[j];
-                        k += 1;
-                        if k == NOISE_NEIGHBOURS {
-                            break;
-                        }
-                    }
-                }
-                let pooled = if k > 0 {
-                    winsorised_mean(&mut near[..k]) * k as f64
-                } else {
-                    0.0
                 };
-                let prior = prior * (adaptation[i] as f64).powi(2);
-                let sigma = ((pooled + NOISE_PRIOR_WEIGHT * prior)
-                    / (k as f64 + NOISE_PRIOR_WEIGHT))
-                    .sqrt() as f32;
+                let k = pooled.pilots;
+                let (weight, prior) = (NOISE_PRIOR_WEIGHT, prior * a * a);
+                let sigma = ((pooled.variance * k + weight * prior) / (k + weight)).sqrt();
                 // The object's own level there, shrunk towards the adaptation alike.
-                let local = if k > 0 {
-                    winsorised_mean(&mut lum[..k]) * k as f64
-                } else {
-                    0.0
-                };
-                let level = (local + NOISE_PRIOR_WEIGHT * adaptation[i] as f64)
-                    / (k as f64 + NOISE_PRIOR_WEIGHT);
-                (sigma, level as f32)
+                let level = (pooled.level * k + weight * a) / (k + weight);
+                (sigma as f32, level as f32)
             })
             .unzip();
         let white = (frame_mean_lum / ADAPTATION_KEY) as f32;

@@ -24,9 +24,6 @@ pub const MAX_PRIOR_WEIGHT: f32 = 65536.0;
 /// Most samples a pixel takes in one refinement round (see [`Pilot::runs`]).
 pub const MAX_RUN: u32 = 16;
 
-/// Most times a round's cut-off is raised to keep the round within its size.
-const MAX_CUT_STEPS: usize = 24;
-
 /// Rows per parallel task when re-evaluating a batch's pixels.
 const BAND_ROWS: usize = 8;
 
@@ -49,6 +46,8 @@ struct Model {
     ranking: Ranking,
     /// β of the task mode's pooling.
     pooling: f32,
+    /// β where it is a whole number (up to 16).
+    pooling_int: Option<i32>,
     noise: NoiseModel,
     vis: Visibility,
     background: Vec<bool>,
@@ -129,6 +128,7 @@ impl Pilot {
             mode,
             ranking,
             pooling: pooling as f32,
+            pooling_int: (pooling.fract() == 0.0 && pooling <= 16.0).then_some(pooling as i32),
             noise,
             vis,
             background: maps.object.iter().map(|&o| o == NO_OBJECT).collect(),
@@ -145,6 +145,22 @@ impl Pilot {
             x: evals.iter().map(|e| e.x).collect(),
             ec: evals.iter().map(|e| e.ec).collect(),
         }
+    }
+
+    /// Re-evaluates every pixel.
+    pub fn update_all(&mut self, samples: &Samples) {
+        use rayon::prelude::*;
+        let model = &self.model;
+        self.primary
+            .par_iter_mut()
+            .zip(self.secondary.par_iter_mut())
+            .zip(self.x.par_iter_mut())
+            .zip(self.ec.par_iter_mut())
+            .enumerate()
+            .for_each(|(i, (((primary, secondary), x), ec))| {
+                let e = model.evaluate(samples, i);
+                (*primary, *secondary, *x, *ec) = (e.primary, e.secondary, e.x, e.ec);
+            });
     }
 
     /// Re-evaluates the pixels of `list` (in pixel order), whose samples changed.
@@ -171,7 +187,7 @@ impl Pilot {
 
     /// How many samples each pixel of a round's `list` (its top pixels by first key)
     /// takes: one, and more where its key stays above the round's cut-off as samples are
-    /// added (see [`Model::extra`]) — the round's greedy allocation, so that a small
+    /// added (see [`Model::further`]) — the round's greedy allocation, so that a small
     /// region whose error dominates is not held to one sample per round (with rounds of
     /// W·H/8 pixels, a region of a share f of the frame could otherwise take at most 8f
     /// of the refinement). The cut-off is raised until the round takes at most `most`
@@ -181,26 +197,35 @@ impl Pilot {
         if self.model.mode == Mode::Uniform || list.is_empty() {
             return None;
         }
-        // Keys compare by the first; it rarely ties (see `Model::keys`).
-        let first = |i: usize| self.primary[i];
-        let mut cut = list.iter().map(|&i| first(i)).fold(f32::INFINITY, f32::min);
-        let top = list
+        // Keys compare by the first; it rarely ties (see `Model::keys`). Each pixel's
+        // further samples, while their keys stay above the round's cut-off: keys fall
+        // with the count, so each pixel's list is descending.
+        let cut = list
             .iter()
-            .map(|&i| first(i))
-            .fold(f32::NEG_INFINITY, f32::max);
-        for _ in 0..MAX_CUT_STEPS {
-            let runs: Vec<u32> = list
-                .par_iter()
-                .map(|&i| 1 + self.model.extra(samples, i, cut, MAX_RUN - 1))
-                .collect();
-            let total: usize = runs.iter().map(|&k| k as usize).sum();
-            if total <= most || cut >= top {
-                return Some(runs);
-            }
-            // Raise the cut-off halfway to the top key.
-            cut = cut + 0.5 * (top - cut);
-        }
-        None
+            .map(|&i| self.primary[i])
+            .fold(f32::INFINITY, f32::min);
+        let further: Vec<Vec<f32>> = list
+            .par_iter()
+            .map(|&i| self.model.further(samples, i, cut, MAX_RUN - 1))
+            .collect();
+        let extra: usize = further.iter().map(Vec::len).sum();
+        let room = most.saturating_sub(list.len());
+        let cut = if extra <= room {
+            cut
+        } else if room == 0 {
+            f32::INFINITY
+        } else {
+            // Keep the `room` best further samples of the round.
+            let mut all: Vec<f32> = further.iter().flatten().copied().collect();
+            *all.select_nth_unstable_by(room - 1, |a, b| b.total_cmp(a))
+                .1
+        };
+        Some(
+            further
+                .iter()
+                .map(|f| 1 + f.partition_point(|&k| k >= cut) as u32)
+                .collect(),
+        )
     }
 
     /// The current accuracy of every pixel.
@@ -271,6 +296,15 @@ impl Pilot {
 }
 
 impl Model {
+    /// x^β of the task mode's pooling (an integer power where β is whole: `powf` cost a
+    /// tenth of a render's time).
+    fn pool(&self, x: f32) -> f32 {
+        match self.pooling_int {
+            Some(b) => x.powi(b),
+            None => x.powf(self.pooling),
+        }
+    }
+
     /// Pixel `i`'s evaluation, from its sample count alone.
     fn evaluate(&self, samples: &Samples, i: usize) -> Eval {
         let n = samples.worth(i);
@@ -322,8 +356,7 @@ impl Model {
             (Mode::Task, Ranking::Gain) => {
                 // What one more sample removes of Σ f(x)^β.
                 let (a, b) = (self.ranked(i, n), self.ranked(i, next));
-                let gain =
-                    |f: &dyn Fn(f32) -> f32| f(a).powf(self.pooling) - f(b).powf(self.pooling);
+                let gain = |f: &dyn Fn(f32) -> f32| self.pool(f(a)) - self.pool(f(b));
                 (
                     gain(&|x| self.vis.ec(i, x)),
                     gain(&|x| self.vis.visibility(i, x)),
@@ -345,14 +378,15 @@ impl Model {
         }
     }
 
-    /// How many more samples than one pixel `i` takes in a round whose cut-off first key
-    /// is `cut`: those whose first key, at the count they would find, stays above it — at
-    /// most `cap`. (Keys fall with the count, so this is the greedy allocation of the
-    /// round: a pixel far above the cut-off takes several samples at once.)
-    fn extra(&self, samples: &Samples, i: usize, cut: f32, cap: u32) -> u32 {
+    /// The first keys of pixel `i`'s further samples in a round whose cut-off first key
+    /// is `cut`: those whose key, at the count they would find, stays above it — at most
+    /// `cap`, descending. (Keys fall with the count, so this is the greedy allocation of
+    /// the round: a pixel far above the cut-off takes several samples at once.)
+    fn further(&self, samples: &Samples, i: usize, cut: f32, cap: u32) -> Vec<f32> {
         let n = samples.worth(i);
         (1..=cap)
-            .take_while(|&j| self.keys(i, n + j as f32).0 > cut)
-            .count() as u32
+            .map(|j| self.keys(i, n + j as f32).0)
+            .take_while(|&k| k > cut)
+            .collect()
     }
 }

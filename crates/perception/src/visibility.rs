@@ -76,6 +76,9 @@ pub struct Visibility {
 struct Ctx<'a> {
     inputs: &'a VisibilityInputs<'a>,
     sal: &'a [f32],
+    /// Per pixel, its image motion less the eye's (pixels per frame), where the eye
+    /// follows a task object.
+    relative: Option<Vec<[f32; 2]>>,
     params: &'a EcParams,
     ppd: f64,
     s_max: f64,
@@ -110,9 +113,22 @@ impl Visibility {
         let half_cell = ((params.cell_deg * 0.5 * ppd).round() as usize).max(1);
         let sal = saliency(inputs.importance, w, h, half_cell);
         let highest = inputs.importance.iter().copied().fold(0.0f32, f32::max) as f64;
+        let px_per_deg_s = ppd / params.fps;
+        let relative = inputs.pursuit.map(|target| {
+            inputs
+                .motion
+                .par_iter()
+                .zip(target)
+                .map(|(m, &t)| {
+                    let eye = params.tracking.eye_motion(t, px_per_deg_s);
+                    [(m[0] as f64 - eye[0]) as f32, (m[1] as f64 - eye[1]) as f32]
+                })
+                .collect()
+        });
         let ctx = Ctx {
             inputs,
             sal: &sal,
+            relative,
             params,
             ppd,
             s_max: params.tracking.s_max(highest),
@@ -222,10 +238,9 @@ impl Ctx<'_> {
                 let mi = inputs.motion[i];
                 m[0] += mi[0] as f64;
                 m[1] += mi[1] as f64;
-                if let Some(target) = inputs.pursuit {
-                    let eye = p.tracking.eye_motion(target[i], px_per_deg_s);
-                    rel[0] += mi[0] as f64 - eye[0];
-                    rel[1] += mi[1] as f64 - eye[1];
+                if let Some(r) = &self.relative {
+                    rel[0] += r[i][0] as f64;
+                    rel[1] += r[i][1] as f64;
                 }
                 sal = sal.max(self.sal[i]);
                 ecc = ecc.min(inputs.eccentricity.map_or(0.0, |e| e[i]));
@@ -240,7 +255,7 @@ impl Ctx<'_> {
         if p.shutter > 0.0 && streak * streak >= 4.0 * rad2 {
             return None;
         }
-        let v_r = match inputs.pursuit {
+        let v_r = match self.relative {
             Some(_) => p
                 .tracking
                 .relative_velocity((rel[0] / pixels).hypot(rel[1] / pixels) / px_per_deg_s),
