@@ -429,13 +429,17 @@ pub fn render(job: &RenderJob) -> Result<String> {
         .expect("the template is valid"),
     );
     let mut totals = [0.0f64; attend_framework::STAGES.len()];
+    let mut scene_total = 0.0f64;
+    let mut stops: Vec<(&'static str, u32)> = Vec::new();
     let (mut samples, mut rays) = (0u64, 0u64);
     let start = Instant::now();
     for f in first..job.frames.end {
         let t = shot.frames.time(f);
         let frame_start = Instant::now();
         let importance = shot.task.at_frame(f);
+        // The scene at the frame's time: animation, the instance BVH, the cameras.
         let renderer = traced_frame(shot, &meshes, f, job.seed)?;
+        let scene_s = frame_start.elapsed().as_secs_f64();
         let pixels = shot.resolution[0] as u64 * shot.resolution[1] as u64;
         let (samples_budget, rays_budget, seconds_budget) =
             with_carry(job, carry, pixels * attend_framework::MAX_SAMPLES_PER_PIXEL);
@@ -501,7 +505,12 @@ pub fn render(job: &RenderJob) -> Result<String> {
         }
         samples += s.samples;
         rays += s.rays;
-        let mut stages = String::new();
+        scene_total += scene_s;
+        match stops.iter_mut().find(|(n, _)| *n == s.stop.name()) {
+            Some((_, k)) => *k += 1,
+            None => stops.push((s.stop.name(), 1)),
+        }
+        let mut stages = format!("\"scene\":{scene_s:.6},");
         for (k, n) in attend_framework::STAGES.iter().enumerate() {
             let _ = write!(stages, "\"{n}\":{:.6},", s.seconds[k]);
         }
@@ -544,7 +553,7 @@ pub fn render(job: &RenderJob) -> Result<String> {
     );
     let _ = writeln!(
         summary,
-        "time per stage (all frames): object map {:.2} s, first-order samples {:.2} s, IBR {:.2} s, error map {:.2} s, EC map {:.2} s, ordering {:.2} s, refinement {:.2} s, filtering {:.2} s; outside shading: {:.1} %",
+        "time per stage (all frames): scene update {scene_total:.2} s, object map {:.2} s, first-order samples {:.2} s, IBR {:.2} s, error map {:.2} s, EC map {:.2} s, ordering {:.2} s, refinement {:.2} s, filtering {:.2} s; outside shading: {:.1} %",
         totals[0],
         totals[1],
         totals[2],
@@ -553,9 +562,15 @@ pub fn render(job: &RenderJob) -> Result<String> {
         totals[5],
         totals[6],
         totals[7],
-        100.0 * (totals[0] + totals[2] + totals[3] + totals[4] + totals[5] + totals[7])
-            / totals.iter().sum::<f64>().max(1e-9)
+        100.0
+            * (scene_total + totals[0] + totals[2] + totals[3] + totals[4] + totals[5] + totals[7])
+            / (scene_total + totals.iter().sum::<f64>()).max(1e-9)
     );
+    let stopped: Vec<String> = stops
+        .iter()
+        .map(|(why, k)| format!("{k} on {why}"))
+        .collect();
+    let _ = writeln!(summary, "frames stopped: {}", stopped.join(", "));
     Ok(summary)
 }
 

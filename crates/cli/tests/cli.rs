@@ -506,3 +506,53 @@ fn frame_time_bench_reports_the_spread_around_the_budget() {
     let (ok, _, err) = attend(&["bench", "sideways"]);
     assert!(!ok && err.contains("speedup or frame-time"), "{err}");
 }
+
+/// `bench speedup` on a tiny frame of the demo: every mode's errors by region, the
+/// equal-spp curve, the matching budget confirmed by a render, the saving; a saved
+/// reference read back gives the same report; bad requests are refused.
+#[test]
+fn speedup_bench_measures_every_mode_against_plain_rendering() {
+    let d = temp("speedup");
+    let reference = d.join("reference.exr");
+    let base = [
+        "bench", "speedup", "--size", "48x36", "--spp", "2", "--seeds", "2", "--frame", "24",
+    ];
+    let mut args = base.to_vec();
+    let r = reference.to_str().unwrap();
+    args.extend(["--reference-spp", "32", "--save-reference", r]);
+    let (ok, out, err) = attend(&args);
+    assert!(ok, "{err}");
+    for needle in [
+        "uniform ",
+        "adaptive ",
+        "task ",
+        "equal spp, task relMSE:",
+        "saving at equal task quality:",
+        "under 1024 spp",
+    ] {
+        assert!(out.contains(needle), "missing {needle:?} in\n{out}");
+    }
+    assert!(reference.exists());
+    let mut again = base.to_vec();
+    again.extend(["--reference", r]);
+    let (ok, out2, err) = attend(&again);
+    assert!(ok, "{err}");
+    // The errors are the same against the reference read back (only timings differ).
+    let curve = |s: &str| {
+        s.lines()
+            .find(|l| l.contains("equal spp, task relMSE:"))
+            .map(str::to_owned)
+    };
+    assert_eq!(curve(&out), curve(&out2));
+    for (bad, needle) in [
+        (vec!["bench", "speedup", "--seeds", "0"], "--seeds"),
+        (vec!["bench", "speedup", "--spp", "0"], "--spp 0"),
+        (
+            vec!["bench", "speedup", "--size", "32x24", "--reference", r],
+            "48×36 pixels",
+        ),
+    ] {
+        let (ok, _, err) = attend(&bad);
+        assert!(!ok && err.contains(needle), "{bad:?}: {err}");
+    }
+}

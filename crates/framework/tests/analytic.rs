@@ -298,19 +298,79 @@ fn ray_budget_is_never_exceeded() {
 
 #[test]
 fn time_budget_stops_the_frame() {
-    let r = bands(0.2);
+    /// Bands whose samples take a while, so that the frame needs its time budget.
+    struct Slow(Bands);
+    impl Renderer for Slow {
+        fn size(&self) -> [u32; 2] {
+            self.0.size()
+        }
+        fn primary(&self, x: u32, y: u32) -> Primary {
+            self.0.primary(x, y)
+        }
+        fn shade(&self, x: u32, y: u32, k: u32, q: Quality) -> Shaded {
+            std::thread::sleep(std::time::Duration::from_micros(20));
+            self.0.shade(x, y, k, q)
+        }
+    }
+    let r = Slow(bands(0.2));
+    let budget = 0.3;
     let settings = FrameSettings {
         samples: u64::MAX,
-        seconds: Some(0.05),
+        seconds: Some(budget),
         ..FrameSettings::default()
     };
+    let t = std::time::Instant::now();
     let f = render_frame(&r, &[1.0, 1.0], &settings, None);
+    let elapsed = t.elapsed().as_secs_f64();
+    assert_eq!(f.stats.stop, Stop::Time);
+    // It ran to its budget, and past it by at most one round: a full pass of W·H
+    // samples at 20 µs each on one thread (a generous bound on a loaded machine).
+    let pass = (96 * 64) as f64 * 20e-6;
     assert!(
-        matches!(f.stats.stop, Stop::Samples | Stop::Rays | Stop::Time),
-        "{:?}",
-        f.stats.stop
+        elapsed >= budget,
+        "stopped after {elapsed:.3} s of a {budget} s budget"
+    );
+    assert!(
+        elapsed < budget + 2.0 * pass + 0.5,
+        "{elapsed:.3} s for a {budget} s budget"
     );
     assert!(f.stats.samples > 0);
+}
+
+/// Each destination pixel is divided by the weight it received (ranimove's
+/// `filter_frame`): a frame of one colour stays that colour whatever moves, where a smear
+/// that only adds would brighten the pixels a streak passes over and darken those it
+/// leaves.
+#[test]
+fn motion_blur_keeps_a_plain_frame_plain() {
+    use attend_framework::Maps;
+    use attend_framework::blur::motion_blur;
+    let (w, h) = (40usize, 30usize);
+    let n = w * h;
+    let mut maps = Maps {
+        width: w,
+        height: h,
+        object: vec![0; n],
+        depth: vec![1.0; n],
+        motion: vec![[0.0; 2]; n],
+        motion_known: vec![true; n],
+        previous_depth: vec![Some(1.0); n],
+        task: vec![1.0; n],
+        boundary: vec![false; n],
+    };
+    // A block moving fast to the right over a still background.
+    for y in 10..20 {
+        for x in 5..15 {
+            maps.motion[y * w + x] = [-9.0, 0.0];
+        }
+    }
+    let px = vec![[0.4f32, 0.5, 0.6]; n];
+    let out = motion_blur(&px, &maps, 1.0);
+    for (i, c) in out.iter().enumerate() {
+        for (a, b) in c.iter().zip([0.4f32, 0.5, 0.6]) {
+            assert!((a - b).abs() < 1e-5, "pixel {i}: {c:?}");
+        }
+    }
 }
 
 #[test]

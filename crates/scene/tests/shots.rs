@@ -275,3 +275,44 @@ fn repository_shots_load() {
     }
     assert!(n >= 1);
 }
+
+/// The `[model]` section: a preset, any of its terms, and errors that name the key.
+#[test]
+fn model_section_selects_the_paper_or_any_term() {
+    use attend_scene::shot::{
+        EccentricitySpec, EstimatorSpec, FirstOrderSpec, ModelPreset, PursuitSpec,
+    };
+    let base = "scene = \"builtin:office\"\n";
+    let s = shot(base).unwrap();
+    assert_eq!(s.model, attend_scene::ModelSpec::default());
+    let s = shot(&format!(
+        "{base}[model]\npreset = \"paper\"\neccentricity = \"geisler-perry\"\neccentricity_e2_deg = 3.0\npursuit = \"saliency\"\nfirst_order = \"1/16\"\ncell_deg = 1.0\nequal_share = 0.5\n"
+    ))
+    .unwrap();
+    assert_eq!(s.model.preset, ModelPreset::Paper);
+    assert_eq!(s.model.eccentricity, Some(EccentricitySpec::GeislerPerry));
+    assert_eq!(s.model.eccentricity_e2_deg, Some(3.0));
+    assert_eq!(s.model.pursuit, Some(PursuitSpec::Saliency));
+    assert_eq!(s.model.first_order, Some(FirstOrderSpec::OneInSixteen));
+    assert_eq!(
+        (s.model.cell_deg, s.model.equal_share),
+        (Some(1.0), Some(0.5))
+    );
+    let s = shot(&format!(
+        "{base}[model]\nestimator = \"paper\"\npilot_samples = 1\n"
+    ))
+    .unwrap();
+    assert_eq!(s.model.estimator, Some(EstimatorSpec::Paper));
+    for (body, needle) in [
+        ("[model]\nestimatr = \"pilot\"\n", "estimatr"),
+        ("[model]\neccentricity = \"steep\"\n", "steep"),
+        ("[model]\nequal_share = 1.0\n", "equal_share = 1"),
+        ("[model]\npooling = 0.5\n", "pooling = 0.5"),
+        ("[model]\ncell_deg = -2\n", "cell_deg = -2"),
+        ("[model]\npilot_samples = 1\n", "pilot estimator"),
+        ("[model]\npilot_samples = 40\n", "pilot_samples = 40"),
+    ] {
+        let e = err(&format!("{base}{body}"));
+        assert!(e.contains(needle) && e.contains("test.toml"), "{body}: {e}");
+    }
+}
