@@ -206,8 +206,9 @@ impl<'a> EqualSpp<'a> {
     }
 }
 
-/// Runs the benchmark and returns its report.
-pub fn speedup(job: &SpeedupJob) -> Result<String> {
+/// Runs the benchmark, writing its report to `report` line by line as each measurement
+/// completes (a run at several budgets takes minutes).
+pub fn speedup(job: &SpeedupJob, report: &mut dyn std::io::Write) -> Result<()> {
     let shot = job.shot;
     if job.frame >= shot.frames.count {
         bail!(
@@ -226,7 +227,6 @@ pub fn speedup(job: &SpeedupJob) -> Result<String> {
     let meshes = MeshBvhs::build(&shot.scene);
     let size = shot.resolution;
     let n = (size[0] * size[1]) as usize;
-    let mut report = String::new();
     let t = Instant::now();
     let reference: Vec<[f32; 3]> = match &job.reference {
         Reference::File(path) => {
@@ -431,7 +431,8 @@ pub fn speedup(job: &SpeedupJob) -> Result<String> {
             }
         }
     }
-    Ok(report)
+    report.flush()?;
+    Ok(())
 }
 
 /// What `attend bench frame-time` measures.

@@ -110,26 +110,36 @@ enum Command {
         /// Frames A..B (A included, B not; default: all).
         #[arg(long, value_parser = parse_range)]
         frames: Option<std::ops::Range<u32>>,
-        /// Samples per frame, first order included (deterministic budget; default: the
-        /// shot's `[budget]`, else 4 per pixel).
-        #[arg(long)]
-        samples_per_frame: Option<u64>,
+        /// Average samples per pixel and frame, first order included (deterministic; may
+        /// be fractional, e.g. 0.5). Any budget given here replaces the shot's
+        /// `[budget]`; with none, the shot's applies, else 4 per pixel.
+        #[arg(long, conflicts_with = "samples_per_frame", allow_hyphen_values = true)]
+        spp: Option<f64>,
+        /// Samples per frame, first order included (deterministic budget).
+        #[arg(long, allow_hyphen_values = true)]
+        samples_per_frame: Option<i64>,
         /// Rays per frame (deterministic, never exceeded).
-        #[arg(long)]
-        rays_per_frame: Option<u64>,
+        #[arg(long, allow_hyphen_values = true)]
+        rays_per_frame: Option<i64>,
         /// Wall-clock seconds per frame (checked between refinement batches).
-        #[arg(long)]
+        #[arg(long, allow_hyphen_values = true)]
         seconds_per_frame: Option<f64>,
         /// Shutter fraction for motion blur and its masking in the EC map (0 = none).
-        #[arg(long)]
+        #[arg(long, allow_hyphen_values = true)]
         shutter: Option<f32>,
         /// Stop a frame as soon as no error is conspicuous (within the budget).
-        #[arg(long)]
+        #[arg(long, overrides_with = "no_until_invisible")]
         until_invisible: bool,
+        /// Do not stop early, even where the shot's `[budget]` says `until_invisible`.
+        #[arg(long, overrides_with = "until_invisible")]
+        no_until_invisible: bool,
         /// Carry each frame's unspent budget (samples, rays or seconds) to the next frame,
         /// up to 4 frames' worth.
-        #[arg(long)]
+        #[arg(long, overrides_with = "no_carry_over")]
         carry_over: bool,
+        /// Do not carry budget over, even where the shot's `[budget]` says `carry_over`.
+        #[arg(long, overrides_with = "carry_over")]
+        no_carry_over: bool,
         /// task (the paper's framework), adaptive (error-driven, task-blind) or uniform
         /// (equal samples per pixel: the baseline).
         #[arg(long, value_enum, default_value_t = ModeArg::Task)]
@@ -207,6 +217,106 @@ enum Command {
 
 /// Most samples per pixel `attend still` accepts.
 const MAX_SPP: u32 = 1 << 20;
+
+/// Average samples per pixel of `attend render`'s budget when none is given.
+const DEFAULT_RENDER_SPP: u64 = 4;
+
+/// A sample budget as given: per pixel (`--spp`) or per frame.
+#[derive(Clone, Copy, Debug)]
+enum SampleBudget {
+    PerPixel(f64),
+    PerFrame(i64),
+}
+
+/// `attend render`'s budget as given, from the command line or the shot.
+#[derive(Clone, Copy, Debug)]
+struct RenderBudget {
+    samples: Option<SampleBudget>,
+    rays: Option<i64>,
+    seconds: Option<f64>,
+}
+
+impl RenderBudget {
+    /// Samples, rays and seconds per frame for a `size` frame, checked: each in range,
+    /// and a sample or ray budget large enough for the first-order pass (below it most
+    /// pixels would stay unsampled — black). Errors name the shot's keys where the
+    /// budget is the shot's, else the options.
+    fn resolve(
+        self,
+        size: [u32; 2],
+        settings: &attend_framework::FrameSettings,
+        from_shot: bool,
+    ) -> Result<(u64, Option<u64>, Option<f64>)> {
+        let name = |flag: &str, key: &str| {
+            if from_shot {
+                format!("[budget] {key}")
+            } else {
+                format!("--{flag}")
+            }
+        };
+        let pixels = size[0] as u64 * size[1] as u64;
+        let cap = pixels * MAX_SPP as u64;
+        let first = settings.first_order_samples(size[0] as usize, size[1] as usize);
+        let first_note = |what: &str| {
+            format!(
+                "the first-order pass alone takes {first} {what} at {}×{} (an average of {:.3} per pixel); a smaller budget leaves most pixels unsampled",
+                size[0],
+                size[1],
+                first as f64 / pixels as f64
+            )
+        };
+        let rays = match self.rays {
+            None => None,
+            Some(r) if r < 1 => bail!(
+                "{} {r}: expected a positive number of rays",
+                name("rays-per-frame", "rays_per_frame")
+            ),
+            Some(r) if (r as u64) < first => bail!(
+                "{} {r}: {}",
+                name("rays-per-frame", "rays_per_frame"),
+                first_note("rays at least")
+            ),
+            Some(r) => Some(r as u64),
+        };
+        let seconds = match self.seconds {
+            Some(t) if !(t > 0.0 && t.is_finite()) => bail!(
+                "{} {t}: expected a positive number of seconds",
+                name("seconds-per-frame", "seconds_per_frame")
+            ),
+            t => t,
+        };
+        let samples = match self.samples {
+            None if rays.is_some() || seconds.is_some() => cap,
+            None => DEFAULT_RENDER_SPP * pixels,
+            Some(SampleBudget::PerPixel(spp)) => {
+                if !(spp > 0.0 && spp <= MAX_SPP as f64) {
+                    bail!(
+                        "--spp {spp}: expected an average above 0 and at most {MAX_SPP} samples per pixel"
+                    );
+                }
+                let n = (spp * pixels as f64).ceil() as u64;
+                if n < first {
+                    bail!("--spp {spp}: {}", first_note("samples"));
+                }
+                n
+            }
+            Some(SampleBudget::PerFrame(n)) => {
+                let key = name("samples-per-frame", "samples_per_frame");
+                if n < 1 || n as u64 > cap {
+                    bail!("{key} {n}: expected 1 to {cap} ({MAX_SPP} per pixel)");
+                }
+                if (n as u64) < first {
+                    bail!(
+                        "{key} {n}: {} (or give --spp, per pixel)",
+                        first_note("samples")
+                    );
+                }
+                n as u64
+            }
+        };
+        Ok((samples, rays, seconds))
+    }
+}
 
 /// `--mode`.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
@@ -516,12 +626,15 @@ fn run(cli: Cli) -> Result<()> {
             file,
             demo,
             frames,
+            spp,
             samples_per_frame,
             rays_per_frame,
             seconds_per_frame,
             shutter,
             until_invisible,
+            no_until_invisible,
             carry_over,
+            no_carry_over,
             mode,
             maps,
             out,
@@ -534,28 +647,37 @@ fn run(cli: Cli) -> Result<()> {
                 (None, false) => bail!("give a shot file, or --demo for the built-in shot"),
             };
             let mode = mode.into();
-            let pixels = shot.resolution[0] as u64 * shot.resolution[1] as u64;
             let b = &shot.budget;
-            let rays = rays_per_frame.or(b.rays_per_frame);
-            let seconds = seconds_per_frame.or(b.seconds_per_frame);
-            let cap = pixels * MAX_SPP as u64;
-            let default_samples = if rays.is_some() || seconds.is_some() {
-                cap
+            let cli = [
+                spp.is_some(),
+                samples_per_frame.is_some(),
+                rays_per_frame.is_some(),
+                seconds_per_frame.is_some(),
+            ];
+            let (budget, from_shot) = if cli.iter().any(|&c| c) {
+                let samples = match (spp, samples_per_frame) {
+                    (Some(s), _) => Some(SampleBudget::PerPixel(s)),
+                    (None, Some(n)) => Some(SampleBudget::PerFrame(n)),
+                    (None, None) => None,
+                };
+                let budget = RenderBudget {
+                    samples,
+                    rays: rays_per_frame,
+                    seconds: seconds_per_frame,
+                };
+                (budget, false)
             } else {
-                4 * pixels
+                let budget = RenderBudget {
+                    samples: b
+                        .samples_per_frame
+                        .map(|n| SampleBudget::PerFrame(n as i64)),
+                    rays: b.rays_per_frame.map(|n| n as i64),
+                    seconds: b.seconds_per_frame,
+                };
+                (budget, true)
             };
-            let samples = samples_per_frame
-                .or(b.samples_per_frame)
-                .unwrap_or(default_samples);
-            if samples == 0 || samples > cap {
-                bail!("--samples-per-frame {samples}: expected 1 to {cap} ({MAX_SPP} per pixel)");
-            }
-            if rays == Some(0) {
-                bail!("--rays-per-frame must be at least 1");
-            }
-            if seconds.is_some_and(|s| !(s > 0.0 && s.is_finite())) {
-                bail!("--seconds-per-frame must be a positive number of seconds");
-            }
+            let settings = render::frame_settings(&shot, 0.0, b.jnd);
+            let (samples, rays, seconds) = budget.resolve(shot.resolution, &settings, from_shot)?;
             let shutter = shutter.unwrap_or(shot.frames.shutter);
             if !(0.0..=1.0).contains(&shutter) {
                 bail!("--shutter {shutter}: expected a fraction in [0, 1]");
@@ -568,8 +690,8 @@ fn run(cli: Cli) -> Result<()> {
                 seconds,
                 shutter,
                 jnd: b.jnd,
-                until_invisible: until_invisible || b.until_invisible,
-                carry_over: carry_over || b.carry_over,
+                until_invisible: !no_until_invisible && (until_invisible || b.until_invisible),
+                carry_over: !no_carry_over && (carry_over || b.carry_over),
                 mode,
                 maps,
                 out: &out,
@@ -645,7 +767,7 @@ fn run(cli: Cli) -> Result<()> {
                 seeds,
                 settings,
             };
-            print!("{}", bench::speedup(&job)?);
+            bench::speedup(&job, &mut std::io::stdout())?;
         }
         Command::Demo { out, spp, frames } => {
             let start = Instant::now();

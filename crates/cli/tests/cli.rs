@@ -556,3 +556,103 @@ fn speedup_bench_measures_every_mode_against_plain_rendering() {
         assert!(!ok && err.contains(needle), "{bad:?}: {err}");
     }
 }
+
+/// Issue #18 items 1, 3 and 5: a per-pixel `--spp`, budgets too small for the first-order
+/// pass refused before anything is written, a command-line budget replacing the shot's,
+/// and negative numbers reaching the range checks.
+#[test]
+fn render_budgets_are_checked_and_replace_the_shots() {
+    let d = temp("budget");
+    let shot = d.join("small.toml");
+    // 40×30 = 1200 pixels: the 1-in-8 first-order pattern has 150, two pilot samples
+    // each, so the first-order pass takes 300 samples.
+    std::fs::write(
+        &shot,
+        "scene = \"builtin:office\"\nresolution = [40, 30]\n[frames]\ncount = 2\n\
+         [camera]\nkeys = [{ time = 0.0, eye = [0, 1.5, 2.5], target = [0, 0.9, -1.6] }]\n[task.importance]\n\"teapot_*\" = 3\n[budget]\nsamples_per_frame = 600\nuntil_invisible = true\n",
+    )
+    .unwrap();
+    let shot = shot.to_str().unwrap();
+    let out = d.join("out");
+    let out_s = out.to_str().unwrap();
+    for (args, needle) in [
+        (
+            vec!["--samples-per-frame", "4"],
+            "--samples-per-frame 4: the first-order pass alone takes 300 samples at 40×30",
+        ),
+        (
+            vec!["--spp", "0.1"],
+            "--spp 0.1: the first-order pass alone takes 300 samples",
+        ),
+        (
+            vec!["--rays-per-frame", "100"],
+            "--rays-per-frame 100: the first-order pass alone takes 300 rays at least",
+        ),
+        (vec!["--spp", "0"], "--spp 0: expected an average above 0"),
+        (
+            vec!["--samples-per-frame", "-5"],
+            "--samples-per-frame -5: expected 1 to",
+        ),
+        (
+            vec!["--seconds-per-frame", "-1"],
+            "--seconds-per-frame -1: expected a positive number of seconds",
+        ),
+        (
+            vec!["--shutter", "-0.5"],
+            "--shutter -0.5: expected a fraction in [0, 1]",
+        ),
+    ] {
+        let mut a = vec!["render", shot, "--frames", "0..1", "--out", out_s];
+        a.extend(args.iter());
+        let (ok, _, err) = attend(&a);
+        assert!(!ok, "{args:?} must be refused");
+        assert!(err.contains(needle), "{args:?}: {err}");
+        assert!(
+            !out.join("frame_0000.exr").exists(),
+            "{args:?} wrote a frame"
+        );
+    }
+    let stats =
+        |o: &std::path::Path| -> String { std::fs::read_to_string(o.join("stats.jsonl")).unwrap() };
+    // The shot's budget: 600 samples, stopping early once nothing is conspicuous.
+    let (ok, _, err) = attend(&["render", shot, "--frames", "0..1", "--out", out_s]);
+    assert!(ok, "{err}");
+    let s = stats(&out);
+    assert!(
+        s.contains("\"samples\":") && !s.contains("\"samples\":0,"),
+        "{s}"
+    );
+    // `--spp 1.5` replaces it (1800 samples) and `--no-until-invisible` spends them all.
+    let out2 = d.join("out2");
+    let (ok, _, err) = attend(&[
+        "render",
+        shot,
+        "--frames",
+        "0..1",
+        "--spp",
+        "1.5",
+        "--no-until-invisible",
+        "--out",
+        out2.to_str().unwrap(),
+    ]);
+    assert!(ok, "{err}");
+    let s = stats(&out2);
+    assert!(s.contains("\"samples\":1800,"), "{s}");
+    assert!(s.contains("\"stop\":\"samples\""), "{s}");
+    // A time budget on the command line drops the shot's sample budget of 600.
+    let out3 = d.join("out3");
+    let (ok, _, err) = attend(&[
+        "render",
+        shot,
+        "--frames",
+        "0..1",
+        "--seconds-per-frame",
+        "0.2",
+        "--no-until-invisible",
+        "--out",
+        out3.to_str().unwrap(),
+    ]);
+    assert!(ok, "{err}");
+    let s = stats(&out3);
+    assert!(s.contains("\"stop\":\"time\""), "{s}");
+}

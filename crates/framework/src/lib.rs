@@ -207,6 +207,25 @@ impl FrameSettings {
             ..Self::default()
         }
     }
+
+    /// The most samples the first-order pass of a `width`×`height` frame takes (its
+    /// pattern's pixels times the pilot's samples; background pixels stop after one). A
+    /// sample or ray budget below it leaves most of the frame unsampled, black after the
+    /// fill: callers should refuse it.
+    pub fn first_order_samples(&self, width: usize, height: usize) -> u64 {
+        let pixels = (0..height)
+            .map(|y| {
+                (0..width)
+                    .filter(|&x| self.first_order.contains(x, y))
+                    .count() as u64
+            })
+            .sum::<u64>();
+        let passes = match self.estimator {
+            Estimator::Pilot => self.pilot_samples.max(1) as u64,
+            Estimator::Paper => 1,
+        };
+        pixels * passes
+    }
 }
 
 /// Why a frame stopped refining.
