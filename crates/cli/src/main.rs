@@ -209,7 +209,7 @@ enum Command {
         /// Image size as WIDTHxHEIGHT (default: the shot's resolution).
         #[arg(long, value_parser = parse_size)]
         size: Option<[u32; 2]>,
-        /// Output PNG.
+        /// Output image: .png (sRGB) or .exr (linear).
         #[arg(long, default_value = "preview.png")]
         out: PathBuf,
     },
@@ -417,13 +417,14 @@ fn open(file: &str) -> Result<Shot> {
 }
 
 fn render_preview(shot: &Shot, time: f32, size: [u32; 2], out: &Path) -> Result<()> {
+    let format = output::check_image_output(out)?;
     let view = shot.camera_at(time)?;
     let at = shot.scene.at(time, 0.0);
     let meshes = MeshBvhs::build(&shot.scene);
     let bvh = SceneBvh::new(&meshes, &at);
     let camera = Camera::new(view, size);
     let img = preview(&shot.scene, &at, &bvh, &camera);
-    output::write_png(out, &img, size, 0.0)
+    output::write_image(out, format, &img, size, 0.0)
 }
 
 /// The whole cause chain on one line, without a backtrace; a cause whose text the
@@ -506,7 +507,7 @@ fn run(cli: Cli) -> Result<()> {
             if clamp.is_some_and(|c| !(c > 0.0 && c.is_finite())) {
                 bail!("--clamp must be a positive luminance");
             }
-            let format = output::ImageFormat::from_path(&out)?;
+            let format = output::check_image_output(&out)?;
             let view = match &camera {
                 Some(name) => {
                     let i = shot
@@ -578,12 +579,7 @@ fn run(cli: Cli) -> Result<()> {
                 let still = rendered.still;
                 let render_s = render_start.elapsed().as_secs_f64();
                 bar.finish_and_clear();
-                match format {
-                    output::ImageFormat::Exr => output::write_exr(&out, &still.pixels, size)?,
-                    output::ImageFormat::Png => {
-                        output::write_png(&out, &still.pixels, size, exposure)?
-                    }
-                }
+                output::write_image(&out, format, &still.pixels, size, exposure)?;
                 println!(
                     "wrote {}: {} still, {}×{}, {} samples ({:.3} per pixel), {:.2} s",
                     out.display(),
@@ -601,10 +597,7 @@ fn run(cli: Cli) -> Result<()> {
             let img = tracer.render(spp, &|n| bar.inc(n as u64));
             let render_s = render_start.elapsed().as_secs_f64();
             bar.finish_and_clear();
-            match format {
-                output::ImageFormat::Exr => output::write_exr(&out, &img.pixels, size)?,
-                output::ImageFormat::Png => output::write_png(&out, &img.pixels, size, exposure)?,
-            }
+            output::write_image(&out, format, &img.pixels, size, exposure)?;
             println!(
                 "wrote {}: {}×{}, {} spp, {:.2} s ({:.2} s rendering), {} samples, {:.2} M rays/s{}",
                 out.display(),

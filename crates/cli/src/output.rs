@@ -33,12 +33,48 @@ impl ImageFormat {
     }
 }
 
+/// The folder a file path writes into (`.` for a bare name).
+fn folder_of(path: &Path) -> &Path {
+    path.parent()
+        .filter(|p| !p.as_os_str().is_empty())
+        .unwrap_or(Path::new("."))
+}
+
+/// Checks, before any work, that an image can be written to `path`: its extension names
+/// a format we write, its folder exists (made if missing) and a file can be created in
+/// it. Returns the format.
+pub fn check_image_output(path: &Path) -> Result<ImageFormat> {
+    let format = ImageFormat::from_path(path)?;
+    let dir = folder_of(path);
+    std::fs::create_dir_all(dir)
+        .with_context(|| format!("{}: cannot create its folder", path.display()))?;
+    let name = path
+        .file_name()
+        .with_context(|| format!("{} is not a file path", path.display()))?;
+    let probe = dir.join(format!(".{}.probe", name.to_string_lossy()));
+    std::fs::File::create(&probe)
+        .with_context(|| format!("{}: cannot create a file in its folder", path.display()))?;
+    let _ = std::fs::remove_file(&probe);
+    Ok(format)
+}
+
+/// Writes linear RGB `pixels` in `format` (PNG after 2^`exposure_ev`; EXR as it is).
+pub fn write_image(
+    path: &Path,
+    format: ImageFormat,
+    pixels: &[Vec3],
+    size: [u32; 2],
+    exposure_ev: f32,
+) -> Result<()> {
+    match format {
+        ImageFormat::Exr => write_exr(path, pixels, size),
+        ImageFormat::Png => write_png(path, pixels, size, exposure_ev),
+    }
+}
+
 /// Writes `bytes` to `path` atomically.
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
-    let dir = path
-        .parent()
-        .filter(|p| !p.as_os_str().is_empty())
-        .unwrap_or(Path::new("."));
+    let dir = folder_of(path);
     let name = path
         .file_name()
         .with_context(|| format!("{} is not a file path", path.display()))?;

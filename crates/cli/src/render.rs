@@ -535,7 +535,11 @@ pub fn render(job: &RenderJob) -> Result<String> {
             &job.out.join(checkpoint::FILE),
             &checkpoint::encode(&key, f, carry, &state),
         )?;
-        bar.set_message(format!("{} samples", s.samples));
+        bar.set_message(format!(
+            "frame {f}: {} samples, stopped on {}",
+            s.samples,
+            s.stop.name()
+        ));
         bar.inc(1);
         previous_frame = Some(state);
     }

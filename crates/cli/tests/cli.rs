@@ -656,3 +656,46 @@ fn render_budgets_are_checked_and_replace_the_shots() {
     let s = stats(&out3);
     assert!(s.contains("\"stop\":\"time\""), "{s}");
 }
+
+/// Issue #18 item 4: outputs are checked before the work, and written in the format
+/// their extension names.
+#[test]
+fn outputs_are_checked_before_rendering() {
+    let d = temp("outputs");
+    let file = d.join("a-file");
+    std::fs::write(&file, "not a folder").unwrap();
+    let blocked = file.join("x.png");
+    for cmd in [
+        vec!["still", "builtin:demo", "--spp", "1", "--size", "16x12"],
+        vec!["preview", "builtin:demo", "--size", "16x12"],
+    ] {
+        let mut a = cmd.clone();
+        a.extend(["--out", blocked.to_str().unwrap()]);
+        let (ok, out, err) = attend(&a);
+        assert!(!ok, "{cmd:?}: {out}");
+        assert!(err.contains("cannot create its folder"), "{cmd:?}: {err}");
+        assert!(!out.contains("wrote"), "{cmd:?}: {out}");
+        let jpg = d.join("x.jpg");
+        let mut a = cmd.clone();
+        a.extend(["--out", jpg.to_str().unwrap()]);
+        let (ok, _, err) = attend(&a);
+        assert!(
+            !ok && err.contains("expected an .exr or .png"),
+            "{cmd:?}: {err}"
+        );
+        assert!(!jpg.exists());
+    }
+    let exr = d.join("p.exr");
+    let (ok, _, err) = attend(&[
+        "preview",
+        "builtin:demo",
+        "--size",
+        "16x12",
+        "--out",
+        exr.to_str().unwrap(),
+    ]);
+    assert!(ok, "{err}");
+    // OpenEXR's magic number.
+    assert_eq!(std::fs::read(&exr).unwrap()[..4], [0x76, 0x2f, 0x31, 0x01]);
+    assert!(exr_ok(&exr));
+}
