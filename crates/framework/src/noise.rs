@@ -60,9 +60,14 @@ pub const RELATIVE_ERROR_FLOOR: f32 = 0.1;
 /// adaptation luminance squared. Where every pilot pixel within reach happened to
 /// return the same value (a dark corner whose paths mostly find nothing), the pooled
 /// variance is 0, which would take the pixel for noiseless and never refine it;
-/// measured on the conference room, a fifth of the frame. Two pseudo-pixels against up
-/// to 32 real ones (our choice).
-pub const NOISE_PRIOR_WEIGHT: f64 = 2.0;
+/// measured on the conference room, a fifth of the frame. The prior weighs as much as a
+/// full pool (32 pilot pixels): a pool of 2-sample pilot pixels spreads far more than the
+/// noise it estimates (the winner's curse). Measured with a weight of 2 on the conference
+/// room at 4 spp: the pixels adaptive mode gave a fifth sample had only 1.64× the relMSE
+/// of those it left at three, below the 1.67× that trade needs, and adaptive lost 2 % to
+/// plain sampling; with 32 it gains 0.9 % there and 0.4 % on the demo, and the task mode
+/// saves 6.2× instead of 5.7× (BENCHMARKS.md).
+pub const NOISE_PRIOR_WEIGHT: f64 = 32.0;
 
 /// Least reach (pixels) of the noise estimate; it reaches the adaptation window's half
 /// width (1° for the 2° cell) where that is more: the 1-in-8 pattern has 32 pilot pixels
@@ -396,11 +401,11 @@ fn adaptation(
 mod tests {
     use super::*;
 
-    /// On a flat object with known noise, σ is recovered from the neighbours, robustly: a
-    /// pilot pixel that met a firefly changes neither its own estimate (it is left out)
-    /// nor its neighbours' (clamped with the top tenth), while a region whose pilot
-    /// pixels are all noisier is seen as noisier; a region whose pilot pixels all agree
-    /// still has the prior's noise.
+    /// On a flat object with known noise, σ comes from the neighbours, robustly: a pilot
+    /// pixel that met a firefly changes neither its own estimate (it is left out) nor its
+    /// neighbours' (clamped with the top tenth), a region whose pilot pixels are all
+    /// noisier is seen as noisier (shrunk towards the frame's typical noise), and a
+    /// region whose pilot pixels all agree still has the prior's noise.
     #[test]
     fn noise_comes_from_the_neighbours_only() {
         let (w, h) = (64usize, 32usize);
@@ -424,19 +429,27 @@ mod tests {
             }
         }
         let m = NoiseModel::estimate(&s, &maps, pattern, 8);
-        // (Within 10 %: the prior, at the whole frame's typical noise, weighs in too.)
-        let near = |got: f32, want: f64| (got as f64 / want - 1.0).abs() < 0.1;
-        let calm = 0.02f64.sqrt();
-        assert!(near(m.sigma[outlier], calm), "{}", m.sigma[outlier]);
-        assert!(near(m.sigma[16 * w + 18], calm), "{}", m.sigma[16 * w + 18]);
-        assert!(near(m.sigma[4 * w + 4], calm), "{}", m.sigma[4 * w + 4]);
-        assert!(
-            near(m.sigma[16 * w + 60], 0.18f64.sqrt()),
-            "{}",
-            m.sigma[16 * w + 60]
-        );
+        // Each pool is shrunk towards the frame's typical noise with the weight of a full
+        // pool (NOISE_PRIOR_WEIGHT), so a region's σ lies between its own and the
+        // frame's, in its own order.
+        let calm = 0.02f64.sqrt() as f32;
+        let (firefly, beside) = (m.sigma[outlier], m.sigma[16 * w + 18]);
+        let calm_got = m.sigma[4 * w + 4];
+        let noisy = m.sigma[16 * w + 60];
         let quiet = m.sigma[16 * w + 40];
-        assert!(quiet > 0.0 && (quiet as f64) < 0.5 * calm, "{quiet}");
+        // The firefly (sample variance 50) leaves both within a fifth of the calm region
+        // (its neighbours' adaptation, a plain mean, rises with it, and the prior with
+        // that).
+        assert!(
+            firefly < 1.2 * calm_got && beside < 1.2 * calm_got,
+            "{firefly} {beside} {calm_got}"
+        );
+        assert!(calm_got >= calm, "{calm_got}");
+        assert!(
+            noisy > 1.5 * calm_got && noisy < 0.18f32.sqrt(),
+            "{noisy} {calm_got}"
+        );
+        assert!(quiet > 0.0 && quiet < calm_got, "{quiet} {calm_got}");
         // Adaptation: the pilot's mean 0.5 (the outlier's own mean 5 left out of its own).
         assert!((m.adaptation[outlier] - 0.5).abs() < 1e-6);
         assert!(m.adaptation[16 * w + 17] > 0.5);
