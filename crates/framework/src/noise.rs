@@ -303,28 +303,26 @@ impl NoiseModel {
 
     /// Relative noise x = σ/(√n·L) of pixel `i`'s estimate from `n` samples (∞ for none).
     pub fn relative(&self, i: usize, n: f32) -> f32 {
-        let s = self.sigma[i];
-        if s == 0.0 {
-            0.0
-        } else if n <= 0.0 {
-            f32::INFINITY
-        } else {
-            s / (n.sqrt() * self.adaptation[i])
-        }
+        self.relative_to(i, n, self.adaptation[i])
     }
 
     /// Pixel `i`'s noise relative to its own expected value: σ/(√n·√(level² + (f·white)²))
     /// with f = [`RELATIVE_ERROR_FLOOR`] — the error relMSE measures, without reading the
     /// pixel's samples (∞ for none).
     pub fn relative_to_value(&self, i: usize, n: f32) -> f32 {
+        let floor = RELATIVE_ERROR_FLOOR * self.white;
+        self.relative_to(i, n, self.level[i].hypot(floor))
+    }
+
+    /// σ/(√n·`reference`) of pixel `i`: 0 where it is noiseless, ∞ without samples.
+    fn relative_to(&self, i: usize, n: f32, reference: f32) -> f32 {
         let s = self.sigma[i];
         if s == 0.0 {
             0.0
         } else if n <= 0.0 {
             f32::INFINITY
         } else {
-            let floor = RELATIVE_ERROR_FLOOR * self.white;
-            s / (n.sqrt() * self.level[i].hypot(floor))
+            s / (n.sqrt() * reference)
         }
     }
 
