@@ -169,10 +169,10 @@ fn next_carry(
 /// shutter, noticeable difference and the `[model]` section.
 pub fn frame_settings(shot: &Shot, shutter: f32, jnd: f64) -> FrameSettings {
     use attend_framework::{Estimator, FirstOrderDensity, Ranking};
-    use attend_perception::{CsfVariant, Eccentricity, Pursuit};
+    use attend_perception::{CsfVariant, Eccentricity, Neighbourhood, Pursuit};
     use attend_scene::shot::{
         CsfSpec, EccentricitySpec, EstimatorSpec, FirstOrderSpec, ModelPreset, PursuitSpec,
-        RankingSpec,
+        RankingSpec, SaliencySpec,
     };
     let m = shot.model;
     let mut s = match m.preset {
@@ -235,6 +235,12 @@ pub fn frame_settings(shot: &Shot, shutter: f32, jnd: f64) -> FrameSettings {
         };
     }
     s.ec.cell_deg = m.cell_deg.unwrap_or(s.ec.cell_deg);
+    if let Some(n) = m.saliency {
+        s.ec.saliency = match n {
+            SaliencySpec::Disc => Neighbourhood::Disc,
+            SaliencySpec::Cross => Neighbourhood::Cross,
+        };
+    }
     if let Some(f) = m.first_order {
         s.first_order = match f {
             FirstOrderSpec::OneInEight => FirstOrderDensity::OneInEight,

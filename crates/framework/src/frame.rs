@@ -673,29 +673,32 @@ impl FrameState<'_> {
             .get_or_insert_with(|| PixelMask::from_fn(w, h, |i| !e.is_exact(i)));
         let s = &self.samples;
         let key = |i: usize| e.key(s, i);
-        let mut list = schedule::top_pixels(batch, e.primary(), candidates, key, &mut self.pool);
-        if exact {
-            list = schedule::in_rank_order(&list, key);
-        }
+        let list = schedule::top_pixels(batch, e.primary(), candidates, key, &mut self.pool);
         if list.is_empty() {
             self.stop = Some(Stop::Exhausted);
             return false;
         }
-        // A round the budget covers whole may give a pixel several samples (the pilot
-        // estimator knows each pixel's keys at any count), at most twice the round.
-        let runs = match &self.estimates {
-            Estimates::Pilot(p) if !exact => p.runs(&self.samples, &list, 2 * batch),
+        // The pilot estimator knows each pixel's keys at any count, so a round takes the
+        // batch's best samples, several a pixel where they are worth it — exactly what
+        // is left where a sample budget ends within the round. (A ray budget, which a
+        // sample may overrun, refines in rank order one sample at a time.)
+        let room = match self.budget.ray_limit {
+            None => Some(batch.min(self.budget.left() as usize)),
+            Some(_) => None,
+        };
+        let runs = match (&self.estimates, room) {
+            (Estimates::Pilot(p), Some(room)) => p.runs(&self.samples, &list, room),
             _ => None,
         };
         match runs {
-            Some(runs)
-                if !self
-                    .budget
-                    .may_end_within(runs.iter().map(|&k| k as usize).sum()) =>
-            {
-                self.refine_runs(&list, &runs)
+            Some((pixels, runs)) => self.refine_runs(&pixels, &runs),
+            None if exact => {
+                let e = &self.estimates;
+                let s = &self.samples;
+                let ranked = schedule::in_rank_order(&list, |i| e.key(s, i));
+                self.refine(&ranked, false)
             }
-            _ => self.refine(&list, !exact),
+            None => self.refine(&list, true),
         }
         self.round += 1;
         self.pool.recycle(list);

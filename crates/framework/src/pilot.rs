@@ -22,7 +22,7 @@ use crate::{Mode, Ranking};
 pub const MAX_PRIOR_WEIGHT: f32 = 65536.0;
 
 /// Most samples a pixel takes in one refinement round (see [`Pilot::runs`]).
-pub const MAX_RUN: u32 = 16;
+pub const MAX_RUN: u32 = 64;
 
 /// Rows per parallel task when re-evaluating a batch's pixels.
 const BAND_ROWS: usize = 8;
@@ -185,47 +185,93 @@ impl Pilot {
             });
     }
 
-    /// How many samples each pixel of a round's `list` (its top pixels by first key)
-    /// takes: one, and more where its key stays above the round's cut-off as samples are
-    /// added (see [`Model::further`]) — the round's greedy allocation, so that a small
-    /// region whose error dominates is not held to one sample per round (with rounds of
-    /// W·H/8 pixels, a region of a share f of the frame could otherwise take at most 8f
-    /// of the refinement). The cut-off is raised until the round takes at most `most`
-    /// samples. `None`: one each (uniform mode, which evens counts out anyway).
-    pub fn runs(&self, samples: &Samples, list: &[usize], most: usize) -> Option<Vec<u32>> {
+    /// A round's greedy allocation: the `most` samples, among those the pixels of `list`
+    /// (a round's top pixels by first key, in pixel order) could take next, whose first
+    /// keys are highest — each pixel's keys fall with its count (see [`Model::further`]),
+    /// so a pixel takes its best few at once and a pixel whose next sample is worth less
+    /// than another's third takes none. Returns the pixels that take samples (in pixel
+    /// order) and how many each. Choosing samples, not pixels, keeps a small region
+    /// whose error dominates from being held to one sample a round while the rest of the
+    /// round's pixels, however little they gain, take one each (rounds of W·H/8 pixels
+    /// would give a region of a share f of the frame at most 8f of the refinement).
+    /// `None`: one each (uniform mode, which evens counts out anyway).
+    pub fn runs(
+        &self,
+        samples: &Samples,
+        list: &[usize],
+        most: usize,
+    ) -> Option<(Vec<usize>, Vec<u32>)> {
         use rayon::prelude::*;
-        if self.model.mode == Mode::Uniform || list.is_empty() {
+        if self.model.mode == Mode::Uniform || list.is_empty() || most == 0 {
             return None;
         }
-        // Keys compare by the first; it rarely ties (see `Model::keys`). Each pixel's
-        // further samples, while their keys stay above the round's cut-off: keys fall
-        // with the count, so each pixel's list is descending.
-        let cut = list
+        // Further samples only count while above the lowest first key of the list: below
+        // it, a pixel left out of the list would be worth more.
+        let floor = list
             .iter()
             .map(|&i| self.primary[i])
             .fold(f32::INFINITY, f32::min);
-        let further: Vec<Vec<f32>> = list
+        let further: Vec<(u32, f32)> = list
             .par_iter()
-            .map(|&i| self.model.further(samples, i, cut, MAX_RUN - 1))
+            .enumerate()
+            .flat_map_iter(|(k, &i)| {
+                self.model
+                    .further(samples, i, floor, MAX_RUN - 1)
+                    .map(move |key| (k as u32, key))
+            })
             .collect();
-        let extra: usize = further.iter().map(Vec::len).sum();
-        let room = most.saturating_sub(list.len());
-        let cut = if extra <= room {
-            cut
-        } else if room == 0 {
-            f32::INFINITY
+        let mut runs = vec![0u32; list.len()];
+        if list.len() + further.len() <= most {
+            runs.iter_mut().for_each(|r| *r = 1);
+            for &(k, _) in &further {
+                runs[k as usize] += 1;
+            }
         } else {
-            // Keep the `room` best further samples of the round.
-            let mut all: Vec<f32> = further.iter().flatten().copied().collect();
-            *all.select_nth_unstable_by(room - 1, |a, b| b.total_cmp(a))
-                .1
-        };
-        Some(
-            further
-                .iter()
-                .map(|f| 1 + f.partition_point(|&k| k >= cut) as u32)
-                .collect(),
-        )
+            // The `most`-th highest key; ties at it are taken in pixel order, each
+            // pixel's in its own order (its keys fall), until `most` are taken.
+            let mut all: Vec<f32> = list.iter().map(|&i| self.primary[i]).collect();
+            all.extend(further.iter().map(|f| f.1));
+            let cut = *all
+                .select_nth_unstable_by(most - 1, |a, b| b.total_cmp(a))
+                .1;
+            let above = |key: f32| key.total_cmp(&cut).is_gt();
+            let mut ties = most
+                - list.iter().filter(|&&i| above(self.primary[i])).count()
+                - further.iter().filter(|f| above(f.1)).count();
+            let mut take = |key: f32| {
+                if above(key) {
+                    true
+                } else if key.total_cmp(&cut).is_eq() && ties > 0 {
+                    ties -= 1;
+                    true
+                } else {
+                    false
+                }
+            };
+            let mut next = 0;
+            for (k, &i) in list.iter().enumerate() {
+                if !take(self.primary[i]) {
+                    while next < further.len() && further[next].0 as usize == k {
+                        next += 1;
+                    }
+                    continue;
+                }
+                runs[k] = 1;
+                while next < further.len() && further[next].0 as usize == k {
+                    if take(further[next].1) {
+                        runs[k] += 1;
+                    }
+                    next += 1;
+                }
+            }
+        }
+        let (pixels, runs): (Vec<usize>, Vec<u32>) = list
+            .iter()
+            .zip(runs)
+            .filter(|&(_, r)| r > 0)
+            .map(|(&i, r)| (i, r))
+            .unzip();
+        Some((pixels, runs))
     }
 
     /// The current accuracy of every pixel.
@@ -378,15 +424,19 @@ impl Model {
         }
     }
 
-    /// The first keys of pixel `i`'s further samples in a round whose cut-off first key
-    /// is `cut`: those whose key, at the count they would find, stays above it — at most
-    /// `cap`, descending. (Keys fall with the count, so this is the greedy allocation of
-    /// the round: a pixel far above the cut-off takes several samples at once.)
-    fn further(&self, samples: &Samples, i: usize, cut: f32, cap: u32) -> Vec<f32> {
+    /// The first keys of pixel `i`'s further samples while they stay above `floor`: at
+    /// most `cap`, descending. (Keys fall with the count, so the greedy allocation of a
+    /// round reads them in order.)
+    fn further(
+        &self,
+        samples: &Samples,
+        i: usize,
+        floor: f32,
+        cap: u32,
+    ) -> impl Iterator<Item = f32> + '_ {
         let n = samples.worth(i);
         (1..=cap)
-            .map(|j| self.keys(i, n + j as f32).0)
-            .take_while(|&k| k > cut)
-            .collect()
+            .map(move |j| self.keys(i, n + j as f32).0)
+            .take_while(move |&k| k > floor)
     }
 }

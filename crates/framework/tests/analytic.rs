@@ -613,12 +613,12 @@ fn equal_passes_keep_a_floor_under_every_pixel() {
     assert_eq!(f.stats.samples, settings.samples);
 }
 
-/// A round gives a pixel several samples where its error dominates: a task object of
-/// 1 % of the frame, ten times as important as the rest, is not held to one sample per
-/// round of W·H/8 (which would cap a region's share of the refinement at 8 times its
-/// area; its share here is about a fifth).
+/// A round spends its samples, not its pixels, where they are worth most: what the
+/// equal passes leave goes to a small task object and its surround, and the rest of the
+/// frame keeps what the passes gave it. (Rounds of W·H/8 pixels a sample each put
+/// seven eighths of every round outside an object of 1 % of the frame.)
 #[test]
-fn rounds_give_dominant_pixels_several_samples() {
+fn what_the_equal_passes_leave_goes_to_the_task() {
     struct Spot;
     impl Renderer for Spot {
         fn size(&self) -> [u32; 2] {
@@ -635,7 +635,6 @@ fn rounds_give_dominant_pixels_several_samples() {
         }
         fn shade(&self, x: u32, y: u32, k: u32, _q: Quality) -> Shaded {
             let u = hash(((y as u64) << 40) ^ ((x as u64) << 20) ^ k as u64);
-            // Noise that stays visible for a hundred samples.
             Shaded {
                 color: [0.5 + 0.9 * (u - 0.5); 3],
                 rays: 1,
@@ -644,16 +643,37 @@ fn rounds_give_dominant_pixels_several_samples() {
     }
     let settings = FrameSettings {
         samples: 96 * 64 * 6,
-        equal_share: 0.0,
         ..FrameSettings::default()
     };
-    let f = render_frame(&Spot, &[1.0, 10.0], &settings, None);
-    let most = f.samples.count.iter().copied().max().unwrap();
-    // The first-order pixels' two samples, the first full pass and one a round.
+    let f = render_frame(&Spot, &[1.0, 3.0], &settings, None);
+    // Beyond 20 pixels of the spot (its 1° surround at this viewing distance is 15).
+    let far = |i: usize| {
+        let (x, y) = ((i % 96) as i64, (i / 96) as i64);
+        let dx = (40 - x).max(x - 47).max(0);
+        let dy = (28 - y).max(y - 35).max(0);
+        dx * dx + dy * dy > 20 * 20
+    };
+    let equal = (settings.equal_share * 6.0).ceil() as u32;
+    let (mut near, mut n_far, mut above) = (0u64, 0u64, 0u64);
+    for (i, &c) in f.samples.count.iter().enumerate() {
+        if far(i) {
+            assert!(c <= equal + 1, "pixel {i}, far from the task: {c} samples");
+            above += u64::from(c > equal);
+            n_far += 1;
+        } else {
+            near += c as u64;
+        }
+    }
     assert!(
-        most > f.stats.rounds + 3,
-        "the most sampled pixel has {most} samples after {} rounds",
-        f.stats.rounds
+        above * 100 < n_far,
+        "{above} of {n_far} pixels far from the task above the equal passes' {equal}"
+    );
+    let left = settings.samples as f64 * (1.0 - settings.equal_share);
+    let n_near = 96 * 64 - n_far;
+    let extra = near as f64 - n_near as f64 * settings.equal_share * 6.0;
+    assert!(
+        extra > 0.9 * left,
+        "{extra:.0} of the {left:.0} samples left by the equal passes near the task"
     );
     assert_eq!(f.stats.samples, settings.samples);
 }

@@ -41,8 +41,8 @@ pub mod visibility;
 
 pub use csf::{Csf, CsfVariant};
 pub use ec::{
-    Accuracy, EcMap, EcParams, FrameBuffers, FrameData, PerceptionError, ec_map, ec_map_into,
-    ec_map_update, saliency,
+    Accuracy, EcMap, EcParams, FrameBuffers, FrameData, Neighbourhood, PerceptionError, ec_map,
+    ec_map_into, ec_map_update, saliency,
 };
 pub use eccentricity::{Eccentricity, Fixation};
 pub use mask::PixelMask;

@@ -111,7 +111,7 @@ impl Visibility {
         let ppd = viewing.ppd;
         let cell = ((params.cell_deg * ppd).round() as usize).max(1);
         let half_cell = ((params.cell_deg * 0.5 * ppd).round() as usize).max(1);
-        let sal = saliency(inputs.importance, w, h, half_cell);
+        let sal = saliency(inputs.importance, w, h, half_cell, params.saliency);
         let highest = inputs.importance.iter().copied().fold(0.0f32, f32::max) as f64;
         let px_per_deg_s = ppd / params.fps;
         let relative = inputs.pursuit.map(|target| {

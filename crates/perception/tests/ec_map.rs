@@ -1,11 +1,56 @@
 //! Properties of the conspicuity formula and of the EC map on synthetic buffers.
 
 use attend_perception::{
-    Accuracy, Csf, EcParams, FrameData, Tracking, Viewing, ec_map, error_conspicuity,
+    Accuracy, Csf, EcParams, FrameData, Neighbourhood, Tracking, Viewing, ec_map,
+    error_conspicuity, saliency,
 };
 use proptest::prelude::*;
 
+/// Saliency by its definition, pixel by pixel: the largest importance within the
+/// neighbourhood, 0 where the pixel's own importance is 0.
+fn saliency_by_hand(imp: &[f32], w: usize, h: usize, d: usize, shape: Neighbourhood) -> Vec<f32> {
+    let d = d as i64;
+    (0..w * h)
+        .map(|i| {
+            let (x, y) = ((i % w) as i64, (i / w) as i64);
+            if imp[i] <= 0.0 {
+                return 0.0;
+            }
+            let mut best = imp[i];
+            for (j, &v) in imp.iter().enumerate() {
+                let (dx, dy) = ((j % w) as i64 - x, (j / w) as i64 - y);
+                let near = match shape {
+                    Neighbourhood::Disc => dx * dx + dy * dy <= d * d,
+                    Neighbourhood::Cross => {
+                        (dx == 0 && dy.abs() == d) || (dy == 0 && dx.abs() == d)
+                    }
+                };
+                if near && v > best {
+                    best = v;
+                }
+            }
+            best
+        })
+        .collect()
+}
+
 proptest! {
+    #[test]
+    fn saliency_is_the_neighbourhoods_largest_importance(
+        w in 1usize..24, h in 1usize..24, d in 1usize..6,
+        levels in proptest::collection::vec(0usize..4, 576),
+    ) {
+        // Importance 0, 1, 1.5 and 3, as task maps hold.
+        let imp: Vec<f32> = levels[..w * h].iter().map(|&l| [0.0, 1.0, 1.5, 3.0][l]).collect();
+        for shape in [Neighbourhood::Disc, Neighbourhood::Cross] {
+            prop_assert_eq!(
+                saliency(&imp, w, h, d, shape),
+                saliency_by_hand(&imp, w, h, d, shape),
+                "{:?}", shape
+            );
+        }
+    }
+
     #[test]
     fn ec_is_nonnegative_and_zero_below_threshold(
         s in 0.0f64..3.0, e in 0.0f64..2.0, rho in 0.1f64..30.0, v in 0.01f64..80.0,

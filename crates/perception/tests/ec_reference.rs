@@ -1,6 +1,8 @@
 //! The optimised EC map against a plain recursive reading of SPEC §5, on random frames.
 
-use attend_perception::{Accuracy, Csf, EcParams, FrameBuffers, Tracking, Viewing, ec_map};
+use attend_perception::{
+    Accuracy, Csf, EcParams, FrameBuffers, Neighbourhood, Tracking, Viewing, ec_map,
+};
 use proptest::prelude::*;
 
 /// SPEC §5 read literally: recursive quadtree per cell, f64 pooling, max over nodes.
@@ -195,7 +197,8 @@ proptest! {
             width: w, height: h, sum: &sum, sum_sq: &sum_sq, count: &count,
             accuracy: &accuracy, motion: &motion, importance: &importance,
         };
-        let p = EcParams { shutter, ..EcParams::default() };
+        // SPEC §5's 4-neighbour saliency (the disc is checked on its own in ec_map.rs).
+        let p = EcParams { shutter, saliency: Neighbourhood::Cross, ..EcParams::default() };
         let v = Viewing::from_ppd(ppd);
         let fast = ec_map(&b, v, &p).unwrap();
         let slow = reference(&b, v, &p);

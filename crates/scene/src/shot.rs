@@ -229,6 +229,16 @@ pub enum CsfSpec {
     Ranimove,
 }
 
+/// Which pixels around a task object share its importance (`saliency`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum SaliencySpec {
+    /// Every pixel within half a cell of it.
+    Disc,
+    /// The paper's 4-neighbour check.
+    Cross,
+}
+
 /// The first-order pattern (`first_order`).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Deserialize)]
 pub enum FirstOrderSpec {
@@ -274,6 +284,8 @@ pub struct ModelSpec {
     pub csf: Option<CsfSpec>,
     /// EC cell size in degrees (> 0; the paper's 2, ranimove's 1).
     pub cell_deg: Option<f64>,
+    /// Which pixels around a task object share its importance.
+    pub saliency: Option<SaliencySpec>,
     /// The first-order pattern.
     pub first_order: Option<FirstOrderSpec>,
     /// Samples per first-order pixel (1..=16; the pilot estimator needs 2 or more).
