@@ -3,7 +3,8 @@
 //! of the run, so a resumed run gives the same frames as an uninterrupted one.
 //!
 //! Format (little-endian): magic `ATTENDCK`, version u32, the run key (length-prefixed
-//! UTF-8), frame u32, (version 2:) the budget carried to the next frame — samples u64,
+//! UTF-8; version 3: one `name=value` line per thing the frames depend on, see
+//! [`RunKey`]), frame u32, (version 2:) the budget carried to the next frame — samples u64,
 //! rays u64, seconds f64 —, width u32, height u32, then per pixel: object u32, depth f32,
 //! sum 3×f32, sum of squares 3×f32, count u32, accuracy (tag u8, value f32). Version 1
 //! (no carried budget) is still read.
@@ -15,7 +16,62 @@ use attend_framework::{Maps, Previous, Samples};
 use attend_perception::Accuracy;
 
 const MAGIC: &[u8; 8] = b"ATTENDCK";
-const VERSION: u32 = 2;
+const VERSION: u32 = 3;
+
+/// What a run's frames depend on, thing by thing: a checkpoint continues only the run it
+/// was written for, and a refusal names what changed.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct RunKey(Vec<(String, String)>);
+
+/// Prefix of a value recorded by its fingerprint only.
+const DIGEST: &str = "digest ";
+
+impl RunKey {
+    /// Adds a value shown as it is (a setting from the command line).
+    pub fn value(mut self, name: &str, value: impl std::fmt::Display) -> Self {
+        self.0.push((name.to_owned(), value.to_string()));
+        self
+    }
+
+    /// Adds a value recorded by its fingerprint (a scene, a task).
+    pub fn digest(mut self, name: &str, fingerprint: u64) -> Self {
+        self.0
+            .push((name.to_owned(), format!("{DIGEST}{fingerprint:016x}")));
+        self
+    }
+
+    fn encode(&self) -> String {
+        self.0.iter().map(|(k, v)| format!("{k}={v}\n")).collect()
+    }
+
+    /// What differs between the run this key describes and the one a checkpoint was
+    /// written for (`stored`, its encoded key), one phrase each; `None` for a key this
+    /// attend cannot read (an older version's).
+    fn differences(&self, stored: &str) -> Option<Vec<String>> {
+        let old: Vec<(&str, &str)> = stored
+            .lines()
+            .map(|l| l.split_once('='))
+            .collect::<Option<_>>()?;
+        let find = |name: &str| old.iter().find(|(k, _)| *k == name).map(|kv| kv.1);
+        let mut out = Vec::new();
+        for (name, new) in &self.0 {
+            match find(name) {
+                Some(v) if v == new => {}
+                Some(v) if v.starts_with(DIGEST) || new.starts_with(DIGEST) => {
+                    out.push(format!("the {name} changed"))
+                }
+                Some(v) => out.push(format!("{name} {v} then, {new} now")),
+                None => out.push(format!("{name} not recorded then")),
+            }
+        }
+        for (name, _) in &old {
+            if !self.0.iter().any(|(k, _)| k == name) {
+                out.push(format!("{name} recorded then, not now"));
+            }
+        }
+        Some(out)
+    }
+}
 
 /// Budget a frame left unspent, carried to the next one (`carry_over`).
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
@@ -31,7 +87,8 @@ pub struct Carry {
 pub const FILE: &str = "checkpoint.bin";
 
 /// Encodes the state after `frame`.
-pub fn encode(key: &str, frame: u32, carry: Carry, f: &Previous) -> Vec<u8> {
+pub fn encode(key: &RunKey, frame: u32, carry: Carry, f: &Previous) -> Vec<u8> {
+    let key = key.encode();
     let m = &f.maps;
     let n = m.width * m.height;
     let mut b = Vec::with_capacity(32 + key.len() + n * 45);
@@ -95,8 +152,8 @@ impl Reader<'_> {
 }
 
 /// Reads a checkpoint; `None` when the folder has none. Errors name the file and say
-/// what is wrong (another run's state, a damaged file).
-pub fn load(dir: &Path, key: &str) -> Result<Option<(u32, Carry, Previous)>> {
+/// what is wrong (another run's state — naming what changed —, a damaged file).
+pub fn load(dir: &Path, key: &RunKey) -> Result<Option<(u32, Carry, Previous)>> {
     let path = dir.join(FILE);
     let bytes = match std::fs::read(&path) {
         Ok(b) => b,
@@ -109,7 +166,7 @@ pub fn load(dir: &Path, key: &str) -> Result<Option<(u32, Carry, Previous)>> {
         bail!(ctx("not an attend checkpoint"));
     }
     let version = r.u32().with_context(|| ctx("truncated"))?;
-    if version != VERSION && version != 1 {
+    if !(1..=VERSION).contains(&version) {
         bail!(ctx(&format!(
             "checkpoint version {version}, this attend reads {VERSION}"
         )));
@@ -117,11 +174,18 @@ pub fn load(dir: &Path, key: &str) -> Result<Option<(u32, Carry, Previous)>> {
     let klen = r.u32().with_context(|| ctx("truncated"))? as usize;
     let stored =
         String::from_utf8_lossy(r.take(klen).with_context(|| ctx("truncated"))?).into_owned();
-    if stored != key {
-        bail!(
-            "{} belongs to a different render ({stored}); this run is ({key}). Use another --out folder or remove it.",
+    let advice = "Use --restart to render the frames again, or another --out folder";
+    match key.differences(&stored).filter(|_| version >= 3) {
+        Some(d) if d.is_empty() => {}
+        Some(d) => bail!(
+            "{} was written for a different render: {}. {advice}.",
+            path.display(),
+            d.join("; ")
+        ),
+        None => bail!(
+            "{} was written by an earlier attend, which recorded less of what its frames depend on. {advice}.",
             path.display()
-        );
+        ),
     }
     let frame = r.u32().with_context(|| ctx("truncated"))?;
     let carry = if version >= 2 {

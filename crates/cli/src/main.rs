@@ -43,6 +43,9 @@ enum Command {
         /// Frames A..B (default: all 48).
         #[arg(long, value_parser = parse_range)]
         frames: Option<std::ops::Range<u32>>,
+        /// Render again even where the output folder holds another render's checkpoint.
+        #[arg(long)]
+        restart: bool,
     },
     /// Print what a scene or shot file holds: objects (the names a task refers to),
     /// triangles, materials, lights, cameras, animation clips and warnings.
@@ -144,7 +147,8 @@ enum Command {
         /// (equal samples per pixel: the baseline).
         #[arg(long, value_enum, default_value_t = ModeArg::Task)]
         mode: ModeArg,
-        /// Also write false-colour maps (task, objects, depth, motion, error, EC, spp).
+        /// Also write false-colour maps (task, objects, depth, motion, error, EC, spp,
+        /// IBR reuse).
         #[arg(long)]
         maps: bool,
         /// Output folder.
@@ -153,6 +157,10 @@ enum Command {
         /// Seed of the sample streams.
         #[arg(long, default_value_t = 0)]
         seed: u64,
+        /// Render from the first frame asked for even where the output folder holds a
+        /// checkpoint of another render (a changed shot, scene or setting), replacing it.
+        #[arg(long)]
+        restart: bool,
     },
     /// Benchmarks. `speedup`: the samples and seconds plain equal-spp rendering needs to
     /// match the task objects' error the task mode reaches, with the uniform, adaptive
@@ -632,6 +640,7 @@ fn run(cli: Cli) -> Result<()> {
             maps,
             out,
             seed,
+            restart,
         } => {
             let shot = match (file, demo) {
                 (Some(f), false) => open(&f)?,
@@ -689,6 +698,7 @@ fn run(cli: Cli) -> Result<()> {
                 maps,
                 out: &out,
                 seed,
+                restart,
             };
             print!("{}", render::render(&job)?);
         }
@@ -762,9 +772,16 @@ fn run(cli: Cli) -> Result<()> {
             };
             bench::speedup(&job, &mut std::io::stdout())?;
         }
-        Command::Demo { out, spp, frames } => {
+        Command::Demo {
+            out,
+            spp,
+            frames,
+            restart,
+        } => {
             let start = Instant::now();
             let shot = demo_shot();
+            let frames = frames.unwrap_or(0..shot.frames.count);
+            render::check_frames(&frames, &shot)?;
             std::fs::create_dir_all(&out)
                 .with_context(|| format!("cannot create output folder {}", out.display()))?;
             let summary = info::describe(&shot);
@@ -779,7 +796,7 @@ fn run(cli: Cli) -> Result<()> {
             let pixels = shot.resolution[0] as u64 * shot.resolution[1] as u64;
             let job = render::RenderJob {
                 shot: &shot,
-                frames: frames.unwrap_or(0..shot.frames.count),
+                frames,
                 samples: spp as u64 * pixels,
                 rays: None,
                 seconds: None,
@@ -791,6 +808,7 @@ fn run(cli: Cli) -> Result<()> {
                 maps: true,
                 out: &out,
                 seed: 0,
+                restart,
             };
             print!("\n{}", render::render(&job)?);
             println!(

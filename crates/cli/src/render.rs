@@ -128,6 +128,8 @@ pub struct RenderJob<'a> {
     pub out: &'a Path,
     /// Seed.
     pub seed: u64,
+    /// Start again from the first frame, replacing another render's checkpoint.
+    pub restart: bool,
 }
 
 /// Most budget carried over, in frames' worth of the per-frame budget: enough to absorb
@@ -345,17 +347,53 @@ fn write_maps(dir: &Path, f: u32, frame: &Frame, size: [u32; 2]) -> Result<()> {
     Ok(())
 }
 
-/// Renders the job's frames; returns the summary lines.
-pub fn render(job: &RenderJob) -> Result<String> {
-    let shot = job.shot;
-    if job.frames.start >= job.frames.end || job.frames.end > shot.frames.count {
+/// Refuses a frame range the shot does not have.
+pub fn check_frames(frames: &std::ops::Range<u32>, shot: &Shot) -> Result<()> {
+    if frames.start >= frames.end || frames.end > shot.frames.count {
         bail!(
             "--frames {}..{}: the shot has frames 0..{} (A included, B not)",
-            job.frames.start,
-            job.frames.end,
+            frames.start,
+            frames.end,
             shot.frames.count
         );
     }
+    Ok(())
+}
+
+/// What a job's frames depend on (see [`checkpoint::RunKey`]): the shot's scene, camera,
+/// timing, viewing, task and model by their fingerprints, and every setting by value. The
+/// first frame counts (it starts without a previous frame to reuse), the last does not, so
+/// a run can be extended.
+fn run_key(job: &RenderJob) -> checkpoint::RunKey {
+    let shot = job.shot;
+    let optional = |v: Option<String>| v.unwrap_or_else(|| "none".into());
+    let mut key = checkpoint::RunKey::default();
+    for (name, fingerprint) in shot.fingerprints() {
+        key = key.digest(name, fingerprint);
+    }
+    key.value(
+        "resolution",
+        format!("{}x{}", shot.resolution[0], shot.resolution[1]),
+    )
+    .value("first frame", job.frames.start)
+    .value("samples per frame", job.samples)
+    .value("rays per frame", optional(job.rays.map(|r| r.to_string())))
+    .value(
+        "seconds per frame",
+        optional(job.seconds.map(|s| s.to_string())),
+    )
+    .value("mode", format!("{:?}", job.mode).to_lowercase())
+    .value("seed", job.seed)
+    .value("shutter", job.shutter)
+    .value("jnd", job.jnd)
+    .value("until invisible", job.until_invisible)
+    .value("carry over", job.carry_over)
+}
+
+/// Renders the job's frames; returns the summary lines.
+pub fn render(job: &RenderJob) -> Result<String> {
+    let shot = job.shot;
+    check_frames(&job.frames, shot)?;
     std::fs::create_dir_all(job.out)
         .with_context(|| format!("cannot create {}", job.out.display()))?;
     let maps_dir = job.out.join("maps");
@@ -373,37 +411,23 @@ pub fn render(job: &RenderJob) -> Result<String> {
         ..frame_settings(shot, job.shutter, job.jnd)
     };
     // Continue an interrupted run of the same job: the checkpoint holds the state after
-    // its last finished frame. The key holds everything a frame's pixels depend on (the
-    // first frame too: it starts without a previous frame to reuse), not the last frame,
-    // so a run can also be extended.
-    let key = format!(
-        "shot {} {}x{} from frame {} samples {} rays {:?} seconds {:?} mode {:?} seed {} shutter {} jnd {} until_invisible {} carry_over {} model {:?}",
-        shot.path.display(),
-        shot.resolution[0],
-        shot.resolution[1],
-        job.frames.start,
-        job.samples,
-        job.rays,
-        job.seconds,
-        job.mode,
-        job.seed,
-        job.shutter,
-        job.jnd,
-        job.until_invisible,
-        job.carry_over,
-        shot.model
-    );
+    // its last finished frame.
+    let key = run_key(job);
     let mut previous_frame = None;
     let mut carry = Carry::default();
     let mut first = job.frames.start;
-    if let Some((last, carried, state)) = checkpoint::load(job.out, &key)? {
+    let resumed = if job.restart {
+        None
+    } else {
+        checkpoint::load(job.out, &key)?
+    };
+    if let Some((last, carried, state)) = resumed {
         if last + 1 >= job.frames.end {
             return Ok(format!(
-                "{}: frames {}..{} are already rendered (remove {} to render them again)\n",
+                "{}: frames {}..{} are already rendered (--restart renders them again)\n",
                 job.out.display(),
                 job.frames.start,
                 job.frames.end,
-                job.out.join(checkpoint::FILE).display()
             ));
         }
         if last >= job.frames.start {
@@ -605,6 +629,7 @@ mod tests {
             maps: false,
             out: Path::new("unused"),
             seed: 0,
+            restart: false,
         };
         // A frame that stopped early, at 300 samples, 1200 rays and 0.5 s of its budget.
         let c = next_carry(&job, (1000, Some(5000), Some(2.0)), (300, 1200), 0.5);

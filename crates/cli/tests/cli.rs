@@ -699,3 +699,66 @@ fn outputs_are_checked_before_rendering() {
     assert_eq!(std::fs::read(&exr).unwrap()[..4], [0x76, 0x2f, 0x31, 0x01]);
     assert!(exr_ok(&exr));
 }
+
+/// A checkpoint continues only the render it was written for: after the shot's camera
+/// and task change, extending the run is refused with what changed named, the frame
+/// already written stays as it was, and `--restart` renders again with the new shot.
+#[test]
+fn resume_refuses_an_edited_shot() {
+    let d = temp("edited");
+    let shot = d.join("edited.toml");
+    let write = |eye_x: f32, importance: u32| {
+        std::fs::write(
+            &shot,
+            format!(
+                "scene = \"builtin:office\"\nresolution = [40, 30]\n[frames]\ncount = 3\n\
+                 [camera]\nkeys = [{{ time = 0.0, eye = [{eye_x}, 1.5, 2.5], target = [0, 0.9, -1.6] }}]\n\
+                 [task.importance]\n\"teapot_*\" = {importance}\n"
+            ),
+        )
+        .unwrap();
+    };
+    write(0.0, 3);
+    let shot_s = shot.to_str().unwrap();
+    let out = d.join("out");
+    let out_s = out.to_str().unwrap();
+    let render = |frames: &str, extra: &[&str]| {
+        let mut args = vec![
+            "render", shot_s, "--frames", frames, "--spp", "2", "--out", out_s,
+        ];
+        args.extend(extra);
+        attend(&args)
+    };
+    let (ok, _, err) = render("0..1", &[]);
+    assert!(ok, "{err}");
+    let first = std::fs::read(out.join("frame_0000.exr")).unwrap();
+    write(0.5, 2);
+    let (ok, _, err) = render("0..2", &[]);
+    assert!(!ok, "an edited shot was resumed");
+    for needle in [
+        "different render",
+        "the camera changed",
+        "the task changed",
+        "--restart",
+    ] {
+        assert!(err.contains(needle), "{needle:?} not in: {err}");
+    }
+    assert!(!err.contains("scene changed"), "{err}");
+    assert!(!out.join("frame_0001.exr").exists());
+    assert_eq!(std::fs::read(out.join("frame_0000.exr")).unwrap(), first);
+    // A setting on the command line is named with both values.
+    write(0.0, 3);
+    let (ok, _, err) = render("0..2", &["--seed", "7"]);
+    assert!(!ok && err.contains("seed 0 then, 7 now"), "{err}");
+    // The unchanged shot resumes; --restart renders the edited one from frame 0.
+    let (ok, _, err) = render("0..2", &[]);
+    assert!(ok, "{err}");
+    assert_eq!(std::fs::read(out.join("frame_0000.exr")).unwrap(), first);
+    write(0.5, 2);
+    let (ok, _, err) = render("0..2", &["--restart"]);
+    assert!(ok, "{err}");
+    assert_ne!(std::fs::read(out.join("frame_0000.exr")).unwrap(), first);
+    let stats = std::fs::read_to_string(out.join("stats.jsonl")).unwrap();
+    assert_eq!(stats.lines().count(), 2, "{stats}");
+    std::fs::remove_dir_all(&d).unwrap();
+}

@@ -26,6 +26,7 @@ pub mod build;
 pub mod demo;
 mod error;
 pub mod eval;
+mod fingerprint;
 pub mod gltf_load;
 pub mod model;
 pub mod names;
