@@ -68,6 +68,16 @@ where
         ignore_points: true,
         ignore_lines: true,
     };
+    // The libraries that failed to load, to name them in the warning (tobj's error does
+    // not).
+    let failed = std::cell::RefCell::new(Vec::new());
+    let mtl = |p: &Path| {
+        let r = mtl(p);
+        if r.is_err() {
+            failed.borrow_mut().push(p.display().to_string());
+        }
+        r
+    };
     let (models, mats) = tobj::load_obj_buf(reader, &opts, mtl).map_err(|e| SceneError::Obj {
         path: path.to_path_buf(),
         message: e.to_string(),
@@ -81,8 +91,15 @@ where
         Ok(m) => m,
         Err(e) => {
             if !models.is_empty() {
+                let failed = failed.borrow();
+                let which = if failed.is_empty() {
+                    String::new()
+                } else {
+                    format!(" {}", failed.join(", "))
+                };
                 scene.warnings.push(Warning(format!(
-                    "material library not loaded ({e}); using the default grey"
+                    "material library{which} not loaded ({e}), relative to {}; using the default grey",
+                    dir.display()
                 )));
             }
             Vec::new()

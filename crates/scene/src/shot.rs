@@ -397,7 +397,11 @@ impl Shot {
             }
         }
         for (i, l) in raw.lights.iter().enumerate() {
-            l.add_to(&mut scene, i, dir)
+            let light: RawLight = toml::Value::Table(l.get_ref().clone())
+                .try_into()
+                .map_err(|e| err(light_error(text, l.span(), i, &e)))?;
+            light
+                .add_to(&mut scene, i, dir)
                 .map_err(|m| err(format!("lights[{i}]: {m}")))?;
         }
         if let Some(a) = &raw.animation {
@@ -486,6 +490,67 @@ pub fn check_resolution([w, h]: [u32; 2]) -> std::result::Result<(), String> {
         ));
     }
     Ok(())
+}
+
+/// A `[[lights]]` table read through its `type` (which picks the fields): serde reads
+/// such a table as a whole, so an unknown key is reported here at the key itself, found
+/// between the table's header (`span`, in the shot's `text`) and the next table's; other
+/// errors at the header.
+fn light_error(text: &str, span: std::ops::Range<usize>, i: usize, e: &toml::de::Error) -> String {
+    let message = format!("lights[{i}]: {}", e.message().trim_end());
+    let field = e
+        .message()
+        .strip_prefix("unknown field `")
+        .and_then(|r| r.split('`').next());
+    let key = field.and_then(|f| key_after(text, span.start, f).map(|at| (at, f)));
+    let (at, width) = match key {
+        Some((at, f)) => (at, f.chars().count()),
+        None => (span.start, 1),
+    };
+    let line = text[..at].matches('\n').count() + 1;
+    let start = text[..at].rfind('\n').map_or(0, |i| i + 1);
+    let column = text[start..at].chars().count() + 1;
+    let source = text[start..].lines().next().unwrap_or("");
+    let pad = " ".repeat(line.to_string().len());
+    format!(
+        "TOML parse error at line {line}, column {column}\n{pad} |\n{line} | {source}\n{pad} | {}{}\n{message}",
+        " ".repeat(column - 1),
+        "^".repeat(width),
+    )
+}
+
+/// Where the key `field` of the table whose header starts at `header` in `text` starts:
+/// the first key of that name after the header and before the next table's.
+fn key_after(text: &str, header: usize, field: &str) -> Option<usize> {
+    use toml::de::{DeTable, DeValue};
+    // Keys named `field` and the starts of tables (a header's span, or an inline table's).
+    fn table(t: &DeTable, f: &str, keys: &mut Vec<usize>, tables: &mut Vec<usize>) {
+        for (k, v) in t.iter() {
+            if k.get_ref().as_ref() == f {
+                keys.push(k.span().start);
+            }
+            value(v, f, keys, tables);
+        }
+    }
+    fn value(v: &toml::Spanned<DeValue>, f: &str, keys: &mut Vec<usize>, tables: &mut Vec<usize>) {
+        match v.get_ref() {
+            DeValue::Table(t) => {
+                tables.push(v.span().start);
+                table(t, f, keys, tables);
+            }
+            DeValue::Array(a) => a.iter().for_each(|v| value(v, f, keys, tables)),
+            _ => {}
+        }
+    }
+    let doc = DeTable::parse(text).ok()?;
+    let (mut keys, mut tables) = (Vec::new(), Vec::new());
+    table(doc.get_ref(), field, &mut keys, &mut tables);
+    let end = tables
+        .into_iter()
+        .filter(|&t| t > header)
+        .min()
+        .unwrap_or(text.len());
+    keys.into_iter().filter(|&k| k > header && k < end).min()
 }
 
 fn camera_from_keys(keys: &[CameraKey], t: f32) -> CameraView {
@@ -588,8 +653,9 @@ struct RawShot {
     animation: Option<RawAnimation>,
     #[serde(default)]
     instances: Vec<RawInstance>,
+    /// Read one by one (see [`light_error`]).
     #[serde(default)]
-    lights: Vec<RawLight>,
+    lights: Vec<toml::Spanned<toml::Table>>,
     viewing: Option<RawViewing>,
     task: Option<TaskSpec>,
     budget: Option<RawBudget>,
@@ -818,10 +884,11 @@ impl RawAnimation {
             for n in names {
                 if !scene.clips.iter().any(|c| &c.name == n) {
                     let all: Vec<&str> = scene.clips.iter().map(|c| c.name.as_str()).collect();
-                    return Err(format!(
-                        "no clip \"{n}\" (the scene has: {})",
-                        all.join(", ")
-                    ));
+                    return Err(if all.is_empty() {
+                        format!("no clip \"{n}\": the scene has no animation clips")
+                    } else {
+                        format!("no clip \"{n}\" (the scene has: {})", all.join(", "))
+                    });
                 }
             }
         }

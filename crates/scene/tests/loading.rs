@@ -331,7 +331,11 @@ fn obj_features_crlf_negative_indices_polygons() {
     );
     let s2 = load_scene(&p2).unwrap();
     assert_eq!(s2.objects.len(), 1);
-    assert!(!s2.warnings.is_empty());
+    assert!(
+        s2.warnings.iter().any(|w| w.0.contains("gone.mtl")),
+        "the warning names the missing library: {:?}",
+        s2.warnings
+    );
     // A face referring to a vertex that does not exist.
     let p3 = write(&dir, "bad.obj", b"v 0 0 0\nv 1 0 0\nf 1 2 9\n");
     assert!(load_scene(&p3).is_err());

@@ -189,7 +189,7 @@ fn bad_shots_name_the_problem() {
         ),
         (
             "scene = \"builtin:office\"\n[animation]\nclips = [\"walk\"]\n",
-            "no clip \"walk\"",
+            "no clip \"walk\": the scene has no animation clips",
         ),
         ("scene = [1, 2]\n", "scene"),
         ("this is not toml", "line 1"),
@@ -212,6 +212,19 @@ fn unknown_key_error_gives_line() {
     let e = err("scene = \"builtin:office\"\n\n[frames]\nfsp = 24\n");
     assert!(e.contains("line 4"), "{e}");
     assert!(e.contains("fsp"), "{e}");
+    // Inside a table whose `type` picks the fields, at the key too (not the header).
+    let e = err(
+        "scene = \"builtin:office\"\n\n[[lights]]\ntype = \"point\"\nposition = [0,1,0]\n\
+         intensity = 1\ncolour = [1,1,1]\n",
+    );
+    assert!(e.contains("line 7, column 1"), "{e}");
+    assert!(e.contains("unknown field `colour`, expected one of"), "{e}");
+    // The second of two light tables.
+    let e = err(
+        "scene = \"builtin:office\"\n[[lights]]\ntype = \"point\"\nposition = [0,1,0]\nintensity = 1\n\
+         [[lights]]\ntype = \"directional\"\ndirection = [0,-1,0]\nintensity = 1\nposition = [0,1,0]\n",
+    );
+    assert!(e.contains("line 10"), "{e}");
 }
 
 #[test]
