@@ -499,9 +499,9 @@ pub fn frame_time(job: &FrameTimeJob) -> Result<String> {
         .fold((f64::INFINITY, 0.0f64), |(a, b), &t| (a.min(t), b.max(t)));
     let _ = writeln!(
         report,
-        "budget {:.3} s per frame over {} frames: mean {mean:.3} s, sd {sd:.3} s ({:.1} %), min {min:.3} s, max {max:.3} s (overrun at most {:.1} % of the budget)",
+        "budget {:.3} s per frame over {}: mean {mean:.3} s, sd {sd:.3} s ({:.1} %), min {min:.3} s, max {max:.3} s (overrun at most {:.1} % of the budget)",
         job.seconds,
-        times.len(),
+        crate::output::count(times.len() as u64, "frame", "frames"),
         100.0 * sd / mean,
         100.0 * (max - job.seconds).max(0.0) / job.seconds
     );

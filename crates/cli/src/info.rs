@@ -16,10 +16,10 @@ pub fn describe(shot: &Shot) -> String {
     let _ = writeln!(o, "file: {}", shot.path.display());
     let _ = writeln!(
         o,
-        "objects: {} ({} triangles placed, {} meshes)",
+        "objects: {} ({} placed, {})",
         s.objects.len(),
-        tris,
-        s.meshes.len()
+        crate::output::count(tris as u64, "triangle", "triangles"),
+        crate::output::count(s.meshes.len() as u64, "mesh", "meshes")
     );
     let importance = shot.task.at_frame(0);
     let width = s
@@ -68,7 +68,8 @@ pub fn describe(shot: &Shot) -> String {
     }
     let at = s.at(shot.frames.start, 0.0);
     let emitters = s.emitters(&at);
-    let power: f32 = emitters.iter().map(|e| e.power).sum();
+    // (A sum of no floats is −0.0; adding 0 prints it as 0.)
+    let power: f32 = emitters.iter().map(|e| e.power).sum::<f32>() + 0.0;
     let _ = writeln!(
         o,
         "lights: {} punctual, {} emissive triangles ({:.3} W total), environment: {}",
@@ -123,16 +124,17 @@ pub fn describe(shot: &Shot) -> String {
     }
     let _ = writeln!(
         o,
-        "shot: {}×{}, {} frames at {} fps from {} s, camera: {}",
+        "shot: {}×{}, {} at {} fps from {} s, camera: {}",
         shot.resolution[0],
         shot.resolution[1],
-        shot.frames.count,
+        crate::output::count(shot.frames.count, "frame", "frames"),
         shot.frames.fps,
         shot.frames.start,
         match &shot.camera {
             None => "none (add [camera] keys in a shot file)".to_string(),
             Some(CameraRig::Scene(i)) => format!("scene camera \"{}\"", s.cameras[*i].name),
-            Some(CameraRig::Keys(k)) => format!("{} keyframes", k.len()),
+            Some(CameraRig::Keys(k)) =>
+                crate::output::count(k.len() as u64, "keyframe", "keyframes"),
         }
     );
     let _ = writeln!(

@@ -50,12 +50,14 @@ enum Command {
     /// Print what a scene or shot file holds: objects (the names a task refers to),
     /// triangles, materials, lights, cameras, animation clips and warnings.
     Info {
-        /// A .gltf, .glb, .obj or shot .toml file (or `builtin:demo`).
+        /// A .gltf, .glb or .obj file (or a .zip holding one), a shot .toml file, or
+        /// `builtin:demo` (the demo shot), `builtin:office`, `builtin:teapot`.
         file: String,
     },
     /// Render one frame by path tracing, to linear EXR or exposure-adjusted sRGB PNG.
     Still {
-        /// A .gltf, .glb, .obj or shot .toml file (or `builtin:demo`).
+        /// A .gltf, .glb or .obj file (or a .zip holding one), a shot .toml file, or
+        /// `builtin:demo` (the demo shot), `builtin:office`, `builtin:teapot`.
         file: String,
         /// A camera of the scene, by name (default: the shot's or scene's first camera).
         #[arg(long)]
@@ -209,7 +211,8 @@ enum Command {
     },
     /// A quick eye-light preview of one frame (no shadows, no indirect light).
     Preview {
-        /// A .gltf, .glb, .obj or shot .toml file (or `builtin:demo`).
+        /// A .gltf, .glb or .obj file (or a .zip holding one), a shot .toml file, or
+        /// `builtin:demo` (the demo shot), `builtin:office`, `builtin:teapot`.
         file: String,
         /// Scene time in seconds (default: the shot's first frame).
         #[arg(long)]

@@ -202,3 +202,9 @@ pub fn read_exr(path: &Path) -> Result<(Vec<[f32; 3]>, [u32; 2])> {
     let (pixels, _) = image.layer_data.channel_data.pixels;
     Ok((pixels, [size.width() as u32, size.height() as u32]))
 }
+
+/// `n` and the noun in its number: "1 frame", "2 frames".
+pub fn count(n: impl Into<u64>, singular: &str, plural: &str) -> String {
+    let n = n.into();
+    format!("{n} {}", if n == 1 { singular } else { plural })
+}

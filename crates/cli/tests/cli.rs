@@ -762,3 +762,64 @@ fn resume_refuses_an_edited_shot() {
     assert_eq!(stats.lines().count(), 2, "{stats}");
     std::fs::remove_dir_all(&d).unwrap();
 }
+
+/// The README's shot example is `shots/example.toml`, word for word, and it renders.
+#[test]
+fn the_readme_example_shot_renders() {
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
+    let example = std::fs::read_to_string(root.join("shots/example.toml")).unwrap();
+    let readme = std::fs::read_to_string(root.join("README.md")).unwrap();
+    assert!(
+        readme.contains(&format!("```toml\n{example}```")),
+        "README.md's shot example differs from shots/example.toml"
+    );
+    let d = temp("example");
+    let out = d.join("out");
+    let shot = root.join("shots/example.toml");
+    let (ok, stdout, err) = attend(&[
+        "render",
+        shot.to_str().unwrap(),
+        "--frames",
+        "0..2",
+        "--spp",
+        "1",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(ok, "{err}");
+    assert!(stdout.contains("rendered frames 0..2"), "{stdout}");
+    for f in ["frame_0000.exr", "frame_0001.png"] {
+        assert!(out.join(f).exists(), "{f} missing");
+    }
+    std::fs::remove_dir_all(&d).unwrap();
+}
+
+/// What shots accept, `info` accepts; counts read as English; the demo refuses frames it
+/// does not have before writing anything.
+#[test]
+fn info_reads_the_built_in_models_and_the_demo_checks_frames_first() {
+    let (ok, out, err) = attend(&["info", "builtin:teapot"]);
+    assert!(ok, "{err}");
+    assert!(
+        out.contains("1 mesh)") && out.contains("(0.000 W total)"),
+        "{out}"
+    );
+    let (ok, out, err) = attend(&["info", "builtin:office"]);
+    assert!(ok && out.contains("teapot_5"), "{err}");
+    let (ok, _, err) = attend(&["info", "builtin:kettle"]);
+    assert!(
+        !ok && err.contains("expected one of: office, teapot"),
+        "{err}"
+    );
+    let (ok, help, _) = attend(&["info", "--help"]);
+    assert!(
+        ok && help.contains(".zip") && help.contains("builtin:office"),
+        "{help}"
+    );
+    let d = temp("demo-frames");
+    let out = d.join("out");
+    let (ok, _, err) = attend(&["demo", "--frames", "0..100", "--out", out.to_str().unwrap()]);
+    assert!(!ok && err.contains("the shot has frames 0..48"), "{err}");
+    assert!(!out.exists(), "the refused demo wrote {}", out.display());
+    std::fs::remove_dir_all(&d).unwrap();
+}

@@ -44,11 +44,21 @@ pub use model::*;
 pub use shot::{BudgetSpec, CameraRig, Frames, ModelSpec, Shot, ViewingSpec};
 pub use task::{Importance, Task};
 
-/// Loads a scene file (`.gltf`, `.glb` or `.obj`), chosen by extension.
+/// Loads a scene file (`.gltf`, `.glb` or `.obj`, or a `.zip` holding one), chosen by
+/// extension, or a built-in model (`builtin:office`, `builtin:teapot`).
 ///
 /// Third-party parsers run behind a panic guard: should one of them panic on a malformed
 /// file, the panic becomes a [`SceneError::Malformed`] naming the file.
 pub fn load_scene(path: &Path) -> Result<Scene> {
+    if let Some(name) = path
+        .to_str()
+        .and_then(|p| p.strip_prefix(shot::BUILTIN_PREFIX))
+    {
+        return demo::builtin(name).ok_or_else(|| SceneError::UnknownBuiltin {
+            name: name.to_owned(),
+            known: demo::BUILTINS.join(", "),
+        });
+    }
     let ext = path
         .extension()
         .and_then(|e| e.to_str())

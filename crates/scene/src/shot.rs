@@ -625,11 +625,8 @@ fn catmull_rom(
 
 /// Loads a model file or a built-in model (`builtin:office`, `builtin:teapot`).
 pub fn load_model(file: &str, dir: &Path) -> Result<Scene> {
-    if let Some(name) = file.strip_prefix(BUILTIN_PREFIX) {
-        return crate::demo::builtin(name).ok_or_else(|| SceneError::UnknownBuiltin {
-            name: name.to_owned(),
-            known: crate::demo::BUILTINS.join(", "),
-        });
+    if file.starts_with(BUILTIN_PREFIX) {
+        return crate::load_scene(Path::new(file));
     }
     crate::load_scene(&dir.join(file))
 }
