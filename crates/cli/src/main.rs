@@ -68,8 +68,8 @@ enum Command {
         /// Image size as WIDTHxHEIGHT (default: the shot's resolution).
         #[arg(long, value_parser = parse_size)]
         size: Option<[u32; 2]>,
-        /// Samples per pixel (required unless --quality is given).
-        #[arg(long, value_parser = clap::value_parser!(u32).range(1..=MAX_SPP as i64), required_unless_present = "quality")]
+        /// Samples per pixel, a whole number (required unless --quality is given).
+        #[arg(long, value_parser = parse_still_spp, allow_hyphen_values = true, required_unless_present = "quality")]
         spp: Option<u32>,
         /// The experiment's stills: hq (--hq-spp everywhere), lq (--lq-spp everywhere) or
         /// sq (lq, but hq within a --foveal-deg circle around each task object).
@@ -196,9 +196,9 @@ enum Command {
         /// Image size as WIDTHxHEIGHT (default: the shot's resolution).
         #[arg(long, value_parser = parse_size)]
         size: Option<[u32; 2]>,
-        /// frame-time: the time budget per frame.
-        #[arg(long, default_value_t = 1.0)]
-        seconds_per_frame: f64,
+        /// frame-time: the time budget per frame [default: 1].
+        #[arg(long)]
+        seconds_per_frame: Option<f64>,
         /// frame-time: frames A..B (default 0..12).
         #[arg(long, value_parser = parse_range)]
         frames: Option<std::ops::Range<u32>>,
@@ -348,6 +348,21 @@ impl From<ModeArg> for attend_framework::Mode {
             ModeArg::Uniform => Self::Uniform,
         }
     }
+}
+
+/// A still's samples per pixel: whole, 1 to [`MAX_SPP`]. Fewer than one a pixel is what
+/// the LQ still does (a coarser image, reconstructed), so the message points there.
+fn parse_still_spp(s: &str) -> Result<u32, String> {
+    let x: f64 = s
+        .trim()
+        .parse()
+        .map_err(|_| format!("\"{s}\": expected a whole number of samples per pixel"))?;
+    if x.fract() != 0.0 || !(1.0..=MAX_SPP as f64).contains(&x) {
+        return Err(format!(
+            "{s}: a still takes 1 to {MAX_SPP} whole samples per pixel (for fewer, --quality lq --lq-spp {s} renders a coarser image and reconstructs it)"
+        ));
+    }
+    Ok(x as u32)
 }
 
 fn parse_range(s: &str) -> Result<std::ops::Range<u32>, String> {
@@ -510,6 +525,9 @@ fn run(cli: Cli) -> Result<()> {
             max_depth,
             clamp,
         } => {
+            if maps && quality.as_deref() != Some("sq") {
+                bail!("--maps writes the SQ mask: it needs --quality sq");
+            }
             let shot = open(&file)?;
             let t = time.unwrap_or(shot.frames.start);
             if !t.is_finite() || !exposure.is_finite() {
@@ -736,13 +754,18 @@ fn run(cli: Cli) -> Result<()> {
                 let job = bench::FrameTimeJob {
                     shot: &shot,
                     frames: frames.unwrap_or(0..12.min(shot.frames.count)),
-                    seconds: seconds_per_frame,
+                    seconds: seconds_per_frame.unwrap_or(1.0),
                 };
                 print!("{}", bench::frame_time(&job)?);
                 return Ok(());
             }
             if which != "speedup" {
                 bail!("unknown benchmark \"{which}\" (expected: speedup or frame-time)");
+            }
+            if seconds_per_frame.is_some() || frames.is_some() {
+                bail!(
+                    "--seconds-per-frame and --frames are frame-time's: speedup compares one frame (--frame) at sample budgets (--spp)"
+                );
             }
             if let Some(s) = spp.iter().find(|&&s| !(s > 0.0 && s <= MAX_SPP as f64)) {
                 bail!(

@@ -179,6 +179,11 @@ pub fn render_level(tracer: &PathTracer, shot: &Shot, level: &Level) -> Result<L
             let radius = (foveal_deg * 0.5 * crate::render::viewing(shot).ppd * size[0] as f64
                 / shot.resolution[0] as f64) as f32;
             let centres = task_centres(tracer, &shot.task.at_frame(0));
+            if centres.is_empty() {
+                eprintln!(
+                    "warning: no task object (importance above 1) is in view, so the SQ still has no high-quality circles: it is the LQ still"
+                );
+            }
             let mask = sq_mask(size, &centres, radius);
             let lq = uniform(tracer, spp)?;
             let still = selective(tracer, &lq, foveal_spp, &mask)?;

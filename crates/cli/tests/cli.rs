@@ -436,7 +436,7 @@ fn experiment_stills_hq_lq_sq() {
     let mut samples = Vec::new();
     for q in ["hq", "lq", "sq"] {
         let out = d.join(format!("{q}.exr"));
-        let (ok, stdout, err) = attend(&[
+        let mut args = vec![
             "still",
             "builtin:demo",
             "--quality",
@@ -445,10 +445,13 @@ fn experiment_stills_hq_lq_sq() {
             "64x48",
             "--lq-spp",
             "0.5625",
-            "--maps",
             "--out",
             out.to_str().unwrap(),
-        ]);
+        ];
+        if q == "sq" {
+            args.push("--maps");
+        }
+        let (ok, stdout, err) = attend(&args);
         assert!(ok, "{err}");
         // "… HQ still, 64×48, 27648 samples (9.000 per pixel), … s"
         let words: Vec<&str> = stdout.split_whitespace().collect();
@@ -821,5 +824,36 @@ fn info_reads_the_built_in_models_and_the_demo_checks_frames_first() {
     let (ok, _, err) = attend(&["demo", "--frames", "0..100", "--out", out.to_str().unwrap()]);
     assert!(!ok && err.contains("the shot has frames 0..48"), "{err}");
     assert!(!out.exists(), "the refused demo wrote {}", out.display());
+    std::fs::remove_dir_all(&d).unwrap();
+}
+
+/// Options that would be ignored are refused, saying what they belong to.
+#[test]
+fn options_that_would_be_ignored_are_refused() {
+    let d = temp("ignored");
+    let o = d.join("x.png");
+    let o = o.to_str().unwrap();
+    for (args, needle) in [
+        (
+            vec!["still", "builtin:demo", "--spp", "0.5", "--out", o],
+            "a still takes 1 to",
+        ),
+        (
+            vec!["still", "builtin:demo", "--spp", "-3", "--out", o],
+            "a still takes 1 to",
+        ),
+        (
+            vec!["still", "builtin:demo", "--spp", "4", "--maps", "--out", o],
+            "--maps writes the SQ mask: it needs --quality sq",
+        ),
+        (
+            vec!["bench", "speedup", "--seconds-per-frame", "2"],
+            "are frame-time's",
+        ),
+    ] {
+        let (ok, _, err) = attend(&args);
+        assert!(!ok && err.contains(needle), "{args:?}: {err}");
+        assert!(!std::path::Path::new(o).exists());
+    }
     std::fs::remove_dir_all(&d).unwrap();
 }

@@ -396,10 +396,19 @@ impl Shot {
                 placed.insert(inst.file.clone(), (m, p));
             }
         }
+        let mut environment = None;
         for (i, l) in raw.lights.iter().enumerate() {
             let light: RawLight = toml::Value::Table(l.get_ref().clone())
                 .try_into()
                 .map_err(|e| err(light_error(text, l.span(), i, &e)))?;
+            if let RawLight::Environment { .. } = light {
+                if let Some(j) = environment {
+                    return Err(err(format!(
+                        "lights[{i}]: a second environment light (lights[{j}] is one): a scene has one environment"
+                    )));
+                }
+                environment = Some(i);
+            }
             light
                 .add_to(&mut scene, i, dir)
                 .map_err(|m| err(format!("lights[{i}]: {m}")))?;
@@ -1119,6 +1128,14 @@ impl RawLight {
                     }
                     (None, Some(m)) => {
                         let p = dir.join(m);
+                        let radiance = p.extension().and_then(|e| e.to_str()).is_some_and(|e| {
+                            e.eq_ignore_ascii_case("hdr") || e.eq_ignore_ascii_case("exr")
+                        });
+                        if !radiance {
+                            return Err(format!(
+                                "map = \"{m}\": expected a .hdr or .exr file (radiance; an 8-bit image holds none)"
+                            ));
+                        }
                         let texture =
                             crate::texture::load_image(&p, false).map_err(|e| e.to_string())?;
                         Environment::Map(Box::new(EnvironmentMap {

@@ -191,6 +191,14 @@ fn bad_shots_name_the_problem() {
             "scene = \"builtin:office\"\n[animation]\nclips = [\"walk\"]\n",
             "no clip \"walk\": the scene has no animation clips",
         ),
+        (
+            "scene = \"builtin:office\"\n[[lights]]\ntype = \"environment\"\ncolor = [1,1,1]\n[[lights]]\ntype = \"environment\"\ncolor = [0,0,1]\n",
+            "lights[1]: a second environment light (lights[0] is one)",
+        ),
+        (
+            "scene = \"builtin:office\"\n[[lights]]\ntype = \"environment\"\nmap = \"sky.png\"\n",
+            "expected a .hdr or .exr file",
+        ),
         ("scene = [1, 2]\n", "scene"),
         ("this is not toml", "line 1"),
     ];
