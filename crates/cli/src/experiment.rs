@@ -28,6 +28,16 @@ pub fn prepare(study_file: &Path, out: &Path) -> Result<String> {
             db.display()
         );
     }
+    // Every shot loads before anything is written: a bad one leaves no folders behind.
+    let shots = study
+        .scenes
+        .iter()
+        .map(|scene| {
+            let shot_path = resolve_shot(study_file, &scene.shot);
+            crate::open(&shot_path.to_string_lossy())
+                .with_context(|| format!("{}: scene {:?}", study_file.display(), scene.name))
+        })
+        .collect::<Result<Vec<_>>>()?;
     for d in [out.to_path_buf(), out.join(IMAGES_DIR), out.join(MASKS_DIR)] {
         std::fs::create_dir_all(&d).with_context(|| format!("creating {}", d.display()))?;
     }
@@ -37,10 +47,7 @@ pub fn prepare(study_file: &Path, out: &Path) -> Result<String> {
     let mut report = String::new();
     // Samples and seconds per level, over the scenes.
     let mut per_level: Vec<(String, u64, f64)> = Vec::new();
-    for scene in &study.scenes {
-        let shot_path = resolve_shot(study_file, &scene.shot);
-        let shot = crate::open(&shot_path.to_string_lossy())
-            .with_context(|| format!("{}: scene {:?}", study_file.display(), scene.name))?;
+    for (scene, shot) in study.scenes.iter().zip(&shots) {
         let t = shot.frames.start;
         let size = study.size.unwrap_or(shot.resolution);
         let meshes = MeshBvhs::build(&shot.scene);

@@ -159,6 +159,9 @@ enum Command {
         /// Seed of the sample streams.
         #[arg(long, default_value_t = 0)]
         seed: u64,
+        /// Image size as WIDTHxHEIGHT (default: the shot's resolution).
+        #[arg(long, value_parser = parse_size)]
+        size: Option<[u32; 2]>,
         /// Render from the first frame asked for even where the output folder holds a
         /// checkpoint of another render (a changed shot, scene or setting), replacing it.
         #[arg(long)]
@@ -661,14 +664,18 @@ fn run(cli: Cli) -> Result<()> {
             maps,
             out,
             seed,
+            size,
             restart,
         } => {
-            let shot = match (file, demo) {
+            let mut shot = match (file, demo) {
                 (Some(f), false) => open(&f)?,
                 (None, true) => demo_shot(),
                 (Some(_), true) => bail!("give a shot file or --demo, not both"),
                 (None, false) => bail!("give a shot file, or --demo for the built-in shot"),
             };
+            if let Some(size) = size {
+                shot.resolution = size;
+            }
             let mode = mode.into();
             let b = &shot.budget;
             let cli = [

@@ -786,6 +786,8 @@ fn the_readme_example_shot_renders() {
         "0..2",
         "--spp",
         "1",
+        "--size",
+        "160x120",
         "--out",
         out.to_str().unwrap(),
     ]);

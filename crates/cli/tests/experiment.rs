@@ -475,3 +475,27 @@ fn repository_studies_and_their_shots_load() {
     }
     assert!(n >= 1, "studies/ holds at least one study");
 }
+
+/// A study whose shot cannot be loaded is refused before anything is written.
+#[test]
+fn prepare_with_a_bad_shot_writes_nothing() {
+    let dir = temp_dir("badshot");
+    let study = dir.join("study.toml");
+    std::fs::write(
+        &study,
+        "title = \"t\"\nsize = [96, 72]\n\n[[scenes]]\nname = \"office\"\nshot = \"builtin:demo\"\n\n[[scenes]]\nname = \"gone\"\nshot = \"missing.toml\"\n\n[levels]\nHQ = { spp = 4 }\nSQ = { spp = 1, foveal_spp = 4 }\n",
+    )
+    .unwrap();
+    let out = dir.join("study");
+    let o = Command::new(ATTEND)
+        .args(["experiment", "prepare"])
+        .arg(&study)
+        .arg("--out")
+        .arg(&out)
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success() && err.contains("missing.toml"), "{err}");
+    assert!(!out.exists(), "a refused prepare left {}", out.display());
+    std::fs::remove_dir_all(&dir).unwrap();
+}
