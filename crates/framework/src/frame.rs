@@ -181,6 +181,12 @@ fn shade(
     budget.used += kept as u64;
 }
 
+/// Samples a refinement round of the default estimator takes, in batches (W·H/8 each):
+/// its keys depend on counts alone, so fewer, larger rounds choose the same samples for
+/// less ranking work. (Under a time budget, checked between rounds, a round is one
+/// batch.)
+const ROUND_SAMPLES: usize = 2;
+
 /// Shades runs of samples — pixel `list[k]` takes `runs[k]` consecutive samples — at
 /// full quality: for a round the budget covers whole, with no ray limit (the caller
 /// checks), so every run is kept.
@@ -679,11 +685,13 @@ impl FrameState<'_> {
             return false;
         }
         // The pilot estimator knows each pixel's keys at any count, so a round takes the
-        // batch's best samples, several a pixel where they are worth it — exactly what
-        // is left where a sample budget ends within the round. (A ray budget, which a
-        // sample may overrun, refines in rank order one sample at a time.)
+        // best samples of up to twice the batch (keys depend on counts alone: a larger
+        // round ranks the same samples, in half the rounds), several a pixel where they
+        // are worth it — exactly what is left where a sample budget ends within the
+        // round. (A ray budget, which a sample may overrun, refines in rank order one
+        // sample at a time.)
         let room = match self.budget.ray_limit {
-            None => Some(batch.min(self.budget.left() as usize)),
+            None => Some((ROUND_SAMPLES * batch).min(self.budget.left() as usize)),
             Some(_) => None,
         };
         let runs = match (&self.estimates, room) {

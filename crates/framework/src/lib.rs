@@ -120,9 +120,10 @@ pub const POOLING_EXPONENT: f64 = 4.0;
 /// ([`FrameSettings::equal_share`]). The rest of the frame then keeps at least this share
 /// of plain rendering's samples whatever the task asks, which bounds what the periphery
 /// loses: measured with FovVideoVDP (foveated, fixating the task object) on the demo and
-/// the conference room, see BENCHMARKS.md. 0 lets the model spend everything after the
-/// paper's first full pass.
-pub const EQUAL_SHARE: f64 = 0.75;
+/// the conference room, 0.8 keeps the task frame within 0.25 JOD of plain rendering on
+/// both at 4 and 16 spp, 0.75 not on the demo at 16 spp (BENCHMARKS.md). 0 lets the
+/// model spend everything after the paper's first full pass.
+pub const EQUAL_SHARE: f64 = 0.8;
 
 /// How the default estimator ranks pixels by their error (task and adaptive modes).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
