@@ -34,7 +34,7 @@ enum Command {
     /// perceptual framework: 2 s at 24 fps, 320×240, frames, maps and statistics.
     Demo {
         /// Output folder.
-        #[arg(long, default_value = "out/demo")]
+        #[arg(long, visible_alias = "output", default_value = "out/demo")]
         out: PathBuf,
         /// Samples per frame, as an average per pixel (the framework puts them where the
         /// teapot-counting viewer looks).
@@ -92,7 +92,7 @@ enum Command {
         #[arg(long, default_value_t = 0)]
         seed: u64,
         /// Output file: .exr (linear, scene-referred) or .png (sRGB after exposure).
-        #[arg(long)]
+        #[arg(long, visible_alias = "output")]
         out: PathBuf,
         /// Exposure in stops applied to the PNG.
         #[arg(long, default_value_t = 0.0, allow_hyphen_values = true)]
@@ -154,7 +154,7 @@ enum Command {
         #[arg(long)]
         maps: bool,
         /// Output folder.
-        #[arg(long, default_value = "out/render")]
+        #[arg(long, visible_alias = "output", default_value = "out/render")]
         out: PathBuf,
         /// Seed of the sample streams.
         #[arg(long, default_value_t = 0)]
@@ -224,7 +224,7 @@ enum Command {
         #[arg(long, value_parser = parse_size)]
         size: Option<[u32; 2]>,
         /// Output image: .png (sRGB) or .exr (linear).
-        #[arg(long, default_value = "preview.png")]
+        #[arg(long, visible_alias = "output", default_value = "preview.png")]
         out: PathBuf,
     },
 }
@@ -407,7 +407,7 @@ enum ExperimentAction {
         /// The study file (.toml).
         study: PathBuf,
         /// The study folder to write.
-        #[arg(long, default_value = "study")]
+        #[arg(long, visible_alias = "output", default_value = "study")]
         out: PathBuf,
     },
     /// Serve a prepared study to participants' browsers; answers go to

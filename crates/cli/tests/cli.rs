@@ -852,6 +852,11 @@ fn options_that_would_be_ignored_are_refused() {
             vec!["bench", "speedup", "--seconds-per-frame", "2"],
             "are frame-time's",
         ),
+        // A misspelt --out gets a suggestion (--output is its alias), not a tip about --.
+        (
+            vec!["still", "builtin:demo", "--spp", "1", "--ouput", o],
+            "a similar argument exists: '--output'",
+        ),
     ] {
         let (ok, _, err) = attend(&args);
         assert!(!ok && err.contains(needle), "{args:?}: {err}");
