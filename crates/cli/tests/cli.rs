@@ -7,10 +7,27 @@ fn attend(args: &[&str]) -> (bool, String, String) {
     attend_env(args, &[])
 }
 
-fn temp(tag: &str) -> PathBuf {
+/// A fresh folder for one test, removed when the test ends (passed or failed).
+struct Temp(PathBuf);
+
+impl std::ops::Deref for Temp {
+    type Target = std::path::Path;
+    fn deref(&self) -> &std::path::Path {
+        &self.0
+    }
+}
+
+impl Drop for Temp {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_dir_all(&self.0);
+    }
+}
+
+fn temp(tag: &str) -> Temp {
     let d = std::env::temp_dir().join(format!("attend-cli-{tag}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
     std::fs::create_dir_all(&d).unwrap();
-    d
+    Temp(d)
 }
 
 #[test]
@@ -763,7 +780,6 @@ fn resume_refuses_an_edited_shot() {
     assert_ne!(std::fs::read(out.join("frame_0000.exr")).unwrap(), first);
     let stats = std::fs::read_to_string(out.join("stats.jsonl")).unwrap();
     assert_eq!(stats.lines().count(), 2, "{stats}");
-    std::fs::remove_dir_all(&d).unwrap();
 }
 
 /// The README's shot example is `shots/example.toml`, word for word, and it renders.
@@ -796,7 +812,6 @@ fn the_readme_example_shot_renders() {
     for f in ["frame_0000.exr", "frame_0001.png"] {
         assert!(out.join(f).exists(), "{f} missing");
     }
-    std::fs::remove_dir_all(&d).unwrap();
 }
 
 /// What shots accept, `info` accepts; counts read as English; the demo refuses frames it
@@ -826,7 +841,6 @@ fn info_reads_the_built_in_models_and_the_demo_checks_frames_first() {
     let (ok, _, err) = attend(&["demo", "--frames", "0..100", "--out", out.to_str().unwrap()]);
     assert!(!ok && err.contains("the shot has frames 0..48"), "{err}");
     assert!(!out.exists(), "the refused demo wrote {}", out.display());
-    std::fs::remove_dir_all(&d).unwrap();
 }
 
 /// Options that would be ignored are refused, saying what they belong to.
@@ -862,5 +876,4 @@ fn options_that_would_be_ignored_are_refused() {
         assert!(!ok && err.contains(needle), "{args:?}: {err}");
         assert!(!std::path::Path::new(o).exists());
     }
-    std::fs::remove_dir_all(&d).unwrap();
 }
