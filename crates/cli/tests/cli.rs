@@ -877,3 +877,48 @@ fn options_that_would_be_ignored_are_refused() {
         assert!(!std::path::Path::new(o).exists());
     }
 }
+
+/// `render --size` renders at that size; its help names every map; an SQ still with no
+/// task object in view says it is the LQ still.
+#[test]
+fn render_size_maps_help_and_an_sq_still_without_a_task() {
+    let d = temp("size");
+    let out = d.join("out");
+    let (ok, _, err) = attend(&[
+        "render",
+        "--demo",
+        "--frames",
+        "0..1",
+        "--spp",
+        "1",
+        "--size",
+        "40x30",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(ok, "{err}");
+    let png = std::fs::read(out.join("frame_0000.png")).unwrap();
+    // The PNG header's width and height (big-endian, bytes 16..24).
+    assert_eq!(&png[16..24], &[0, 0, 0, 40, 0, 0, 0, 30]);
+    let (ok, help, _) = attend(&["render", "--help"]);
+    assert!(ok && help.contains("IBR reuse"), "{help}");
+    let sq = d.join("sq.png");
+    // The office with a camera and no task: every object ordinary.
+    let free = d.join("free.toml");
+    std::fs::write(
+        &free,
+        "scene = \"builtin:office\"\n[camera]\nkeys = [{ time = 0.0, eye = [0, 1.5, 2.5], target = [0, 0.9, -1.6] }]\n",
+    )
+    .unwrap();
+    let (ok, _, err) = attend(&[
+        "still",
+        free.to_str().unwrap(),
+        "--quality",
+        "sq",
+        "--size",
+        "32x24",
+        "--out",
+        sq.to_str().unwrap(),
+    ]);
+    assert!(ok && err.contains("it is the LQ still"), "{err}");
+}
