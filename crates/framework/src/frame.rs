@@ -690,8 +690,13 @@ impl FrameState<'_> {
         // are worth it — exactly what is left where a sample budget ends within the
         // round. (A ray budget, which a sample may overrun, refines in rank order one
         // sample at a time.)
+        let batches = if self.budget.deadline.is_some() {
+            1
+        } else {
+            ROUND_SAMPLES
+        };
         let room = match self.budget.ray_limit {
-            None => Some((ROUND_SAMPLES * batch).min(self.budget.left() as usize)),
+            None => Some((batches * batch).min(self.budget.left() as usize)),
             Some(_) => None,
         };
         let runs = match (&self.estimates, room) {

@@ -366,11 +366,23 @@ pub fn saliency(
     shape: Neighbourhood,
 ) -> Vec<f32> {
     let mut out = vec![0.0; importance.len()];
-    match shape {
-        Neighbourhood::Cross => saliency_into(importance, width, height, d, &mut out),
-        Neighbourhood::Disc => disc_saliency_into(importance, width, height, d, &mut out),
-    }
+    shaped_saliency_into(importance, width, height, d, shape, &mut out);
     out
+}
+
+/// [`saliency`] into `out`.
+fn shaped_saliency_into(
+    importance: &[f32],
+    width: usize,
+    height: usize,
+    d: usize,
+    shape: Neighbourhood,
+    out: &mut [f32],
+) {
+    match shape {
+        Neighbourhood::Cross => saliency_into(importance, width, height, d, out),
+        Neighbourhood::Disc => disc_saliency_into(importance, width, height, d, out),
+    }
 }
 
 /// [`Neighbourhood::Disc`]'s saliency: for each importance level above the lowest, in
@@ -1309,14 +1321,8 @@ fn compute(
     let changed = changed.filter(|_| map.tree.key == key && !map.tree.bands.is_empty());
     if changed.is_none() {
         // An update keeps the saliency: importance does not change within a frame.
-        match params.saliency {
-            Neighbourhood::Cross => {
-                saliency_into(buffers.importance, w, h, half_cell, &mut map.saliency)
-            }
-            Neighbourhood::Disc => {
-                disc_saliency_into(buffers.importance, w, h, half_cell, &mut map.saliency)
-            }
-        }
+        let (imp, shape) = (buffers.importance, params.saliency);
+        shaped_saliency_into(imp, w, h, half_cell, shape, &mut map.saliency);
         map.tree.key = key;
         map.tree.bands.clear();
         if keep {

@@ -103,7 +103,7 @@ impl Scene {
 impl crate::Shot {
     /// Fingerprints of what the shot's frames depend on besides its budget, named as a
     /// message to the user would name them: the scene (with what the shot adds to it),
-    /// the camera, the frames' timing, the viewing conditions, the task and the model.
+    /// the camera, the frames' timing (fps and start), the viewing conditions, the task and the model.
     pub fn fingerprints(&self) -> [(&'static str, u64); 6] {
         let of = |v: &dyn fmt::Debug| {
             let mut f = Fingerprint(FnvHasher::default());
@@ -113,7 +113,8 @@ impl crate::Shot {
         [
             ("scene", self.scene.fingerprint()),
             ("camera", of(&self.camera)),
-            ("frames", of(&self.frames)),
+            // When frames fall (not how many there are: a run may be extended).
+            ("timing", of(&(self.frames.fps, self.frames.start))),
             ("viewing", of(&self.viewing)),
             ("task", of(&self.task.importance)),
             ("model", of(&self.model)),
