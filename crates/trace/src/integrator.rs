@@ -20,8 +20,12 @@ pub const DEFAULT_RR_DEPTH: u32 = 4;
 /// Lowest survival probability of Russian roulette.
 pub const MIN_SURVIVAL: f32 = 0.05;
 /// Secondary rays start this far (relative to the hit point's magnitude, at least in
-/// absolute scene units) off the surface, to avoid re-hitting it.
+/// absolute scene units) off the surface, to avoid re-hitting it; shadow rays also end
+/// this far off the light's surface.
 pub const RAY_EPSILON: f32 = 1e-4;
+/// A shadow ray stops this fraction short of the point it was aimed at, so that
+/// rounding cannot put the end of the segment on the far side of the light.
+pub const SHADOW_EPSILON: f32 = 1e-4;
 /// Dimensions used by each path vertex: light choice, light point (2), environment
 /// direction (2), BSDF lobe, BSDF direction (2), Russian roulette.
 const DIMS_PER_VERTEX: u32 = 9;
@@ -254,8 +258,15 @@ impl<'a> PathTracer<'a> {
         self.emission(&self.scene.materials[l.material], uv)
     }
 
+    /// How far off a surface at `p` a ray starts or ends ([`RAY_EPSILON`], scaled with
+    /// the magnitude of the coordinates, whose rounding it must exceed).
+    fn epsilon(p: Vec3) -> f32 {
+        RAY_EPSILON * p.abs().max_element().max(1.0)
+    }
+
+    /// `p` moved off the surface of normal `n`, to the side `towards` points to.
     fn offset(p: Vec3, n: Vec3, towards: Vec3) -> Vec3 {
-        let eps = RAY_EPSILON * p.abs().max_element().max(1.0);
+        let eps = Self::epsilon(p);
         if n.dot(towards) >= 0.0 {
             p + n * eps
         } else {
@@ -402,6 +413,31 @@ impl<'a> PathTracer<'a> {
         out
     }
 
+    /// Whether anything lies between the surface and the light sample. The segment runs
+    /// between two offset points: off the surface on the light's side, and off the
+    /// light's surface on the surface's side. Aiming from the offset origin along the
+    /// direction taken from the unmoved point would, at grazing angles, meet the light's
+    /// plane before the shortened end and count the light as its own occluder.
+    fn shadowed(&self, surf: &Surface, ls: &crate::lights::LightSample) -> bool {
+        let origin = Self::offset(surf.p, surf.ng, ls.wi);
+        if !ls.dist.is_finite() {
+            return self.bvh.occluded(origin, ls.wi, 0.0, f32::INFINITY);
+        }
+        let point = surf.p + ls.wi * ls.dist;
+        let target = if ls.normal == Vec3::ZERO {
+            point
+        } else {
+            point + ls.normal * Self::epsilon(point)
+        };
+        let seg = target - origin;
+        let len = seg.length();
+        if len.is_nan() || len <= 0.0 {
+            return false;
+        }
+        self.bvh
+            .occluded(origin, seg / len, 0.0, len * (1.0 - SHADOW_EPSILON))
+    }
+
     /// Contribution of one light sample (shadow ray included), MIS-weighted against BSDF
     /// sampling when `mis` (area and environment lights).
     #[allow(clippy::too_many_arguments)]
@@ -423,14 +459,8 @@ impl<'a> PathTracer<'a> {
         if f.max_element() <= 0.0 {
             return Vec3::ZERO;
         }
-        let origin = Self::offset(surf.p, surf.ng, ls.wi);
-        let t_max = if ls.dist.is_finite() {
-            (ls.dist * (1.0 - 1e-4) - RAY_EPSILON * surf.p.abs().max_element().max(1.0)).max(0.0)
-        } else {
-            f32::INFINITY
-        };
         *rays += 1;
-        if self.bvh.occluded(origin, ls.wi, 0.0, t_max) {
+        if self.shadowed(surf, &ls) {
             return Vec3::ZERO;
         }
         let cos = wi_l.z.max(0.0);

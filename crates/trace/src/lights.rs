@@ -37,6 +37,10 @@ pub struct LightSample {
     pub value: Vec3,
     /// Solid-angle density (0 for delta lights, which MIS leaves alone).
     pub pdf: f32,
+    /// Unit normal of the light's surface at the sampled point, on the side that faces
+    /// the shading point (zero for punctual lights and the environment): the shadow ray
+    /// must end off that surface, or it hits the light it was aimed at.
+    pub normal: Vec3,
 }
 
 /// Share of environment-map samples drawn uniformly over the sphere rather than from the
@@ -263,6 +267,7 @@ impl EnvLight {
             dist: f32::INFINITY,
             value: self.radiance(wi),
             pdf,
+            normal: Vec3::ZERO,
         })
     }
 }
@@ -389,6 +394,7 @@ impl Lights {
             dist,
             value: emission(l, uv),
             pdf,
+            normal: if cos_l >= 0.0 { l.n } else { -l.n },
         })
     }
 
@@ -418,6 +424,7 @@ impl Lights {
                 dist: f32::INFINITY,
                 value: l.intensity,
                 pdf: 0.0,
+                normal: Vec3::ZERO,
             }),
             LightKind::Point | LightKind::Spot { .. } => {
                 let d = l.position - p;
@@ -447,6 +454,7 @@ impl Lights {
                     dist,
                     value,
                     pdf: 0.0,
+                    normal: Vec3::ZERO,
                 })
             }
         }

@@ -4,68 +4,19 @@
 //! stay within the references' own disagreement (0.21 % mean) plus our own Monte Carlo
 //! noise, which is measured from two independent renders.
 
-use std::path::{Path, PathBuf};
+mod common;
+
+use common::{blocks, mean, read_exr, reference_dir};
 
 use attend_scene::load_shot;
 use attend_trace::{Camera, MeshBvhs, PathTracer, TraceSettings};
 use glam::Vec3;
 
-fn reference_dir() -> Option<PathBuf> {
-    let p = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../../shared/scenes/reference/cbox");
-    if p.is_dir() {
-        Some(p)
-    } else {
-        println!(
-            "skipping the Cornell-box reference test: {} is absent",
-            p.display()
-        );
-        None
-    }
-}
-
-fn read_exr(path: &Path) -> (usize, usize, Vec<Vec3>) {
-    use exr::prelude::*;
-    type Px = (usize, Vec<Vec3>);
-    let img = read_first_rgba_layer_from_file(
-        path,
-        |res, _| -> Px { (res.width(), vec![Vec3::ZERO; res.width() * res.height()]) },
-        |(w, px): &mut Px, pos, (r, g, b, _a): (f32, f32, f32, f32)| {
-            px[pos.y() * *w + pos.x()] = Vec3::new(r, g, b)
-        },
-    )
-    .unwrap();
-    let size = img.layer_data.size;
-    (
-        size.width(),
-        size.height(),
-        img.layer_data.channel_data.pixels.1,
-    )
-}
-
-fn mean(px: &[Vec3]) -> Vec3 {
-    px.iter().copied().sum::<Vec3>() / px.len() as f32
-}
-
-fn blocks(px: &[Vec3], w: usize, h: usize) -> Vec<f32> {
-    let lum = |c: Vec3| c.dot(Vec3::new(0.2126, 0.7152, 0.0722));
-    let mut out = Vec::new();
-    for by in 0..h / 8 {
-        for bx in 0..w / 8 {
-            let mut s = 0.0;
-            for y in 0..8 {
-                for x in 0..8 {
-                    s += lum(px[(by * 8 + y) * w + bx * 8 + x]);
-                }
-            }
-            out.push(s / 64.0);
-        }
-    }
-    out
-}
-
 #[test]
 fn cornell_box_matches_mitsuba_and_cycles() {
-    let Some(dir) = reference_dir() else { return };
+    let Some(dir) = reference_dir("cbox", "the Cornell-box reference test") else {
+        return;
+    };
     let shot = load_shot(&dir.join("cbox.gltf")).unwrap();
     let (w, h) = (320usize, 240usize);
     let meshes = MeshBvhs::build(&shot.scene);

@@ -1,6 +1,6 @@
 //! Analytic scenes with known answers, and determinism across thread counts.
 
-use attend_scene::shapes::{cuboid, lathe};
+use attend_scene::shapes::{cuboid, lathe, quad};
 use attend_scene::{CameraView, Environment, LocalTransform, Material, Scene};
 use attend_trace::{Camera, MeshBvhs, PathTracer, RenderedImage, TraceSettings};
 use glam::{Vec2, Vec3};
@@ -72,6 +72,72 @@ fn diffuse_sphere_in_uniform_environment() {
 
 /// Inside a closed box whose walls all emit Le and reflect with albedo a, radiance is
 /// Le·(1 + a + a² + …) = Le / (1 − a) everywhere (truncated at the path depth).
+/// Irradiance at `p` (normal `n`) from a polygon of unit radiance, by Lambert's polygon
+/// formula: E = ½ Σᵢ Θᵢ (n · γ̂ᵢ), Θᵢ the angle the edge i subtends at `p` and γ̂ᵢ the
+/// unit normal of the plane through `p` and that edge (Arvo 1995, "Applications of
+/// irradiance tensors to the simulation of non-Lambertian phenomena", eq. 1).
+fn polygon_irradiance(p: Vec3, n: Vec3, polygon: &[Vec3]) -> f64 {
+    let mut e = 0.0f64;
+    for (i, a) in polygon.iter().enumerate() {
+        let b = polygon[(i + 1) % polygon.len()];
+        let (a, b) = ((*a - p).normalize(), (b - p).normalize());
+        let theta = a.dot(b).clamp(-1.0, 1.0).acos() as f64;
+        e += theta * n.dot(a.cross(b).normalize()) as f64;
+    }
+    (e / 2.0).abs()
+}
+
+/// Direct light from a one-sided panel seen at a grazing elevation (6.7°), far from the
+/// origin, where ray offsets grow with the coordinates: the pixel's radiance is
+/// albedo/π · L · E with E from Lambert's formula. Shadow rays aimed at the panel from
+/// an origin lifted off the floor used to meet the panel's plane before their shortened
+/// end and count it as its own occluder: this scene rendered black.
+#[test]
+fn grazing_light_far_from_the_origin() {
+    let (albedo, le) = (0.5f32, 10.0f32);
+    let mut s = Scene::default();
+    let floor = s.add_material(Material::diffuse("floor", Vec3::splat(albedo)));
+    let light = s.add_material(Material::emitter("panel", Vec3::splat(le)));
+    let mesh = s.add_mesh(quad(
+        "floor",
+        Vec3::new(4.0, 0.0, -3.0),
+        Vec3::new(0.0, 0.0, 6.0),
+        Vec3::new(12.0, 0.0, 0.0),
+        floor,
+    ));
+    s.add_object("floor", mesh, LocalTransform::default());
+    // Facing −Y: (1, 0, 0) × (0, 0, 1).
+    let corner = Vec3::new(14.0, 1.0, -0.5);
+    let (u, v) = (Vec3::X, Vec3::Z);
+    let mesh = s.add_mesh(quad("panel", corner, u, v, light));
+    s.add_object("panel", mesh, LocalTransform::default());
+    // Straight down at (6, 0, 0) with a 1-cm footprint, over which E varies by < 0.1 %.
+    let target = Vec3::new(6.0, 0.0, 0.0);
+    let view = CameraView::look_at(target + Vec3::Y * 0.5, target, Vec3::Z, 0.02).unwrap();
+    let img = render(
+        &s,
+        view,
+        [4, 4],
+        256,
+        TraceSettings {
+            max_depth: 2,
+            ..TraceSettings::default()
+        },
+    );
+    let e = polygon_irradiance(
+        target,
+        Vec3::Y,
+        &[corner, corner + u, corner + u + v, corner + v],
+    );
+    let expected = albedo as f64 * std::f64::consts::FRAC_1_PI * le as f64 * e;
+    let lum: Vec<f32> = img.pixels.iter().map(|c| c.x).collect();
+    let (m, se) = stats(&lum);
+    assert!(
+        (m - expected).abs() < 4.0 * se + 0.01 * expected,
+        "radiance {m} ± {se}, expected {expected} (E = {e})"
+    );
+}
+
 #[test]
 fn closed_emitting_enclosure() {
     let (le, a) = (0.5f32, 0.6f32);
