@@ -12,13 +12,15 @@
 //! The saving is that budget over the task mode's.
 //!
 //! relMSE: Σ (x − r)² / (r² + ε) averaged over the colour channels of the region's
-//! pixels, ε = [`RELMSE_EPSILON`].
+//! pixels, ε = [`attend_eval::metrics::RELMSE_EPSILON`].
 
 use std::fmt::Write as _;
 use std::path::PathBuf;
 use std::time::Instant;
 
 use anyhow::{Result, bail};
+use attend_eval::Region;
+use attend_eval::metrics::{channel_means, relmse};
 use attend_framework::{FrameSettings, Mode, Quality, Renderer, render_frame};
 use attend_scene::Shot;
 use attend_trace::MeshBvhs;
@@ -26,8 +28,6 @@ use rayon::prelude::*;
 
 use crate::render::{TracedFrame, traced_frame, viewing};
 
-/// ε of relMSE, keeping dark reference pixels from dominating (the usual 0.01).
-pub const RELMSE_EPSILON: f64 = 0.01;
 /// The equal-spp curve is followed up to this multiple of the task mode's budget.
 pub const MAX_UNIFORM_FACTOR: f64 = 64.0;
 /// Seed of the reference render's sample streams (apart from every measured run's).
@@ -82,41 +82,13 @@ struct Scores {
     spp: [f64; 2],
 }
 
-fn relmse(img: &[[f32; 3]], reference: &[[f32; 3]], mask: Option<&[bool]>) -> f64 {
-    let (sum, n) = img
-        .par_iter()
-        .zip(reference)
-        .enumerate()
-        .filter(|&(i, _)| mask.is_none_or(|m| m[i]))
-        .map(|(_, (x, r))| {
-            let e: f64 = x
-                .iter()
-                .zip(r)
-                .map(|(&xc, &rc)| {
-                    let d = (xc - rc) as f64;
-                    d * d / ((rc as f64) * (rc as f64) + RELMSE_EPSILON)
-                })
-                .sum();
-            (e, 3usize)
-        })
-        .reduce(|| (0.0, 0), |a, b| (a.0 + b.0, a.1 + b.1));
-    if n == 0 { 0.0 } else { sum / n as f64 }
-}
-
-fn channel_means(img: &[[f32; 3]]) -> [f64; 3] {
-    let n = img.len().max(1) as f64;
-    std::array::from_fn(|c| img.iter().map(|p| p[c] as f64).sum::<f64>() / n)
-}
-
 impl Regions {
-    fn new(task_map: &[f32], [w, h]: [u32; 2], ppd: f64) -> Self {
-        let (w, h) = (w as usize, h as usize);
-        let seeds: Vec<bool> = task_map.iter().map(|&s| s > 1.0).collect();
-        let d2 = attend_perception::eccentricity::squared_distance(&seeds, w, h);
-        let r = ppd.max(1.0);
-        let task: Vec<bool> = d2.iter().map(|&d| d <= r * r).collect();
-        let outside = task.iter().map(|&t| !t).collect();
-        Self { task, outside }
+    fn new(task_map: &[f32], [w, h]: [u32; 2], ppd: f64) -> Result<Self> {
+        let r = attend_eval::Regions::from_importance(task_map, w as usize, h as usize, ppd)?;
+        Ok(Self {
+            task: r.mask(Region::Task),
+            outside: r.mask(Region::Rest),
+        })
     }
 
     fn score(
@@ -230,7 +202,9 @@ pub fn speedup(job: &SpeedupJob, report: &mut dyn std::io::Write) -> Result<()> 
     let t = Instant::now();
     let reference: Vec<[f32; 3]> = match &job.reference {
         Reference::File(path) => {
-            let (pixels, got) = crate::output::read_exr(path)?;
+            let image = attend_eval::Image::read_exr(path)?;
+            let got = [image.width as u32, image.height as u32];
+            let pixels = image.pixels;
             if got != size {
                 bail!(
                     "--reference {}: {}×{} pixels, the shot renders {}×{}",
@@ -276,7 +250,7 @@ pub fn speedup(job: &SpeedupJob, report: &mut dyn std::io::Write) -> Result<()> 
     let ppd = viewing(shot).ppd;
     let maps =
         attend_framework::Maps::build(&traced_frame(shot, &meshes, job.frame, 0)?, &importance);
-    let regions = Regions::new(&maps.task, size, ppd);
+    let regions = Regions::new(&maps.task, size, ppd)?;
     let task_px = regions.task.iter().filter(|&&t| t).count();
     let _ = writeln!(
         report,

@@ -2,6 +2,7 @@
 
 mod bench;
 mod checkpoint;
+mod eval;
 mod experiment;
 mod info;
 mod output;
@@ -206,6 +207,12 @@ enum Command {
         #[arg(long, value_parser = parse_range)]
         frames: Option<std::ops::Range<u32>>,
     },
+    /// Perceptual judges against a reference from any renderer: relMSE, FLIP and
+    /// ColorVideoVDP on the whole frame, the task objects dilated by 1° and the rest.
+    Eval {
+        #[command(subcommand)]
+        action: EvalAction,
+    },
     /// The paper's inattentional-blindness study, run in a browser: prepare its images,
     /// serve it to participants, analyse their answers.
     Experiment {
@@ -397,6 +404,44 @@ fn parse_size(s: &str) -> Result<[u32; 2], String> {
         .map_err(|e| format!("height \"{h}\": {e}"))?;
     check_resolution([w, h])?;
     Ok([w, h])
+}
+
+#[derive(Subcommand)]
+enum EvalAction {
+    /// A test image against a reference (linear EXRs of the same size), or two folders
+    /// of frames matched by file name: per region relMSE, LDR-FLIP (what the display
+    /// shows), HDR-FLIP, ColorVideoVDP JOD (a sequence as a video), foveated FLIP and the
+    /// channel means; for sequences also the frame-to-frame change of each.
+    Compare {
+        /// The reference: an .exr, or a folder of .exr frames.
+        reference: PathBuf,
+        /// The test: an .exr, or a folder with the reference's file names.
+        test: PathBuf,
+        /// A shot whose task marks the task objects (its viewing conditions and fps are
+        /// used too); frames named frame_NNNN.exr take that frame's task.
+        #[arg(long, conflicts_with = "mask")]
+        shot: Option<String>,
+        /// The frame of the shot a single image shows [default: 0].
+        #[arg(long, requires = "shot")]
+        frame: Option<u32>,
+        /// The task objects from the `task` channel of `attend render --maps` EXRs: a
+        /// file, or a folder of them named like the frames.
+        #[arg(long)]
+        mask: Option<PathBuf>,
+        /// Pixels per degree [default: the shot's viewing, else the paper's 34.5 cm
+        /// screen at 45 cm].
+        #[arg(long)]
+        ppd: Option<f64>,
+        /// Frames per second of a sequence [default: the shot's, else 24].
+        #[arg(long)]
+        fps: Option<f32>,
+        /// Print the scores as JSON.
+        #[arg(long)]
+        json: bool,
+        /// Write FLIP and ColorVideoVDP heat maps (flip.png, jod.png) into this folder.
+        #[arg(long)]
+        maps: Option<PathBuf>,
+    },
 }
 
 #[derive(Subcommand)]
@@ -729,6 +774,41 @@ fn run(cli: Cli) -> Result<()> {
                 restart,
             };
             print!("{}", render::render(&job)?);
+        }
+        Command::Eval {
+            action:
+                EvalAction::Compare {
+                    reference,
+                    test,
+                    shot,
+                    frame,
+                    mask,
+                    ppd,
+                    fps,
+                    json,
+                    maps,
+                },
+        } => {
+            let mask = match (shot, mask) {
+                (Some(s), _) => eval::Mask::Shot {
+                    shot: Box::new(open(&s)?),
+                    frame: frame.unwrap_or(0),
+                },
+                (None, Some(m)) => eval::Mask::Maps(m),
+                (None, None) => eval::Mask::None,
+            };
+            print!(
+                "{}",
+                eval::compare(&eval::CompareJob {
+                    reference,
+                    test,
+                    mask,
+                    ppd,
+                    fps,
+                    json,
+                    maps,
+                })?
+            );
         }
         Command::Experiment { action } => match action {
             ExperimentAction::Prepare { study, out } => {

@@ -176,33 +176,6 @@ pub fn write_exr_layers(path: &Path, [w, h]: [u32; 2], layers: &[(&str, &[f32])]
     })
 }
 
-/// Reads the first RGB(A) layer of an OpenEXR file as linear RGB: its pixels, row-major
-/// from the top-left, and its size.
-pub fn read_exr(path: &Path) -> Result<(Vec<[f32; 3]>, [u32; 2])> {
-    use exr::prelude::*;
-    let image = read_first_rgba_layer_from_file(
-        path,
-        |resolution, _| {
-            (
-                vec![[0.0f32; 3]; resolution.width() * resolution.height()],
-                resolution.width(),
-            )
-        },
-        |(pixels, width), position, (r, g, b, _a): (f32, f32, f32, f32)| {
-            pixels[position.y() * *width + position.x()] = [r, g, b];
-        },
-    )
-    .with_context(|| {
-        format!(
-            "cannot read {} as an OpenEXR image with R, G and B channels",
-            path.display()
-        )
-    })?;
-    let size = image.layer_data.size;
-    let (pixels, _) = image.layer_data.channel_data.pixels;
-    Ok((pixels, [size.width() as u32, size.height() as u32]))
-}
-
 /// `n` and the noun in its number: "1 frame", "2 frames".
 pub fn count(n: impl Into<u64>, singular: &str, plural: &str) -> String {
     let n = n.into();

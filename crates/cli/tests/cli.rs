@@ -922,3 +922,83 @@ fn render_size_maps_help_and_an_sq_still_without_a_task() {
     ]);
     assert!(ok && err.contains("it is the LQ still"), "{err}");
 }
+
+#[test]
+fn eval_compare_scores_regions_of_frames_and_refuses_mismatches() {
+    let dir = temp("eval");
+    let (a, b, small) = (dir.join("a"), dir.join("b"), dir.join("small"));
+    for (out, spp, size) in [
+        (&a, "2", "64x48"),
+        (&b, "16", "64x48"),
+        (&small, "1", "32x24"),
+    ] {
+        let (ok, _, err) = attend(&[
+            "render",
+            "--demo",
+            "--frames",
+            "0..2",
+            "--size",
+            size,
+            "--spp",
+            spp,
+            "--maps",
+            "--out",
+            out.to_str().unwrap(),
+        ]);
+        assert!(ok, "{err}");
+    }
+    let s = |p: &std::path::Path| p.to_str().unwrap().to_string();
+    let (ok, out, err) = attend(&[
+        "eval",
+        "compare",
+        &s(&b),
+        &s(&a),
+        "--mask",
+        &s(&a.join("maps")),
+        "--ppd",
+        "20",
+        "--json",
+        "--maps",
+        &s(&dir.join("heat")),
+    ]);
+    assert!(ok, "{err}");
+    let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+    assert_eq!(v["frames"], 2);
+    let regions = v["regions"].as_array().unwrap();
+    let names: Vec<&str> = regions
+        .iter()
+        .map(|r| r["region"].as_str().unwrap())
+        .collect();
+    assert_eq!(names, ["whole", "task", "rest"]);
+    let px = |k: usize| regions[k]["pixels"].as_u64().unwrap();
+    assert_eq!(px(0), 2 * 64 * 48);
+    assert_eq!(px(1) + px(2), px(0));
+    assert!(px(1) > 0, "the demo's teapots make a task region");
+    for r in regions {
+        // 2 spp against 16 spp: visibly different, worse than the reference's own change.
+        assert!(r["relmse"].as_f64().unwrap() > 0.0);
+        assert!(r["jod"].as_f64().unwrap() < 10.0);
+        let change = r["frame_change"].as_array().unwrap();
+        assert!(change[0].as_f64().unwrap() > change[1].as_f64().unwrap());
+    }
+    assert!(dir.join("heat/flip.png").is_file() && dir.join("heat/jod.png").is_file());
+    // The same image against itself: no error anywhere.
+    let f0 = s(&a.join("frame_0000.exr"));
+    let (ok, out, err) = attend(&["eval", "compare", &f0, &f0, "--json", "--ppd", "20"]);
+    assert!(ok, "{err}");
+    let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+    assert_eq!(v["regions"][0]["relmse"], 0.0);
+    assert_eq!(v["regions"][0]["jod"], 10.0);
+    // A file against a folder, a smaller image, a file without a task map.
+    let (ok, _, err) = attend(&["eval", "compare", &f0, &s(&b)]);
+    assert!(!ok && err.contains("two folders"), "{err}");
+    let (ok, _, err) = attend(&["eval", "compare", &f0, &s(&small.join("frame_0000.exr"))]);
+    assert!(
+        !ok && err.contains("32×24") && err.contains("64×48"),
+        "{err}"
+    );
+    let (ok, _, err) = attend(&["eval", "compare", &f0, &f0, "--mask", &f0]);
+    assert!(!ok && err.contains("no layer or channel \"task\""), "{err}");
+    let (ok, _, err) = attend(&["eval", "compare", &f0, &f0]);
+    assert!(!ok && err.contains("pixels per degree"), "{err}");
+}

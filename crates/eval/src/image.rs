@@ -52,35 +52,43 @@ impl Image {
         })
     }
 
-    /// Reads one named channel of an OpenEXR file (e.g. `task` of `attend render --maps`).
-    pub fn read_exr_channel(path: &Path, channel: &str) -> Result<(usize, usize, Vec<f32>)> {
+    /// Reads one named map of an OpenEXR file: the layer of that name (its first
+    /// channel; `attend render --maps` writes each map as a layer with one channel `Y`),
+    /// or a channel `NAME` or `NAME.Y` of any layer. Returns width, height and values.
+    pub fn read_exr_channel(path: &Path, name: &str) -> Result<(usize, usize, Vec<f32>)> {
         use exr::prelude::*;
         let read_error = |reason: String| EvalError::Read {
             path: path.to_path_buf(),
             reason,
         };
         let image = read_all_flat_layers_from_file(path).map_err(|e| read_error(e.to_string()))?;
-        let layer = image
-            .layer_data
-            .first()
-            .ok_or_else(|| read_error("no layers".into()))?;
-        let names: Vec<String> = layer
-            .channel_data
-            .list
-            .iter()
-            .map(|c| c.name.to_string())
-            .collect();
-        let Some(k) = names.iter().position(|n| n == channel) else {
-            return Err(read_error(format!(
-                "no channel \"{channel}\" (it has {})",
-                names.join(", ")
-            )));
-        };
-        let values: Vec<f32> = layer.channel_data.list[k]
-            .sample_data
-            .values_as_f32()
-            .collect();
-        Ok((layer.size.width(), layer.size.height(), values))
+        let mut seen = Vec::new();
+        for layer in &image.layer_data {
+            let layer_name = layer.attributes.layer_name.as_ref().map(|n| n.to_string());
+            let channels = &layer.channel_data.list;
+            let found = if layer_name.as_deref() == Some(name) {
+                channels.first()
+            } else {
+                channels.iter().find(|c| {
+                    let c = c.name.to_string();
+                    c == name || c == format!("{name}.Y")
+                })
+            };
+            if let Some(c) = found {
+                let values = c.sample_data.values_as_f32().collect();
+                return Ok((layer.size.width(), layer.size.height(), values));
+            }
+            for c in channels {
+                seen.push(match &layer_name {
+                    Some(l) => format!("{l}.{}", c.name),
+                    None => c.name.to_string(),
+                });
+            }
+        }
+        Err(read_error(format!(
+            "no layer or channel \"{name}\" (it has {})",
+            seen.join(", ")
+        )))
     }
 
     /// Checks that `other` has this image's size, naming it `what` otherwise.

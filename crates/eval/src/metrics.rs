@@ -93,7 +93,7 @@ pub fn flip_ldr(test: &Image, reference: &Image, display: &Display) -> Result<Ve
         &flip_image(w, h, &test.to_srgb())?,
         display.ppd as f32,
     )
-    .map_err(|e| EvalError::Flip(e.to_string()))?;
+    .map_err(|e| flip_error(e, display))?;
     Ok(map.into_pixels())
 }
 
@@ -110,8 +110,15 @@ pub fn flip_hdr(test: &Image, reference: &Image, display: &Display) -> Result<Ve
         &flip_image(w, h, &test.pixels)?,
         options,
     )
-    .map_err(|e| EvalError::Flip(e.to_string()))?;
+    .map_err(|e| flip_error(e, display))?;
     Ok(result.error_map.into_pixels())
+}
+
+fn flip_error(e: flip_rs::FlipError, display: &Display) -> EvalError {
+    EvalError::Flip(format!(
+        "at {:.2} pixels per degree: {e} (too few pixels per degree for FLIP's filters: view the image closer, or larger)",
+        display.ppd
+    ))
 }
 
 fn check_pair(test: &Image, reference: &Image) -> Result<()> {
