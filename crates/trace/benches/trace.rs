@@ -134,7 +134,7 @@ fn bench_scene(name: &str, shot: &Shot, rows: &mut Vec<String>) {
                 origins
                     .par_iter()
                     .enumerate()
-                    .filter(|(i, (p, _))| {
+                    .filter(|(i, (p, nrm))| {
                         let mut s = SampleKey {
                             seed: 2,
                             frame: 0,
@@ -143,7 +143,7 @@ fn bench_scene(name: &str, shot: &Shot, rows: &mut Vec<String>) {
                         }
                         .stream();
                         let (u, u1, u2) = (s.next_1d(), s.next_1d(), s.next_1d());
-                        match lights.sample_area(*p, u, u1, u2, |_, _| Vec3::ONE) {
+                        match lights.sample_area(*p, *nrm, u, u1, u2, |_, _| Vec3::ONE) {
                             Some(ls) => bvh.occluded(*p, ls.wi, 0.0, ls.dist * 0.999),
                             None => false,
                         }

@@ -26,8 +26,8 @@ pub const RAY_EPSILON: f32 = 1e-4;
 /// A shadow ray stops this fraction short of the point it was aimed at, so that
 /// rounding cannot put the end of the segment on the far side of the light.
 pub const SHADOW_EPSILON: f32 = 1e-4;
-/// Dimensions used by each path vertex: light choice, light point (2), environment
-/// direction (2), BSDF lobe, BSDF direction (2), Russian roulette.
+/// Dimensions used by each path vertex: light choice, light point (a 2-D draw),
+/// environment direction (2-D), BSDF lobe, BSDF direction (2-D), Russian roulette.
 const DIMS_PER_VERTEX: u32 = 9;
 /// Dimensions used by the camera (subpixel position).
 const CAMERA_DIMS: u32 = 2;
@@ -318,6 +318,8 @@ impl<'a> PathTracer<'a> {
         // Density of the BSDF sample that produced the current ray (0 = delta/camera).
         let mut prev_pdf = 0.0f32;
         let mut prev_n = Vec3::ZERO;
+        // The vertex that sampled it: where the light selection is weighed for MIS.
+        let (mut prev_p, mut prev_ng) = (Vec3::ZERO, Vec3::ZERO);
         for vertex in 0..max {
             // This ray is segment `vertex + 1`.
             s.at(CAMERA_DIMS + vertex * DIMS_PER_VERTEX);
@@ -349,7 +351,8 @@ impl<'a> PathTracer<'a> {
                 let w = if prev_pdf > 0.0 {
                     power_heuristic(
                         prev_pdf,
-                        self.lights.area_pdf(hit.instance, hit.triangle, d, hit.t),
+                        self.lights
+                            .area_pdf(hit.instance, hit.triangle, prev_p, prev_ng, d, hit.t),
                     )
                 } else {
                     1.0
@@ -364,10 +367,11 @@ impl<'a> PathTracer<'a> {
             let wo = frame.to_local(-d);
             let p = surf.p;
             // Next-event estimation: one area light, every punctual light, the environment.
-            let (u, u1, u2) = (s.next_1d(), s.next_1d(), s.next_1d());
+            let u = s.next_1d();
+            let (u1, u2) = s.next_2d();
             if let Some(ls) = self
                 .lights
-                .sample_area(p, u, u1, u2, |l, uv| self.area_emission(l, uv))
+                .sample_area(p, surf.ng, u, u1, u2, |l, uv| self.area_emission(l, uv))
             {
                 out.radiance +=
                     self.direct(&bsdf, &frame, wo, &surf, ls, true, &mut out.rays) * beta;
@@ -386,7 +390,8 @@ impl<'a> PathTracer<'a> {
                 }
             }
             // Continue the path by sampling the BSDF.
-            let (ul, ua, ub) = (s.next_1d(), s.next_1d(), s.next_1d());
+            let ul = s.next_1d();
+            let (ua, ub) = s.next_2d();
             let Some(bs) = bsdf.sample(wo, ul, ua, ub) else {
                 break;
             };
@@ -397,6 +402,7 @@ impl<'a> PathTracer<'a> {
             beta *= bs.f * bs.wi.z / bs.pdf;
             prev_pdf = bs.pdf;
             prev_n = surf.ns;
+            (prev_p, prev_ng) = (p, surf.ng);
             if vertex + 1 >= self.settings.rr_depth {
                 let survive = beta.max_element().clamp(MIN_SURVIVAL, 1.0);
                 if s.next_1d() >= survive {

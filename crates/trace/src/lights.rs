@@ -1,5 +1,16 @@
-//! Light sources for next-event estimation: emissive triangles (chosen in proportion to
-//! their power), punctual lights, and the environment.
+//! Light sources for next-event estimation: emissive triangles, punctual lights, and the
+//! environment.
+//!
+//! Emissive triangles are gathered into groups (a panel's two triangles, the flat faces
+//! of a lamp), and at each shading point a group is chosen in proportion to a
+//! conservative bound on what it can contribute there — its power over the squared
+//! distance, times the largest cosines its bounding sphere and normals allow at the light
+//! and at the surface (Conty Estevez & Kulla 2018, "Importance sampling of many lights
+//! with adaptive tree splitting", their importance of one cluster) — then a triangle
+//! within it by area. A group that cannot reach the point (behind it, or below its
+//! horizon) gets no samples; every other one keeps a positive probability, so the
+//! estimate stays unbiased. Scenes with more than [`MAX_WEIGHED_GROUPS`] groups choose by
+//! power alone.
 
 use std::collections::HashMap;
 use std::f32::consts::{FRAC_1_PI, PI, TAU};
@@ -24,7 +35,130 @@ pub struct AreaLight {
     pub material: usize,
     /// Whether both sides emit.
     pub two_sided: bool,
+    /// The [`LightGroup`] it belongs to.
+    pub group: usize,
+    /// Its share of the group's power (its share of the group's area: a group has one
+    /// material).
+    pub share: f32,
 }
+
+/// Emissive triangles of one instance and material that touch and face one way (a
+/// panel's two triangles, a tessellated lamp's face): the unit the light choice weighs,
+/// so that a quad costs one weight, not two. Within a group a triangle is chosen by area.
+#[derive(Clone, Copy, Debug)]
+pub struct LightGroup {
+    /// Its triangles: `Lights::area[first..first + count]`.
+    pub first: usize,
+    /// How many triangles.
+    pub count: usize,
+    /// Emitted power (W), both sides counted.
+    pub power: f32,
+    /// Centre of the bounding sphere.
+    pub centre: Vec3,
+    /// Radius of the bounding sphere about `centre`.
+    pub radius: f32,
+    /// Mean emitting direction (unit, area-weighted front normals).
+    pub axis: Vec3,
+    /// Cosine of the widest angle between `axis` and a triangle's normal.
+    pub cos_spread: f32,
+    /// Whether both sides emit.
+    pub two_sided: bool,
+}
+
+/// Largest angle between a triangle's normal and its group's axis (radians, 1°):
+/// triangles further apart start a new group. A panel's triangles are coplanar, so any
+/// small angle joins them; a curved lamp splits into faces this flat.
+pub const GROUP_NORMAL_SPREAD: f32 = 0.017_453_3;
+
+/// Most triangles in one light group: bounds how far a run of touching triangles (a
+/// tessellated emissive plane) spreads before the bound on its contribution turns loose.
+pub const MAX_GROUP_TRIANGLES: usize = 16;
+
+impl LightGroup {
+    /// The group of `members` (`Lights::area[first..]`, at least one) emitting `power`.
+    pub fn bounding(members: &[AreaLight], first: usize, power: f32) -> Self {
+        let (lo, hi) = members.iter().flat_map(|l| l.p).fold(
+            (Vec3::splat(f32::INFINITY), Vec3::splat(f32::NEG_INFINITY)),
+            |(lo, hi), v| (lo.min(v), hi.max(v)),
+        );
+        let centre = (lo + hi) * 0.5;
+        let radius = members
+            .iter()
+            .flat_map(|l| l.p)
+            .map(|v| v.distance(centre))
+            .fold(0.0f32, f32::max);
+        let axis = members
+            .iter()
+            .map(|l| l.n * l.area)
+            .sum::<Vec3>()
+            .normalize_or(members[0].n);
+        let cos_spread = members.iter().map(|l| axis.dot(l.n)).fold(1.0f32, f32::min);
+        Self {
+            first,
+            count: members.len(),
+            power,
+            centre,
+            radius,
+            axis,
+            // Slack for rounding in the normals.
+            cos_spread: (cos_spread - 1e-4).clamp(-1.0, 1.0),
+            two_sided: members[0].two_sided,
+        }
+    }
+
+    /// A conservative bound on what this group can contribute at `p`, whose surface
+    /// faces `n` (unit): power / d² × the largest cosine at the light and at the surface
+    /// that any point of the bounding sphere and any normal of the group allow (Conty
+    /// Estevez & Kulla 2018, "Importance sampling of many lights with adaptive tree
+    /// splitting", their importance of one cluster, evaluated without trigonometry); 0
+    /// only where no point of the group can reach `p` from above its horizon.
+    pub fn importance(&self, p: Vec3, n: Vec3) -> f32 {
+        let to_light = self.centre - p;
+        let d2 = to_light.length_squared();
+        let r2 = self.radius * self.radius;
+        if d2 <= r2 {
+            // Inside the bounding sphere: no direction can be ruled out.
+            return self.power / r2.max(f32::MIN_POSITIVE);
+        }
+        let d = d2.sqrt();
+        let w = to_light / d;
+        // The sphere subtends a half-angle β: sin β = r/d. Slack for rounding.
+        let sin_b = (self.radius / d * (1.0 + 1e-3) + 1e-4).min(1.0);
+        let cos_b = (1.0 - sin_b * sin_b).max(0.0).sqrt();
+        // cos(max(0, θ − α)) for a direction at angle θ from an axis (cos θ = c), where
+        // the widening α has cosine ca and sine sa.
+        let widened = |c: f32, ca: f32, sa: f32| {
+            if c >= ca {
+                1.0
+            } else {
+                let sin = (1.0 - c * c).max(0.0).sqrt();
+                (c * ca + sin * sa).max(0.0)
+            }
+        };
+        let at_surface = widened(n.dot(w), cos_b, sin_b);
+        // At the light the normals' spread θₒ adds to β.
+        let (cos_o, sin_o) = (
+            self.cos_spread,
+            (1.0 - self.cos_spread * self.cos_spread).max(0.0).sqrt(),
+        );
+        let (ca, sa) = (cos_o * cos_b - sin_o * sin_b, sin_o * cos_b + cos_o * sin_b);
+        let cos_l = -self.axis.dot(w);
+        let at_light = if sa <= 0.0 && ca < 0.0 {
+            // θₒ + β ≥ π: every direction is possible.
+            1.0
+        } else {
+            widened(if self.two_sided { cos_l.abs() } else { cos_l }, ca, sa)
+        };
+        self.power * at_surface * at_light / d2
+    }
+}
+
+/// The largest `f32` below 1: keeps a rescaled random number inside [0, 1).
+const ONE_BELOW: f32 = 1.0 - f32::EPSILON / 2.0;
+
+/// Most light groups weighed one by one at every shading point; beyond this a scene
+/// chooses its groups by power alone (a light hierarchy would be needed to do better).
+pub const MAX_WEIGHED_GROUPS: usize = 64;
 
 /// A sampled point on a light, seen from a shading point.
 #[derive(Clone, Copy, Debug)]
@@ -275,12 +409,14 @@ impl EnvLight {
 /// All lights of a scene at one time.
 #[derive(Clone)]
 pub struct Lights {
-    /// Emissive triangles.
+    /// Emissive triangles, group by group.
     pub area: Vec<AreaLight>,
-    /// Cumulative power of `area`, normalised to end at 1.
-    cdf: Vec<f32>,
-    /// Selection probability of each area light.
-    prob: Vec<f32>,
+    /// Groups of `area`.
+    pub groups: Vec<LightGroup>,
+    /// Cumulative power of `groups`, normalised to end at 1 (the choice by power).
+    group_cdf: Vec<f32>,
+    /// Cumulative `share` of each triangle within its group, ending at 1.
+    share_cdf: Vec<f32>,
     /// (instance, triangle) → index into `area`.
     index: HashMap<(u32, u32), usize>,
     /// Punctual lights.
@@ -289,16 +425,25 @@ pub struct Lights {
     pub env: EnvLight,
 }
 
+/// Running bounds of a group being built.
+struct GroupBuild {
+    instance: usize,
+    material: usize,
+    last: [u32; 3],
+    normal_sum: Vec3,
+    first_normal: Vec3,
+}
+
 impl Lights {
     /// Collects the lights of `scene` at `at`.
     pub fn new(scene: &Scene, at: &SceneAt) -> Self {
         let emitters: Vec<Emitter> = scene.emitters(at);
-        let total: f32 = emitters.iter().map(|e| e.power).sum();
-        let mut area = Vec::with_capacity(emitters.len());
-        let mut cdf = Vec::with_capacity(emitters.len());
-        let mut prob = Vec::with_capacity(emitters.len());
+        let mut area: Vec<AreaLight> = Vec::with_capacity(emitters.len());
+        let mut powers = Vec::with_capacity(emitters.len());
         let mut index = HashMap::with_capacity(emitters.len());
-        let mut acc = 0.0f64;
+        // Group boundaries as (first, count).
+        let mut spans: Vec<(usize, usize)> = Vec::new();
+        let mut building: Option<GroupBuild> = None;
         for (k, e) in emitters.iter().enumerate() {
             let inst = &at.instances[e.instance];
             let mesh = &scene.meshes[inst.mesh];
@@ -309,20 +454,71 @@ impl Lights {
                 None => [Vec2::ZERO; 3],
             };
             let material = mesh.triangle_materials[e.triangle];
-            acc += e.power as f64;
-            cdf.push((acc / total as f64) as f32);
-            prob.push(e.power / total);
+            let n = (p[1] - p[0]).cross(p[2] - p[0]).normalize_or_zero();
+            let joins = building.as_ref().is_some_and(|g| {
+                g.instance == e.instance
+                    && g.material == material
+                    && tri.iter().any(|v| g.last.contains(v))
+                    && g.first_normal.dot(n) >= GROUP_NORMAL_SPREAD.cos()
+                    && spans.last().is_some_and(|s| s.1 < MAX_GROUP_TRIANGLES)
+            });
+            match (&mut building, joins) {
+                (Some(g), true) => {
+                    g.last = tri;
+                    g.normal_sum += n * e.area;
+                    if let Some(s) = spans.last_mut() {
+                        s.1 += 1;
+                    }
+                }
+                _ => {
+                    building = Some(GroupBuild {
+                        instance: e.instance,
+                        material,
+                        last: tri,
+                        normal_sum: n * e.area,
+                        first_normal: n,
+                    });
+                    spans.push((k, 1));
+                }
+            }
             index.insert((e.instance as u32, e.triangle as u32), k);
+            powers.push(e.power);
             area.push(AreaLight {
                 p,
                 uv,
-                n: (p[1] - p[0]).cross(p[2] - p[0]).normalize_or_zero(),
+                n,
                 area: e.area,
                 material,
                 two_sided: scene.materials[material].double_sided,
+                group: spans.len() - 1,
+                share: 0.0,
             });
         }
-        if let Some(last) = cdf.last_mut() {
+        let mut groups = Vec::with_capacity(spans.len());
+        let mut share_cdf = vec![0.0f32; area.len()];
+        for (g, &(first, count)) in spans.iter().enumerate() {
+            let tris = first..first + count;
+            let power: f32 = powers[tris.clone()].iter().sum();
+            let mut acc = 0.0f32;
+            for k in tris.clone() {
+                area[k].share = powers[k] / power;
+                acc += area[k].share;
+                share_cdf[k] = acc;
+            }
+            share_cdf[first + count - 1] = 1.0;
+            debug_assert!(area[tris.clone()].iter().all(|l| l.group == g));
+            groups.push(LightGroup::bounding(&area[tris], first, power));
+        }
+        let total: f64 = groups.iter().map(|g| g.power as f64).sum();
+        let mut acc = 0.0f64;
+        let mut group_cdf: Vec<f32> = groups
+            .iter()
+            .map(|g| {
+                acc += g.power as f64;
+                (acc / total) as f32
+            })
+            .collect();
+        if let Some(last) = group_cdf.last_mut() {
             *last = 1.0;
         }
         let env = match &scene.environment {
@@ -337,38 +533,113 @@ impl Lights {
         };
         Self {
             area,
-            cdf,
-            prob,
+            groups,
+            group_cdf,
+            share_cdf,
             index,
             punctual: at.lights.clone(),
             env,
         }
     }
 
-    /// The area light of (instance, triangle), with its selection probability.
-    pub fn area_light(&self, instance: u32, triangle: u32) -> Option<(&AreaLight, f32)> {
+    /// The area light of (instance, triangle) and its index.
+    pub fn area_light(&self, instance: u32, triangle: u32) -> Option<(&AreaLight, usize)> {
         self.index
             .get(&(instance, triangle))
-            .map(|&k| (&self.area[k], self.prob[k]))
+            .map(|&k| (&self.area[k], k))
     }
 
-    /// Picks an area light by power and a point on it, seen from `p`. `emission`
-    /// evaluates a light's emitted radiance at a texture coordinate.
+    /// Whether groups are weighed at each shading point (else chosen by power). One
+    /// group needs no weighing.
+    fn weighed(&self) -> bool {
+        (2..=MAX_WEIGHED_GROUPS).contains(&self.groups.len())
+    }
+
+    /// Probability of choosing group `g` at `p` (surface normal `n`).
+    pub fn group_probability(&self, g: usize, p: Vec3, n: Vec3) -> f32 {
+        if !self.weighed() {
+            let below = if g == 0 { 0.0 } else { self.group_cdf[g - 1] };
+            return self.group_cdf[g] - below;
+        }
+        let total: f32 = self.groups.iter().map(|l| l.importance(p, n)).sum();
+        if total > 0.0 {
+            self.groups[g].importance(p, n) / total
+        } else {
+            0.0
+        }
+    }
+
+    /// Chooses a group for `p` (surface normal `n`) with `u`: its index, probability and
+    /// `u` rescaled to [0, 1) within the choice; `None` where no light can reach `p`.
+    fn choose_group(&self, p: Vec3, n: Vec3, u: f32) -> Option<(usize, f32, f32)> {
+        if self.groups.is_empty() {
+            return None;
+        }
+        if !self.weighed() {
+            let g = self
+                .group_cdf
+                .partition_point(|&c| c <= u)
+                .min(self.groups.len() - 1);
+            let below = if g == 0 { 0.0 } else { self.group_cdf[g - 1] };
+            let prob = self.group_cdf[g] - below;
+            return Some((g, prob, ((u - below) / prob).clamp(0.0, ONE_BELOW)));
+        }
+        let mut w = [0.0f32; MAX_WEIGHED_GROUPS];
+        let mut total = 0.0f32;
+        for (wg, l) in w.iter_mut().zip(&self.groups) {
+            *wg = l.importance(p, n);
+            total += *wg;
+        }
+        if !(total > 0.0 && total.is_finite()) {
+            return None;
+        }
+        let target = u * total;
+        let mut acc = 0.0f32;
+        let mut last = None;
+        for (g, &wg) in w[..self.groups.len()].iter().enumerate() {
+            if wg <= 0.0 {
+                continue;
+            }
+            last = Some((g, acc));
+            acc += wg;
+            if target < acc {
+                break;
+            }
+        }
+        last.map(|(g, below)| {
+            let rescaled = ((target - below) / w[g]).clamp(0.0, ONE_BELOW);
+            (g, w[g] / total, rescaled)
+        })
+    }
+
+    /// Chooses an area light for `p` (surface normal `n`) with `u`: its index and
+    /// probability.
+    fn choose(&self, p: Vec3, n: Vec3, u: f32) -> Option<(usize, f32)> {
+        let (g, prob, u) = self.choose_group(p, n, u)?;
+        let group = &self.groups[g];
+        let cdf = &self.share_cdf[group.first..group.first + group.count];
+        let k = group.first + cdf.partition_point(|&c| c <= u).min(group.count - 1);
+        Some((k, prob * self.area[k].share))
+    }
+
+    /// Probability of choosing area light `k` at `p` (surface normal `n`).
+    pub fn selection_probability(&self, k: usize, p: Vec3, n: Vec3) -> f32 {
+        let l = &self.area[k];
+        self.group_probability(l.group, p, n) * l.share
+    }
+
+    /// Picks an area light for `p` (whose surface faces `n`, unit) and a point on it.
+    /// `emission` evaluates a light's emitted radiance at a texture coordinate.
     pub fn sample_area(
         &self,
         p: Vec3,
+        n: Vec3,
         u: f32,
         u1: f32,
         u2: f32,
         emission: impl Fn(&AreaLight, Vec2) -> Vec3,
     ) -> Option<LightSample> {
-        if self.area.is_empty() {
-            return None;
-        }
-        let k = self
-            .cdf
-            .partition_point(|&c| c <= u)
-            .min(self.area.len() - 1);
+        let (k, prob) = self.choose(p, n, u)?;
         let l = &self.area[k];
         // Uniform point on the triangle (square-root parametrisation).
         let su = u1.sqrt();
@@ -387,7 +658,7 @@ impl Lights {
         if facing <= 0.0 {
             return None;
         }
-        let pdf = self.prob[k] * dist2 / (facing * l.area);
+        let pdf = prob * dist2 / (facing * l.area);
         let uv = l.uv[0] * b0 + l.uv[1] * b1 + l.uv[2] * b2;
         Some(LightSample {
             wi,
@@ -398,16 +669,25 @@ impl Lights {
         })
     }
 
-    /// Solid-angle density with which [`Lights::sample_area`] would pick the point at
-    /// distance `dist` along `wi` on area light (instance, triangle).
-    pub fn area_pdf(&self, instance: u32, triangle: u32, wi: Vec3, dist: f32) -> f32 {
+    /// Solid-angle density with which [`Lights::sample_area`] at `p` (surface normal `n`)
+    /// would pick the point at distance `dist` along `wi` on area light (instance,
+    /// triangle).
+    pub fn area_pdf(
+        &self,
+        instance: u32,
+        triangle: u32,
+        p: Vec3,
+        n: Vec3,
+        wi: Vec3,
+        dist: f32,
+    ) -> f32 {
         match self.area_light(instance, triangle) {
-            Some((l, prob)) => {
+            Some((l, k)) => {
                 let cos_l = l.n.dot(wi).abs();
                 if cos_l <= 0.0 {
                     0.0
                 } else {
-                    prob * dist * dist / (cos_l * l.area)
+                    self.selection_probability(k, p, n) * dist * dist / (cos_l * l.area)
                 }
             }
             None => 0.0,
@@ -490,6 +770,176 @@ mod tests {
             texture,
             intensity: 1.0,
             rotation: 0.7,
+        }
+    }
+
+    /// Panels of several powers, places and orientations (ten triangles): one-sided ones
+    /// facing down, a two-sided one standing upright, one facing up.
+    fn panels() -> Lights {
+        use attend_scene::shapes::quad;
+        use attend_scene::{LocalTransform, Material, Scene};
+        let mut s = Scene::default();
+        let quads = [
+            (Vec3::new(-1.0, 2.0, -1.0), Vec3::Z, Vec3::X, 10.0, false),
+            (
+                Vec3::new(3.0, 1.0, 0.0),
+                Vec3::Z * 0.5,
+                Vec3::X * 0.5,
+                40.0,
+                false,
+            ),
+            (Vec3::new(-4.0, 0.5, 2.0), Vec3::Y, Vec3::X * 0.3, 5.0, true),
+            (
+                Vec3::new(0.0, 6.0, 5.0),
+                Vec3::Z * 2.0,
+                Vec3::X * 2.0,
+                1.0,
+                false,
+            ),
+            (Vec3::new(1.0, -1.0, 1.0), Vec3::X, Vec3::Z, 8.0, false),
+        ];
+        for (i, (corner, u, v, le, two_sided)) in quads.into_iter().enumerate() {
+            let mut m = Material::emitter("panel", Vec3::splat(le));
+            m.double_sided = two_sided;
+            let m = s.add_material(m);
+            let mesh = s.add_mesh(quad(&format!("panel{i}"), corner, u, v, m));
+            s.add_object(&format!("panel{i}"), mesh, LocalTransform::default());
+        }
+        let at = s.at(0.0, 0.0);
+        Lights::new(&s, &at)
+    }
+
+    /// Shading points and normals spread around the panels, some facing away from all.
+    fn shading_points() -> Vec<(Vec3, Vec3)> {
+        (0..200)
+            .map(|i| {
+                let f = |k: u32| ((i * k + 7) % 101) as f32 / 101.0;
+                let p = Vec3::new(f(13) * 10.0 - 5.0, f(29) * 4.0 - 1.5, f(53) * 10.0 - 5.0);
+                let n = Vec3::new(f(31) - 0.5, f(17) - 0.5, f(71) - 0.5).normalize_or(Vec3::Y);
+                (p, n)
+            })
+            .collect()
+    }
+
+    /// Asserts that no point of `members` reaches `p` (normal `n`) from its emitting side
+    /// above the horizon: what a group's importance of 0 claims.
+    fn assert_unreachable(members: &[AreaLight], p: Vec3, n: Vec3) {
+        for l in members {
+            for a in 0..=20 {
+                for b in 0..=(20 - a) {
+                    let (b1, b2) = (a as f32 / 20.0, b as f32 / 20.0);
+                    let q = l.p[0] * (1.0 - b1 - b2) + l.p[1] * b1 + l.p[2] * b2;
+                    let w = q - p;
+                    let emits = l.two_sided || l.n.dot(-w) > 0.0;
+                    assert!(
+                        !(n.dot(w) > 1e-4 * w.length() && emits),
+                        "{q} reaches {p} (n {n}) but its group was ruled out"
+                    );
+                }
+            }
+        }
+    }
+
+    /// The importance is a bound, so it may rule a group out only where none of its
+    /// points lies above the surface's horizon on the light's emitting side.
+    #[test]
+    fn importance_rules_out_only_lights_that_cannot_reach() {
+        let lights = panels();
+        assert_eq!(lights.area.len(), 10);
+        // Each quad's two triangles form one group.
+        assert_eq!(lights.groups.len(), 5);
+        assert!(lights.groups.iter().all(|g| g.count == 2));
+        let mut ruled_out = 0;
+        for (p, n) in shading_points() {
+            for g in &lights.groups {
+                if g.importance(p, n) == 0.0 {
+                    ruled_out += 1;
+                    assert_unreachable(&lights.area[g.first..g.first + g.count], p, n);
+                }
+            }
+        }
+        assert!(
+            ruled_out > 50,
+            "the test should rule groups out ({ruled_out})"
+        );
+    }
+
+    /// The same for groups whose normals spread: two triangles folded along an edge at
+    /// angles from 20° to 180° (a tent, a fold, a back-to-back pair), one- or two-sided.
+    #[test]
+    fn importance_bounds_groups_whose_normals_spread() {
+        let mut ruled_out = 0;
+        for fold in [20.0f32, 60.0, 90.0, 135.0, 180.0] {
+            for two_sided in [false, true] {
+                let half = fold.to_radians() / 2.0;
+                let (a, b) = (Vec3::new(0.0, 1.0, -1.0), Vec3::new(0.0, 1.0, 1.0));
+                let tri = |side: f32| {
+                    let apex = Vec3::new(side * half.cos(), 1.0 - half.sin(), 0.0);
+                    let p = if side > 0.0 {
+                        [a, b, apex]
+                    } else {
+                        [b, a, apex]
+                    };
+                    let n = (p[1] - p[0]).cross(p[2] - p[0]);
+                    AreaLight {
+                        p,
+                        uv: [Vec2::ZERO; 3],
+                        n: n.normalize(),
+                        area: n.length() / 2.0,
+                        material: 0,
+                        two_sided,
+                        group: 0,
+                        share: 0.5,
+                    }
+                };
+                let members = [tri(1.0), tri(-1.0)];
+                let group = LightGroup::bounding(&members, 0, 1.0);
+                for (p, n) in shading_points() {
+                    if group.importance(p, n) == 0.0 {
+                        ruled_out += 1;
+                        assert_unreachable(&members, p, n);
+                    }
+                }
+            }
+        }
+        assert!(
+            ruled_out > 50,
+            "the test should rule groups out ({ruled_out})"
+        );
+    }
+
+    /// The lights are chosen with the probabilities `selection_probability` reports, and
+    /// those sum to one wherever any light can reach.
+    #[test]
+    fn choice_follows_the_reported_probabilities() {
+        let lights = panels();
+        let n_u = 4000;
+        for (p, n) in shading_points().into_iter().take(40) {
+            let probs: Vec<f32> = (0..lights.area.len())
+                .map(|k| lights.selection_probability(k, p, n))
+                .collect();
+            let sum: f32 = probs.iter().sum();
+            let mut counts = vec![0u32; lights.area.len()];
+            for i in 0..n_u {
+                if let Some((k, prob)) = lights.choose(p, n, (i as f32 + 0.5) / n_u as f32) {
+                    assert!((prob - probs[k]).abs() <= 1e-6, "{prob} vs {}", probs[k]);
+                    counts[k] += 1;
+                }
+            }
+            if sum == 0.0 {
+                assert!(counts.iter().all(|&c| c == 0));
+                continue;
+            }
+            assert!((sum - 1.0).abs() < 1e-5, "Σ p = {sum}");
+            for (k, &c) in counts.iter().enumerate() {
+                // Stratified u: each frequency is within one stratum of its probability.
+                let f = c as f32 / n_u as f32;
+                assert!(
+                    (f - probs[k]).abs() <= 1.5 / n_u as f32,
+                    "light {k}: {f} vs {}",
+                    probs[k]
+                );
+            }
         }
     }
 

@@ -2,9 +2,16 @@
 //! in frame `frame` is a pure function of `(seed, frame, pixel, index, dim)`, so any
 //! subset of pixels can be refined in any order on any thread and give the same values.
 //!
-//! The numbers come from a counter-based hash (a keyed, 64-bit finaliser chain in the
-//! style of SplitMix64 / Murmur3's fmix64 — statistically strong, cheap, and stateless).
-//! They are independent uniform variates, not a low-discrepancy sequence.
+//! The numbers are an Owen-scrambled Sobol sequence per pixel, shuffled per dimension
+//! (Burley 2020, "Practical Hash-based Owen Scrambling", JCGT 9(4)): a 1-D draw is the
+//! van der Corput sequence and a 2-D draw Sobol's first two dimensions, at an index
+//! shuffled by a nested uniform scramble, each coordinate Owen-scrambled with hash-based
+//! seeds taken from the key and the dimension. The first 2^k samples of a pixel are then
+//! stratified in every 1-D and 2-D draw (one point in each of 2^k equal intervals, and a
+//! (0, k, 2)-net), whatever k, so a pixel may take any number of samples, in any number
+//! of rounds; draws of different dimensions are independent, and so are pixels. The
+//! seeds come from a counter-based hash (Murmur3's 64-bit finaliser chained over the
+//! key).
 
 /// Identifies one pixel sample.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
@@ -29,19 +36,92 @@ fn fmix64(mut k: u64) -> u64 {
     k ^ (k >> 33)
 }
 
+/// Spreads consecutive dimensions over the hash's input (2⁶⁴ / φ).
+const GOLDEN: u64 = 0x9E37_79B9_7F4A_7C15;
+
+/// A hash-based Owen scramble of a 32-bit binary fraction (bit 31 the first digit):
+/// every digit is flipped by a pseudo-random function of the digits before it (Burley
+/// 2020, §3: bit-reversal around Laine & Karras's permutation, with his constants), so
+/// the scrambled points keep every stratification of the unscrambled ones.
+#[inline(always)]
+fn owen(x: u32, seed: u32) -> u32 {
+    let mut v = x.reverse_bits().wrapping_add(seed);
+    // Multiplying by an even constant moves each bit only toward the more significant
+    // end, so every bit depends on those below it: of `x`, on the digits before it.
+    v ^= v.wrapping_mul(0x6c50_b47c);
+    v ^= v.wrapping_mul(0xb82f_1e52);
+    v ^= v.wrapping_mul(0xc7af_e638);
+    v ^= v.wrapping_mul(0x8d22_f6e6);
+    v.reverse_bits()
+}
+
+/// Sobol's second dimension of the bits of `i`: direction numbers v₁ = ½,
+/// vⱼ = vⱼ₋₁ ⊕ vⱼ₋₁/2 (the primitive polynomial x + 1), bit j of `i` adding vⱼ₊₁ in
+/// binary (xor); `shift` says which bit `i`'s lowest one is.
+const fn sobol_second_bits(mut i: u32, shift: u32) -> u32 {
+    let mut v = 1u32 << 31;
+    let mut j = 0;
+    while j < shift {
+        v ^= v >> 1;
+        j += 1;
+    }
+    let mut x = 0u32;
+    while i != 0 {
+        if i & 1 != 0 {
+            x ^= v;
+        }
+        i >>= 1;
+        v ^= v >> 1;
+    }
+    x
+}
+
+/// [`sobol_second_bits`] of every byte in each of the four byte positions: a shuffled
+/// index has high bits set, so a bit-by-bit loop would run 32 rounds a draw.
+const SOBOL_SECOND_BYTES: [[u32; 256]; 4] = {
+    let mut t = [[0u32; 256]; 4];
+    let mut b = 0;
+    while b < 4 {
+        let mut v = 0;
+        while v < 256 {
+            t[b][v] = sobol_second_bits(v as u32, 8 * b as u32);
+            v += 1;
+        }
+        b += 1;
+    }
+    t
+};
+
+/// Sobol's second dimension at index `i`, as a 32-bit binary fraction.
+#[inline(always)]
+fn sobol_second(i: u32) -> u32 {
+    let t = &SOBOL_SECOND_BYTES;
+    t[0][(i & 0xff) as usize]
+        ^ t[1][(i >> 8 & 0xff) as usize]
+        ^ t[2][(i >> 16 & 0xff) as usize]
+        ^ t[3][(i >> 24) as usize]
+}
+
+/// A 32-bit binary fraction as an `f32` in [0, 1) (24 bits kept, so never 1.0).
+#[inline(always)]
+fn unit(x: u32) -> f32 {
+    (x >> 8) as f32 * (1.0 / (1u32 << 24) as f32)
+}
+
 impl SampleKey {
     /// A stream of numbers for this sample.
     #[inline]
     pub fn stream(&self) -> SampleStream {
-        let a = fmix64(self.seed ^ 0x9E37_79B9_7F4A_7C15);
-        let b = fmix64(a ^ ((self.frame as u64) << 32 | self.pixel as u64));
+        let a = fmix64(self.seed ^ GOLDEN);
         SampleStream {
-            base: fmix64(b ^ (self.index as u64).wrapping_mul(0xD1B5_4A32_D192_ED03)),
+            base: fmix64(a ^ ((self.frame as u64) << 32 | self.pixel as u64)),
+            index: self.index,
             dim: 0,
         }
     }
 
-    /// The `dim`-th number of this sample, in [0, 1).
+    /// The `dim`-th number of this sample drawn alone (as [`SampleStream::next_1d`]), in
+    /// [0, 1).
     pub fn get(&self, dim: u32) -> f32 {
         let mut s = self.stream();
         s.dim = dim;
@@ -52,23 +132,42 @@ impl SampleKey {
 /// The numbers of one sample, dimension by dimension.
 #[derive(Clone, Copy, Debug)]
 pub struct SampleStream {
+    /// Hash of (seed, frame, pixel): the pixel's scrambles.
     base: u64,
+    /// The sample's number within its pixel.
+    index: u32,
     dim: u32,
 }
 
 impl SampleStream {
-    /// The next number in [0, 1) (24 bits of precision, so never 1.0).
-    #[inline]
-    pub fn next_1d(&mut self) -> f32 {
-        let h = fmix64(self.base ^ (self.dim as u64 + 1).wrapping_mul(0x9E37_79B9_7F4A_7C15));
-        self.dim += 1;
-        (h >> 40) as f32 * (1.0 / (1u64 << 24) as f32)
+    /// Hash of the draw at the current dimension: the seeds of its index shuffle (low
+    /// half) and of its first coordinate's scramble (high half).
+    #[inline(always)]
+    fn seeds(&self) -> u64 {
+        fmix64(self.base ^ (self.dim as u64 + 1).wrapping_mul(GOLDEN))
     }
 
-    /// Two numbers.
+    /// The next number in [0, 1): one stratified dimension.
+    #[inline]
+    pub fn next_1d(&mut self) -> f32 {
+        let h = self.seeds();
+        self.dim += 1;
+        let i = owen(self.index, h as u32);
+        unit(owen(i.reverse_bits(), (h >> 32) as u32))
+    }
+
+    /// Two numbers, stratified together (a 2-D Sobol point): for a pixel position, a
+    /// point on a light, a direction.
     #[inline]
     pub fn next_2d(&mut self) -> (f32, f32) {
-        (self.next_1d(), self.next_1d())
+        let h = self.seeds();
+        let g = fmix64(h ^ GOLDEN);
+        self.dim += 2;
+        let i = owen(self.index, h as u32);
+        (
+            unit(owen(i.reverse_bits(), (h >> 32) as u32)),
+            unit(owen(sobol_second(i), g as u32)),
+        )
     }
 
     /// Jumps to dimension `dim` (so every bounce can start at a fixed dimension).
@@ -132,5 +231,88 @@ mod tests {
         // Correlation of consecutive dimensions: |r| < 4σ = 4/√n.
         let r = corr / n as f64 / (1.0 / 12.0);
         assert!(r.abs() < 4.0 / (n as f64).sqrt(), "r = {r}");
+    }
+
+    /// The first 2^k samples of a pixel are stratified: one in each of 2^k intervals of a
+    /// 1-D draw, and a (0, k, 2)-net in a 2-D draw (one point in every elementary box
+    /// of area 2^-k, of every shape) — for each k, so that any power-of-two prefix is.
+    #[test]
+    fn every_power_of_two_prefix_is_stratified() {
+        for pixel in [0u32, 17, 4711] {
+            for dim in [0u32, 2, 11, 38] {
+                for k in 0..=8u32 {
+                    let n = 1u32 << k;
+                    let draws: Vec<(f32, (f32, f32))> = (0..n)
+                        .map(|index| {
+                            let key = SampleKey {
+                                seed: 3,
+                                frame: 1,
+                                pixel,
+                                index,
+                            };
+                            let mut s = key.stream();
+                            s.at(dim);
+                            let one = s.next_1d();
+                            s.at(dim);
+                            (one, s.next_2d())
+                        })
+                        .collect();
+                    let mut seen = vec![false; n as usize];
+                    for &(x, _) in &draws {
+                        let cell = (x * n as f32) as usize;
+                        assert!(!seen[cell], "1-D: two of {n} in one interval");
+                        seen[cell] = true;
+                    }
+                    for a in 0..=k {
+                        let (nx, ny) = (1u32 << a, 1u32 << (k - a));
+                        let mut seen = vec![false; n as usize];
+                        for &(_, (x, y)) in &draws {
+                            let cell =
+                                (y * ny as f32) as usize * nx as usize + (x * nx as f32) as usize;
+                            assert!(!seen[cell], "2-D: two of {n} in one {nx}×{ny} box");
+                            seen[cell] = true;
+                        }
+                    }
+                }
+            }
+        }
+    }
+
+    /// The byte tables give Sobol's second dimension bit for bit. Its first values, in
+    /// index order (not Gray-code order), from v₁ = 0.1₂, v₂ = 0.11₂, v₃ = 0.101₂:
+    /// 0, v₁, v₂, v₁ ⊕ v₂ = 0.01₂, v₃, v₃ ⊕ v₁ = 0.001₂, v₃ ⊕ v₂ = 0.011₂, all three 0.111₂.
+    #[test]
+    fn sobol_second_dimension() {
+        let first: Vec<f64> = (0..8)
+            .map(|i| sobol_second(i) as f64 / 2f64.powi(32))
+            .collect();
+        assert_eq!(first, [0.0, 0.5, 0.75, 0.25, 0.625, 0.125, 0.375, 0.875]);
+        for i in (0..1u32 << 16).chain([u32::MAX, 0x8000_0001, 0xdead_beef]) {
+            assert_eq!(sobol_second(i), sobol_second_bits(i, 0), "index {i}");
+        }
+    }
+
+    /// Different dimensions, and the same dimension of different pixels, are scrambled
+    /// independently: their correlation over many samples is within noise.
+    #[test]
+    fn dimensions_and_pixels_are_independent() {
+        let n = 4096u32;
+        let draw = |pixel: u32, dim: u32, index: u32| {
+            SampleKey {
+                seed: 9,
+                frame: 0,
+                pixel,
+                index,
+            }
+            .get(dim)
+        };
+        for (a, b) in [((0, 0), (0, 1)), ((0, 2), (0, 7)), ((5, 3), (6, 3))] {
+            let r: f64 = (0..n)
+                .map(|i| (draw(a.0, a.1, i) as f64 - 0.5) * (draw(b.0, b.1, i) as f64 - 0.5))
+                .sum::<f64>()
+                / n as f64
+                / (1.0 / 12.0);
+            assert!(r.abs() < 4.0 / (n as f64).sqrt(), "{a:?} vs {b:?}: r = {r}");
+        }
     }
 }

@@ -70,6 +70,94 @@ fn diffuse_sphere_in_uniform_environment() {
     assert!((img.pixels[0].x - 2.0).abs() < 1e-6);
 }
 
+/// Direct light from five panels of different radiance, size, distance and tilt, plus
+/// one facing away and one under the floor: the pixel's radiance is albedo/π · Σ Lᵢ Eᵢ
+/// over the panels that face the point, each Eᵢ from Lambert's formula. Lights are
+/// chosen per shading point by how much they can give there; this checks that the
+/// choice, its probabilities and their MIS weights leave the sum unbiased.
+#[test]
+fn many_lights_chosen_by_place() {
+    let albedo = 0.5f32;
+    let mut s = Scene::default();
+    let floor = s.add_material(Material::diffuse("floor", Vec3::splat(albedo)));
+    let mesh = s.add_mesh(quad(
+        "floor",
+        Vec3::new(-20.0, 0.0, -20.0),
+        Vec3::new(0.0, 0.0, 40.0),
+        Vec3::new(40.0, 0.0, 0.0),
+        floor,
+    ));
+    s.add_object("floor", mesh, LocalTransform::default());
+    // (corner, u, v, radiance, lit): u × v is the emitting side.
+    let panels = [
+        (Vec3::new(-0.5, 2.0, -0.5), Vec3::X, Vec3::Z, 4.0, true),
+        (
+            Vec3::new(3.0, 1.0, 0.0),
+            Vec3::X * 0.4,
+            Vec3::Z * 0.4,
+            30.0,
+            true,
+        ),
+        (
+            Vec3::new(-6.0, 3.0, 4.0),
+            Vec3::X * 3.0,
+            Vec3::new(0.0, 1.0, 3.0),
+            1.0,
+            true,
+        ),
+        (
+            Vec3::new(0.0, 0.5, -8.0),
+            Vec3::new(0.0, 0.0, 0.2),
+            Vec3::X * 0.2,
+            200.0,
+            true,
+        ),
+        (
+            Vec3::new(1.0, 8.0, 6.0),
+            Vec3::X * 2.0,
+            Vec3::Z * 2.0,
+            2.0,
+            true,
+        ),
+        // Facing up, above the floor but beside the point: emits away from it.
+        (Vec3::new(-3.0, 1.5, -3.0), Vec3::Z, Vec3::X, 50.0, false),
+        // Under the floor, facing up: the floor hides it.
+        (Vec3::new(-0.5, -1.0, -0.5), Vec3::Z, Vec3::X, 50.0, false),
+    ];
+    let mut expected = 0.0f64;
+    for (i, &(corner, u, v, le, lit)) in panels.iter().enumerate() {
+        let m = s.add_material(Material::emitter("panel", Vec3::splat(le)));
+        let mesh = s.add_mesh(quad(&format!("panel{i}"), corner, u, v, m));
+        s.add_object(&format!("panel{i}"), mesh, LocalTransform::default());
+        if lit {
+            let e = polygon_irradiance(
+                Vec3::ZERO,
+                Vec3::Y,
+                &[corner, corner + u, corner + u + v, corner + v],
+            );
+            expected += albedo as f64 * std::f64::consts::FRAC_1_PI * le as f64 * e;
+        }
+    }
+    // Straight down at the origin with a 1-cm footprint.
+    let view = CameraView::look_at(Vec3::Y * 0.5, Vec3::ZERO, Vec3::Z, 0.02).unwrap();
+    let img = render(
+        &s,
+        view,
+        [8, 8],
+        256,
+        TraceSettings {
+            max_depth: 2,
+            ..TraceSettings::default()
+        },
+    );
+    let lum: Vec<f32> = img.pixels.iter().map(|c| c.x).collect();
+    let (m, se) = stats(&lum);
+    assert!(
+        (m - expected).abs() < 4.0 * se + 0.005 * expected,
+        "radiance {m} ± {se}, expected {expected}"
+    );
+}
+
 /// Inside a closed box whose walls all emit Le and reflect with albedo a, radiance is
 /// Le·(1 + a + a² + …) = Le / (1 − a) everywhere (truncated at the path depth).
 /// Irradiance at `p` (normal `n`) from a polygon of unit radiance, by Lambert's polygon
