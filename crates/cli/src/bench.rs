@@ -114,7 +114,7 @@ impl Regions {
 }
 
 /// Mean and sample standard deviation.
-fn mean_sd(xs: &[f64]) -> (f64, f64) {
+pub fn mean_sd(xs: &[f64]) -> (f64, f64) {
     let n = xs.len() as f64;
     let m = xs.iter().sum::<f64>() / n;
     let var = if xs.len() > 1 {
@@ -178,6 +178,62 @@ impl<'a> EqualSpp<'a> {
     }
 }
 
+/// The converged reference of frame `frame`: read (and checked against the shot's size)
+/// or rendered here with equal samples per pixel and saved to `save`; what it did goes to
+/// `report`.
+pub fn reference_image(
+    shot: &Shot,
+    meshes: &MeshBvhs,
+    frame: u32,
+    reference: &Reference,
+    save: Option<&std::path::Path>,
+    report: &mut dyn std::io::Write,
+) -> Result<Vec<[f32; 3]>> {
+    let size = shot.resolution;
+    let t = Instant::now();
+    Ok(match reference {
+        Reference::File(path) => {
+            let image = attend_eval::Image::read_exr(path)?;
+            let got = [image.width as u32, image.height as u32];
+            if got != size {
+                bail!(
+                    "--reference {}: {}×{} pixels, the shot renders {}×{}",
+                    path.display(),
+                    got[0],
+                    got[1],
+                    size[0],
+                    size[1]
+                );
+            }
+            let _ = writeln!(report, "reference: {}", path.display());
+            image.pixels
+        }
+        Reference::Spp(spp) => {
+            let mut r = EqualSpp::new(vec![traced_frame(shot, meshes, frame, REFERENCE_SEED)?]);
+            r.extend_to(*spp);
+            let _ = writeln!(
+                report,
+                "reference: {spp} spp rendered here in {:.1} s{}",
+                t.elapsed().as_secs_f64(),
+                if *spp < MIN_REFERENCE_SPP {
+                    format!(
+                        " (warning: under {MIN_REFERENCE_SPP} spp its own noise inflates every error below)"
+                    )
+                } else {
+                    String::new()
+                }
+            );
+            let img = r.image(0);
+            if let Some(path) = save {
+                let px: Vec<glam::Vec3> = img.iter().map(|&c| glam::Vec3::from(c)).collect();
+                crate::output::write_exr(path, &px, size)?;
+                let _ = writeln!(report, "reference saved to {}", path.display());
+            }
+            img
+        }
+    })
+}
+
 /// Runs the benchmark, writing its report to `report` line by line as each measurement
 /// completes (a run at several budgets takes minutes).
 pub fn speedup(job: &SpeedupJob, report: &mut dyn std::io::Write) -> Result<()> {
@@ -199,54 +255,14 @@ pub fn speedup(job: &SpeedupJob, report: &mut dyn std::io::Write) -> Result<()> 
     let meshes = MeshBvhs::build(&shot.scene);
     let size = shot.resolution;
     let n = (size[0] * size[1]) as usize;
-    let t = Instant::now();
-    let reference: Vec<[f32; 3]> = match &job.reference {
-        Reference::File(path) => {
-            let image = attend_eval::Image::read_exr(path)?;
-            let got = [image.width as u32, image.height as u32];
-            let pixels = image.pixels;
-            if got != size {
-                bail!(
-                    "--reference {}: {}×{} pixels, the shot renders {}×{}",
-                    path.display(),
-                    got[0],
-                    got[1],
-                    size[0],
-                    size[1]
-                );
-            }
-            let _ = writeln!(report, "reference: {}", path.display());
-            pixels
-        }
-        Reference::Spp(spp) => {
-            let mut r = EqualSpp::new(vec![traced_frame(
-                shot,
-                &meshes,
-                job.frame,
-                REFERENCE_SEED,
-            )?]);
-            r.extend_to(*spp);
-            let _ = writeln!(
-                report,
-                "reference: {spp} spp rendered here in {:.1} s{}",
-                t.elapsed().as_secs_f64(),
-                if *spp < MIN_REFERENCE_SPP {
-                    format!(
-                        " (warning: under {MIN_REFERENCE_SPP} spp its own noise inflates every error below)"
-                    )
-                } else {
-                    String::new()
-                }
-            );
-            let img = r.image(0);
-            if let Some(path) = &job.save_reference {
-                let px: Vec<glam::Vec3> = img.iter().map(|&c| glam::Vec3::from(c)).collect();
-                crate::output::write_exr(path, &px, size)?;
-                let _ = writeln!(report, "reference saved to {}", path.display());
-            }
-            img
-        }
-    };
+    let reference = reference_image(
+        shot,
+        &meshes,
+        job.frame,
+        &job.reference,
+        job.save_reference.as_deref(),
+        report,
+    )?;
     let ppd = viewing(shot).ppd;
     let maps =
         attend_framework::Maps::build(&traced_frame(shot, &meshes, job.frame, 0)?, &importance);

@@ -7,7 +7,9 @@ mod experiment;
 mod info;
 mod output;
 mod render;
+mod report;
 mod stills;
+mod sweep;
 
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -442,6 +444,52 @@ enum EvalAction {
         #[arg(long)]
         maps: Option<PathBuf>,
     },
+    /// Quality against cost: one frame rendered in each mode at each budget with
+    /// several seeds, every render judged on each region (relMSE, FLIP, ColorVideoVDP)
+    /// against a converged reference. Writes results.csv, savings.csv (the uniform
+    /// budget matching each mode's quality), curves/*.svg|png, the first seed's images
+    /// and maps, and report.html.
+    Sweep {
+        /// A shot .toml with a `[task]` section, or `builtin:demo`.
+        shot: String,
+        /// Frame to render (default: the middle one).
+        #[arg(long)]
+        frame: Option<u32>,
+        /// Modes, comma-separated.
+        #[arg(
+            long,
+            value_enum,
+            value_delimiter = ',',
+            default_value = "task,adaptive,uniform"
+        )]
+        modes: Vec<ModeArg>,
+        /// Budgets, average samples per pixel, comma-separated.
+        #[arg(long, value_delimiter = ',', default_value = "1,2,4,8,16,32,64")]
+        spp: Vec<f64>,
+        /// Further budgets for the uniform mode alone, so that its curve reaches what the
+        /// task mode reaches (savings beyond its largest budget are only bounds).
+        #[arg(long, value_delimiter = ',')]
+        uniform_spp: Vec<f64>,
+        /// Seeds per render (mean ± sd over them).
+        #[arg(long, default_value_t = 5, value_parser = clap::value_parser!(u32).range(1..=1000))]
+        seeds: u32,
+        /// Samples per pixel of the converged reference rendered here.
+        #[arg(long, default_value_t = bench::MIN_REFERENCE_SPP)]
+        reference_spp: u32,
+        /// A converged reference image (linear EXR of the shot's size): another
+        /// renderer's, or one saved with --save-reference.
+        #[arg(long, conflicts_with = "reference_spp")]
+        reference: Option<PathBuf>,
+        /// Save the reference rendered here as a linear EXR.
+        #[arg(long)]
+        save_reference: Option<PathBuf>,
+        /// Image size as WIDTHxHEIGHT (default: the shot's resolution).
+        #[arg(long, value_parser = parse_size)]
+        size: Option<[u32; 2]>,
+        /// Output folder.
+        #[arg(long, visible_alias = "output", default_value = "out/sweep")]
+        out: PathBuf,
+    },
 }
 
 #[derive(Subcommand)]
@@ -809,6 +857,61 @@ fn run(cli: Cli) -> Result<()> {
                     maps,
                 })?
             );
+        }
+        Command::Eval {
+            action:
+                EvalAction::Sweep {
+                    shot,
+                    frame,
+                    modes,
+                    spp,
+                    uniform_spp,
+                    seeds,
+                    reference_spp,
+                    reference,
+                    save_reference,
+                    size,
+                    out,
+                },
+        } => {
+            if let Some(s) = spp
+                .iter()
+                .chain(&uniform_spp)
+                .find(|&&s| !(s > 0.0 && s <= MAX_SPP as f64))
+            {
+                bail!(
+                    "--spp {s}: expected a budget above 0 and at most {MAX_SPP} samples per pixel"
+                );
+            }
+            if reference_spp == 0 {
+                bail!("--reference-spp must be positive");
+            }
+            let mut shot = open(&shot)?;
+            if let Some(size) = size {
+                shot.resolution = size;
+            }
+            let frame = frame.unwrap_or(shot.frames.count / 2);
+            let settings = render::frame_settings(&shot, shot.frames.shutter, shot.budget.jnd);
+            let mut modes: Vec<attend_framework::Mode> =
+                modes.into_iter().map(Into::into).collect();
+            modes.dedup();
+            let job = sweep::SweepJob {
+                shot: &shot,
+                frame,
+                modes,
+                budgets: spp,
+                uniform_budgets: uniform_spp,
+                seeds,
+                reference: match reference {
+                    Some(path) => bench::Reference::File(path),
+                    None => bench::Reference::Spp(reference_spp),
+                },
+                save_reference,
+                settings,
+                out,
+                command: std::env::args().collect::<Vec<_>>().join(" "),
+            };
+            print!("{}", sweep::sweep(&job, &mut std::io::stderr())?);
         }
         Command::Experiment { action } => match action {
             ExperimentAction::Prepare { study, out } => {

@@ -1,0 +1,385 @@
+//! What `attend eval sweep` draws and writes for people: quality-vs-cost curves
+//! (`plotters`, as SVG and PNG, text in the embedded DejaVu Sans so no system font is
+//! needed) and `report.html`, one page that opens from disk with no network: the curves,
+//! the savings, an image viewer (reference beside each mode and budget, with the task
+//! mask, the FLIP map and the samples-per-pixel map to switch on) and per-region tables.
+
+use std::fmt::Write as _;
+use std::path::Path;
+use std::sync::OnceLock;
+
+use anyhow::{Context, Result, anyhow};
+use plotters::coord::Shift;
+use plotters::prelude::*;
+
+use crate::output;
+use crate::sweep::{Metric, Point, Record, SweepSummary, budget_tag, curve, curve_by};
+
+/// Size of a curves figure, pixels: three panels side by side.
+const FIGURE: (u32, u32) = (1260, 420);
+
+/// Line colour of a mode.
+fn colour(mode: &str) -> RGBColor {
+    match mode {
+        "task" => RGBColor(200, 40, 30),
+        "adaptive" => RGBColor(40, 100, 180),
+        _ => RGBColor(60, 60, 60),
+    }
+}
+
+/// Registers the embedded font under plotters' "sans-serif" once per process.
+fn font() -> Result<()> {
+    static DONE: OnceLock<bool> = OnceLock::new();
+    let ok = *DONE.get_or_init(|| {
+        plotters::style::register_font("sans-serif", FontStyle::Normal, dejavu::sans::regular())
+            .is_ok()
+    });
+    if ok {
+        Ok(())
+    } else {
+        Err(anyhow!("the embedded DejaVu Sans font would not load"))
+    }
+}
+
+/// Draws one metric's figure onto `root`: a panel per region, a line per mode with the
+/// seeds' ± sd as error bars.
+fn draw<B: DrawingBackend>(
+    root: DrawingArea<B, Shift>,
+    metric: Metric,
+    records: &[Record],
+    modes: &[&'static str],
+) -> Result<()>
+where
+    B::ErrorType: 'static,
+{
+    let err = |e: DrawingAreaErrorKind<B::ErrorType>| anyhow!("drawing the curves: {e}");
+    root.fill(&WHITE).map_err(err)?;
+    let panels = root.split_evenly((1, 3));
+    let (mut b_lo, mut b_hi) = (f64::INFINITY, 0.0f64);
+    for r in records {
+        b_lo = b_lo.min(r.budget_spp);
+        b_hi = b_hi.max(r.budget_spp);
+    }
+    for (panel, region) in panels.iter().zip(["whole", "task", "rest"]) {
+        let curves: Vec<(&str, Vec<Point>)> = modes
+            .iter()
+            .map(|&m| (m, curve(records, m, region, metric)))
+            .filter(|(_, c)| !c.is_empty())
+            .collect();
+        let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+        for p in curves.iter().flat_map(|c| &c.1) {
+            lo = lo.min(p.mean - p.sd);
+            hi = hi.max(p.mean + p.sd);
+        }
+        if !(lo.is_finite() && hi.is_finite()) {
+            continue;
+        }
+        let caption = format!("{} — {region}", metric.label());
+        let mut chart = ChartBuilder::on(panel);
+        chart
+            .caption(caption, ("sans-serif", 18))
+            .margin(12)
+            .x_label_area_size(36)
+            .y_label_area_size(64);
+        let budgets: Vec<f64> = {
+            let mut b: Vec<f64> = records.iter().map(|r| r.budget_spp).collect();
+            b.sort_by(f64::total_cmp);
+            b.dedup();
+            b
+        };
+        // Ticks at the budgets rendered, nowhere else.
+        let x = ((b_lo / 1.25)..(b_hi * 1.25))
+            .log_scale()
+            .with_key_points(budgets);
+        let x_label = |v: &f64| format!("{v}");
+        if metric.higher_is_better() {
+            let pad = ((hi - lo) * 0.08).max(0.05);
+            let mut c = chart
+                .build_cartesian_2d(x, (lo - pad)..(hi + pad))
+                .map_err(err)?;
+            c.configure_mesh()
+                .x_desc("samples per pixel (frame average)")
+                .y_desc(metric.label())
+                .x_label_formatter(&x_label)
+                .light_line_style(TRANSPARENT)
+                .draw()
+                .map_err(err)?;
+            series(&mut c, &curves).map_err(err)?;
+            c.configure_series_labels()
+                .border_style(BLACK)
+                .background_style(WHITE.mix(0.8))
+                .position(SeriesLabelPosition::LowerRight)
+                .draw()
+                .map_err(err)?;
+        } else {
+            let lo = lo.max(hi * 1e-6).max(f64::MIN_POSITIVE);
+            let (lo, hi) = (lo / 1.3, hi * 1.3);
+            let y = (lo..hi).log_scale().with_key_points(log_ticks(lo, hi));
+            let mut c = chart.build_cartesian_2d(x, y).map_err(err)?;
+            c.configure_mesh()
+                .x_desc("samples per pixel (frame average)")
+                .y_desc(metric.label())
+                .x_label_formatter(&x_label)
+                .light_line_style(TRANSPARENT)
+                .y_label_formatter(&|v| format!("{v}"))
+                .draw()
+                .map_err(err)?;
+            series(&mut c, &curves).map_err(err)?;
+            c.configure_series_labels()
+                .border_style(BLACK)
+                .background_style(WHITE.mix(0.8))
+                .position(SeriesLabelPosition::UpperRight)
+                .draw()
+                .map_err(err)?;
+        }
+    }
+    root.present().map_err(err)?;
+    Ok(())
+}
+
+/// Ticks for a logarithmic axis over [lo, hi]: 1, 2 and 5 times the powers of ten in
+/// it, or every digit times them where that gives fewer than three.
+fn log_ticks(lo: f64, hi: f64) -> Vec<f64> {
+    let decades = lo.log10().floor() as i32..=hi.log10().ceil() as i32;
+    let within = |digits: &[f64]| -> Vec<f64> {
+        decades
+            .clone()
+            .flat_map(|e| digits.iter().map(move |d| d * 10f64.powi(e)))
+            .filter(|v| (lo..=hi).contains(v))
+            // Printed as written: 0.2, not 0.20000000000000001.
+            .map(|v| format!("{v:.1e}").parse().unwrap_or(v))
+            .collect()
+    };
+    let coarse = within(&[1.0, 2.0, 5.0]);
+    if coarse.len() >= 3 {
+        coarse
+    } else {
+        within(&[1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0, 8.0, 9.0])
+    }
+}
+
+/// The lines, markers and error bars of `curves` on chart `c`.
+fn series<'a, DB, X, Y>(
+    c: &mut ChartContext<'a, DB, Cartesian2d<X, Y>>,
+    curves: &[(&str, Vec<Point>)],
+) -> Result<(), DrawingAreaErrorKind<DB::ErrorType>>
+where
+    DB: DrawingBackend + 'a,
+    X: Ranged<ValueType = f64>,
+    Y: Ranged<ValueType = f64>,
+{
+    for (mode, points) in curves {
+        let col = colour(mode);
+        c.draw_series(LineSeries::new(
+            points.iter().map(|p| (p.budget, p.mean)),
+            col.stroke_width(2),
+        ))?
+        .label(*mode)
+        .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], col.stroke_width(2)));
+        c.draw_series(
+            points
+                .iter()
+                .map(|p| Circle::new((p.budget, p.mean), 3, col.filled())),
+        )?;
+        c.draw_series(points.iter().filter(|p| p.sd > 0.0).map(|p| {
+            ErrorBar::new_vertical(p.budget, p.mean - p.sd, p.mean, p.mean + p.sd, col, 6)
+        }))?;
+    }
+    Ok(())
+}
+
+/// Writes `DIR/METRIC.svg` and `DIR/METRIC.png`.
+pub fn write_curves(
+    dir: &Path,
+    metric: Metric,
+    records: &[Record],
+    modes: &[&'static str],
+) -> Result<()> {
+    font()?;
+    let mut svg = String::new();
+    draw(
+        SVGBackend::with_string(&mut svg, FIGURE).into_drawing_area(),
+        metric,
+        records,
+        modes,
+    )?;
+    output::write_atomic(&dir.join(format!("{}.svg", metric.key())), svg.as_bytes())?;
+    let mut rgb = vec![0u8; (FIGURE.0 * FIGURE.1 * 3) as usize];
+    draw(
+        BitMapBackend::with_buffer(&mut rgb, FIGURE).into_drawing_area(),
+        metric,
+        records,
+        modes,
+    )?;
+    let img = image::RgbImage::from_raw(FIGURE.0, FIGURE.1, rgb)
+        .context("the curves' bitmap has the wrong size")?;
+    let mut png = Vec::new();
+    img.write_to(&mut std::io::Cursor::new(&mut png), image::ImageFormat::Png)
+        .context("cannot encode the curves as PNG")?;
+    output::write_atomic(&dir.join(format!("{}.png", metric.key())), &png)
+}
+
+/// What a report says about how it was made.
+pub struct Header {
+    /// Page title.
+    pub title: String,
+    /// Lines under it (shot, region, reference, seeds and time split).
+    pub lines: Vec<String>,
+    /// The command line that produced it.
+    pub command: String,
+}
+
+/// `s` escaped for HTML text and attribute values.
+pub fn esc(s: &str) -> String {
+    let mut out = String::with_capacity(s.len());
+    for c in s.chars() {
+        match c {
+            '&' => out.push_str("&amp;"),
+            '<' => out.push_str("&lt;"),
+            '>' => out.push_str("&gt;"),
+            '"' => out.push_str("&quot;"),
+            '\'' => out.push_str("&#39;"),
+            c => out.push(c),
+        }
+    }
+    out
+}
+
+const STYLE: &str = "body{font-family:system-ui,sans-serif;margin:1.5em;max-width:1300px;color:#222}
+table{border-collapse:collapse;margin:.5em 0 1.5em}td,th{border:1px solid #ccc;padding:2px 8px;text-align:right}
+th{background:#f3f3f3}td:first-child,th:first-child{text-align:left}pre{background:#f6f6f6;padding:.5em;white-space:pre-wrap}
+.pair{display:flex;gap:12px;flex-wrap:wrap}figure{margin:0}.stack{position:relative}
+.stack img,.pair img{width:480px;image-rendering:pixelated;display:block}.stack .overlay{position:absolute;left:0;top:0}
+.controls{margin:.5em 0}.controls label{margin-right:1em}svg{max-width:100%;height:auto}";
+
+/// The image viewer's script: `VIEWER` maps each mode to its budgets' file stems.
+const SCRIPT: &str = "const modeSel=document.getElementById('mode'),budgetSel=document.getElementById('budget');
+function fillBudgets(){const keep=budgetSel.value;budgetSel.innerHTML='';
+for(const [b,stem] of VIEWER[modeSel.value]){const o=document.createElement('option');o.value=stem;o.textContent=b+' spp';budgetSel.appendChild(o);}
+if([...budgetSel.options].some(o=>o.value===keep))budgetSel.value=keep;}
+function show(){const stem=budgetSel.value,layer=document.querySelector('input[name=layer]:checked').value;
+const test=document.getElementById('test');test.src='images/'+stem+(layer==='image'?'':'_'+layer)+'.png';
+test.dataset.layer=layer;document.getElementById('caption').textContent=modeSel.value+', '+budgetSel.selectedOptions[0].textContent+(layer==='image'?'':' ('+layer+' map)');
+document.getElementById('mask').style.display=document.getElementById('showmask').checked?'block':'none';}
+modeSel.addEventListener('change',()=>{fillBudgets();show();});budgetSel.addEventListener('change',show);
+for(const e of document.querySelectorAll('input[name=layer],#showmask'))e.addEventListener('change',show);
+fillBudgets();show();";
+
+/// Writes the sweep's `report.html`.
+pub fn write_sweep_report(
+    path: &Path,
+    header: &Header,
+    summary: &SweepSummary,
+    modes: &[&'static str],
+    viewer: &[(&'static str, Vec<f64>)],
+    curves: &Path,
+) -> Result<()> {
+    let mut h = String::new();
+    let _ = write!(
+        h,
+        "<!doctype html>\n<html lang=\"en\"><head><meta charset=\"utf-8\"><title>{}</title><style>{STYLE}</style></head><body>\n<h1>{}</h1>\n",
+        esc(&header.title),
+        esc(&header.title)
+    );
+    for l in &header.lines {
+        let _ = writeln!(h, "<p>{}</p>", esc(l));
+    }
+    let _ = writeln!(
+        h,
+        "<pre id=\"command\">{}</pre>\n<p>attend {}; FLIP by flip-rs, ColorVideoVDP by colorvideovdp (both pinned against their reference implementations in attend-eval's tests).</p>",
+        esc(&header.command),
+        env!("CARGO_PKG_VERSION")
+    );
+    h.push_str("<h2>Quality against cost</h2>\n<p>Mean ± sd over the seeds. The task region is the task objects dilated by 1°; a region's JOD is that of the render with only that region taken from it.</p>\n");
+    for metric in Metric::ALL {
+        let file = curves.join(format!("{}.svg", metric.key()));
+        let svg = std::fs::read_to_string(&file)
+            .with_context(|| format!("cannot read {}", file.display()))?;
+        let _ = writeln!(
+            h,
+            "<figure id=\"curve-{}\">{}</figure>",
+            metric.key(),
+            svg.trim_start_matches(|c| c != '<')
+        );
+    }
+    h.push_str("<h2>Savings against plain equal-spp rendering</h2>\n<p>The uniform budget that reaches each mode's mean quality, interpolated on the uniform curve; a bound where the curve does not reach it.</p>\n<table id=\"savings\"><tr><th>mode</th><th>budget (spp)</th><th>region</th><th>metric</th><th>quality</th><th>uniform spp</th><th>saving</th></tr>\n");
+    for v in &summary.savings {
+        let _ = writeln!(
+            h,
+            "<tr><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{:.5}</td><td>{}</td><td>{}</td></tr>",
+            v.mode,
+            v.budget,
+            v.region,
+            v.metric.label(),
+            v.quality,
+            v.uniform.map_or("-".into(), |u| format!("{u:.2}")),
+            esc(&v.ratio_text())
+        );
+    }
+    h.push_str(
+        "</table>\n<h2>Images</h2>\n<div class=\"controls\"><label>mode <select id=\"mode\">",
+    );
+    for (m, _) in viewer {
+        let _ = write!(h, "<option value=\"{m}\">{m}</option>");
+    }
+    h.push_str("</select></label><label>budget <select id=\"budget\"></select></label>");
+    for (value, label) in [
+        ("image", "image"),
+        ("flip", "FLIP map"),
+        ("spp", "samples per pixel"),
+    ] {
+        let _ = write!(
+            h,
+            "<label><input type=\"radio\" name=\"layer\" value=\"{value}\"{}> {label}</label>",
+            if value == "image" { " checked" } else { "" }
+        );
+    }
+    h.push_str("<label><input type=\"checkbox\" id=\"showmask\"> task region</label></div>\n<div class=\"pair\"><figure><img id=\"reference\" src=\"images/reference.png\" alt=\"reference\"><figcaption>reference</figcaption></figure>\n<figure><div class=\"stack\"><img id=\"test\" alt=\"render\"><img id=\"mask\" class=\"overlay\" src=\"images/task.png\" alt=\"task region\"></div><figcaption id=\"caption\"></figcaption></figure></div>\n");
+    h.push_str("<h2>Per region</h2>\n");
+    for region in ["whole", "task", "rest"] {
+        let _ = writeln!(
+            h,
+            "<h3>{region}</h3>\n<table id=\"table-{region}\"><tr><th>mode</th><th>budget (spp)</th><th>spp in region</th><th>relMSE</th><th>LDR-FLIP</th><th>HDR-FLIP</th><th>JOD</th></tr>"
+        );
+        for &mode in modes {
+            let spp = curve_by(&summary.records, mode, region, |r| Some(r.region_spp));
+            let cols: Vec<Vec<Point>> = Metric::ALL
+                .iter()
+                .map(|&m| curve(&summary.records, mode, region, m))
+                .collect();
+            for s in &spp {
+                let _ = write!(
+                    h,
+                    "<tr><td>{mode}</td><td>{}</td><td>{:.1}</td>",
+                    s.budget, s.mean
+                );
+                for c in &cols {
+                    match c.iter().find(|p| p.budget == s.budget) {
+                        Some(p) => {
+                            let _ = write!(h, "<td>{:.5} ± {:.5}</td>", p.mean, p.sd);
+                        }
+                        None => h.push_str("<td>-</td>"),
+                    }
+                }
+                h.push_str("</tr>\n");
+            }
+        }
+        h.push_str("</table>\n");
+    }
+    let js_viewer: Vec<String> = viewer
+        .iter()
+        .map(|(m, budgets)| {
+            let list: Vec<String> = budgets
+                .iter()
+                .map(|b| format!("[{b},\"{m}_{}\"]", budget_tag(*b)))
+                .collect();
+            format!("\"{m}\":[{}]", list.join(","))
+        })
+        .collect();
+    let _ = write!(
+        h,
+        "<script>const VIEWER={{{}}};\n{SCRIPT}</script>\n</body></html>\n",
+        js_viewer.join(",")
+    );
+    output::write_atomic(path, h.as_bytes())
+}
