@@ -892,13 +892,16 @@ fn run(cli: Cli) -> Result<()> {
             }
             let frame = frame.unwrap_or(shot.frames.count / 2);
             let settings = render::frame_settings(&shot, shot.frames.shutter, shot.budget.jnd);
-            let mut modes: Vec<attend_framework::Mode> =
-                modes.into_iter().map(Into::into).collect();
-            modes.dedup();
+            let mut unique: Vec<attend_framework::Mode> = Vec::new();
+            for m in modes.into_iter().map(attend_framework::Mode::from) {
+                if !unique.contains(&m) {
+                    unique.push(m);
+                }
+            }
             let job = sweep::SweepJob {
                 shot: &shot,
                 frame,
-                modes,
+                modes: unique,
                 budgets: spp,
                 uniform_budgets: uniform_spp,
                 seeds,
