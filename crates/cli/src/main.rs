@@ -169,6 +169,11 @@ enum Command {
         /// checkpoint of another render (a changed shot, scene or setting), replacing it.
         #[arg(long)]
         restart: bool,
+        /// Also write OUT/report.html: the frames as a flipbook with a frame slider, the
+        /// maps (with --maps) switchable, and per-frame plots of the stage times,
+        /// samples, reused share and EC.
+        #[arg(long)]
+        report: bool,
     },
     /// Benchmarks. `speedup`: the samples and seconds plain equal-spp rendering needs to
     /// match the task objects' error the task mode reaches, with the uniform, adaptive
@@ -759,6 +764,7 @@ fn run(cli: Cli) -> Result<()> {
             seed,
             size,
             restart,
+            report,
         } => {
             let mut shot = match (file, demo) {
                 (Some(f), false) => open(&f)?,
@@ -820,6 +826,7 @@ fn run(cli: Cli) -> Result<()> {
                 out: &out,
                 seed,
                 restart,
+                report,
             };
             print!("{}", render::render(&job)?);
         }
@@ -1028,10 +1035,11 @@ fn run(cli: Cli) -> Result<()> {
                 out: &out,
                 seed: 0,
                 restart,
+                report: true,
             };
             print!("\n{}", render::render(&job)?);
             println!(
-                "frames: {0}/frame_NNNN.exr (linear) and .png; maps (task, objects, depth, motion, error, EC, spp, IBR): {0}/maps/; statistics: {0}/stats.jsonl; scene summary: {0}/scene.txt ({1:.1} s in all)",
+                "frames: {0}/frame_NNNN.exr (linear) and .png; maps (task, objects, depth, motion, error, EC, spp, IBR): {0}/maps/; statistics: {0}/stats.jsonl; scene summary: {0}/scene.txt; all of it to look at: {0}/report.html ({1:.1} s in all)",
                 out.display(),
                 start.elapsed().as_secs_f64()
             );

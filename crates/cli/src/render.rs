@@ -130,6 +130,8 @@ pub struct RenderJob<'a> {
     pub seed: u64,
     /// Start again from the first frame, replacing another render's checkpoint.
     pub restart: bool,
+    /// Write `report.html`: the frames as a flipbook, the maps, per-frame plots.
+    pub report: bool,
 }
 
 /// Most budget carried over, in frames' worth of the per-frame budget: enough to absorb
@@ -605,6 +607,23 @@ pub fn render(job: &RenderJob) -> Result<String> {
         .map(|(why, k)| format!("{k} on {why}"))
         .collect();
     let _ = writeln!(summary, "frames stopped: {}", stopped.join(", "));
+    if job.report {
+        let header = crate::report::Header {
+            title: format!("attend render: {}", shot.path.display()),
+            lines: vec![format!(
+                "{}×{} px at {} fps, {} mode; frames {}..{} rendered by this run",
+                shot.resolution[0],
+                shot.resolution[1],
+                shot.frames.fps,
+                crate::sweep::mode_name(job.mode),
+                first,
+                job.frames.end
+            )],
+            command: std::env::args().collect::<Vec<_>>().join(" "),
+        };
+        crate::report::write_render_report(job.out, &header, shot.frames.fps)?;
+        let _ = writeln!(summary, "report: {}", job.out.join("report.html").display());
+    }
     Ok(summary)
 }
 
@@ -630,6 +649,7 @@ mod tests {
             out: Path::new("unused"),
             seed: 0,
             restart: false,
+            report: false,
         };
         // A frame that stopped early, at 300 samples, 1200 rays and 0.5 s of its budget.
         let c = next_carry(&job, (1000, Some(5000), Some(2.0)), (300, 1200), 0.5);

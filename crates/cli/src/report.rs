@@ -383,3 +383,315 @@ pub fn write_sweep_report(
     );
     output::write_atomic(path, h.as_bytes())
 }
+
+/// Stages of a frame as `stats.jsonl` names them under `seconds`, in the order of
+/// Figure 9.
+const STAGES: [&str; 10] = [
+    "scene",
+    "maps",
+    "first_order",
+    "ibr",
+    "error_map",
+    "ec_map",
+    "ordering",
+    "refinement",
+    "filtering",
+    "output",
+];
+
+/// Maps `attend render --maps` writes per frame, as `maps/frame_NNNN_KEY.png`.
+const MAP_LAYERS: [(&str, &str); 8] = [
+    ("task", "task map"),
+    ("objects", "objects"),
+    ("depth", "depth"),
+    ("motion", "motion"),
+    ("error", "error estimate"),
+    ("ec", "error conspicuity"),
+    ("spp", "samples per pixel"),
+    ("ibr", "reused (IBR)"),
+];
+
+/// Line colours of several series, told apart.
+fn palette(k: usize) -> RGBColor {
+    const P: [RGBColor; 10] = [
+        RGBColor(31, 119, 180),
+        RGBColor(255, 127, 14),
+        RGBColor(44, 160, 44),
+        RGBColor(214, 39, 40),
+        RGBColor(148, 103, 189),
+        RGBColor(140, 86, 75),
+        RGBColor(227, 119, 194),
+        RGBColor(127, 127, 127),
+        RGBColor(188, 189, 34),
+        RGBColor(23, 190, 207),
+    ];
+    P[k % P.len()]
+}
+
+/// A tick label: whole numbers from 1000 up, three significant digits below.
+fn short(v: f64) -> String {
+    if v.abs() >= 1000.0 {
+        format!("{v:.0}")
+    } else {
+        let s = format!("{v:.3}");
+        s.trim_end_matches('0').trim_end_matches('.').to_string()
+    }
+}
+
+/// A panel of lines over the frames: `series` holds (label, values per frame).
+fn frame_panel<B: DrawingBackend>(
+    area: &DrawingArea<B, Shift>,
+    title: &str,
+    y_desc: &str,
+    frames: &[f64],
+    series: &[(&str, Vec<f64>)],
+) -> Result<(), DrawingAreaErrorKind<B::ErrorType>> {
+    let (x0, x1) = (
+        frames.first().copied().unwrap_or(0.0),
+        frames.last().copied().unwrap_or(0.0),
+    );
+    let top = series
+        .iter()
+        .flat_map(|s| &s.1)
+        .copied()
+        .filter(|v| v.is_finite())
+        .fold(0.0f64, f64::max);
+    let mut chart = ChartBuilder::on(area)
+        .caption(title, ("sans-serif", 18))
+        .margin(12)
+        .x_label_area_size(34)
+        .y_label_area_size(64)
+        .build_cartesian_2d((x0 - 0.5)..(x1 + 0.5), 0.0..(top * 1.1).max(1e-9))?;
+    chart
+        .configure_mesh()
+        .x_desc("frame")
+        .y_desc(y_desc)
+        .x_label_formatter(&|v| format!("{v:.0}"))
+        .y_label_formatter(&|v| short(*v))
+        .light_line_style(TRANSPARENT)
+        .draw()?;
+    for (k, (label, values)) in series.iter().enumerate() {
+        let col = palette(k);
+        chart
+            .draw_series(LineSeries::new(
+                frames.iter().copied().zip(values.iter().copied()),
+                col.stroke_width(2),
+            ))?
+            .label(*label)
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], col.stroke_width(2)));
+    }
+    chart
+        .configure_series_labels()
+        .border_style(BLACK)
+        .background_style(WHITE.mix(0.8))
+        .position(SeriesLabelPosition::UpperRight)
+        .draw()?;
+    Ok(())
+}
+
+/// Per-frame statistics of a render, from its `stats.jsonl` (the last line of each
+/// frame: a resumed run appends).
+struct FrameStats {
+    frames: Vec<u32>,
+    rows: Vec<serde_json::Value>,
+}
+
+impl FrameStats {
+    fn read(path: &Path) -> Result<Self> {
+        let text = std::fs::read_to_string(path)
+            .with_context(|| format!("cannot read {}", path.display()))?;
+        let mut by_frame = std::collections::BTreeMap::new();
+        for (n, line) in text
+            .lines()
+            .enumerate()
+            .filter(|(_, l)| !l.trim().is_empty())
+        {
+            let v: serde_json::Value = serde_json::from_str(line)
+                .with_context(|| format!("{}:{}: not a JSON line", path.display(), n + 1))?;
+            let f = v["frame"]
+                .as_u64()
+                .with_context(|| format!("{}:{}: no frame number", path.display(), n + 1))?;
+            by_frame.insert(f as u32, v);
+        }
+        Ok(Self {
+            frames: by_frame.keys().copied().collect(),
+            rows: by_frame.into_values().collect(),
+        })
+    }
+
+    fn column(&self, pick: impl Fn(&serde_json::Value) -> Option<f64>) -> Vec<f64> {
+        self.rows
+            .iter()
+            .map(|r| pick(r).unwrap_or(f64::NAN))
+            .collect()
+    }
+}
+
+/// Draws the render's per-frame plots: stage times, samples, shares, EC.
+fn draw_render<B: DrawingBackend>(root: DrawingArea<B, Shift>, stats: &FrameStats) -> Result<()>
+where
+    B::ErrorType: 'static,
+{
+    let err = |e: DrawingAreaErrorKind<B::ErrorType>| anyhow!("drawing the render's plots: {e}");
+    root.fill(&WHITE).map_err(err)?;
+    let panels = root.split_evenly((2, 2));
+    let frames: Vec<f64> = stats.frames.iter().map(|&f| f as f64).collect();
+    let stages: Vec<(&str, Vec<f64>)> = STAGES
+        .iter()
+        .map(|&s| (s, stats.column(|r| r["seconds"][s].as_f64())))
+        .collect();
+    frame_panel(&panels[0], "time per stage", "seconds", &frames, &stages).map_err(err)?;
+    let samples = [
+        ("samples", stats.column(|r| r["samples"].as_f64())),
+        ("rays", stats.column(|r| r["rays"].as_f64())),
+    ];
+    frame_panel(
+        &panels[1],
+        "samples and rays",
+        "per frame",
+        &frames,
+        &samples,
+    )
+    .map_err(err)?;
+    let shares = [
+        ("reused (IBR)", stats.column(|r| r["reused_share"].as_f64())),
+        ("refined", stats.column(|r| r["refined_share"].as_f64())),
+    ];
+    frame_panel(&panels[2], "share of the pixels", "share", &frames, &shares).map_err(err)?;
+    let ec = [
+        ("EC max", stats.column(|r| r["ec_max"].as_f64())),
+        ("EC mean", stats.column(|r| r["ec_mean"].as_f64())),
+    ];
+    frame_panel(&panels[3], "error conspicuity", "JND", &frames, &ec).map_err(err)?;
+    root.present().map_err(err)?;
+    Ok(())
+}
+
+/// Size of the render report's plots, pixels (2 × 2 panels).
+const RENDER_FIGURE: (u32, u32) = (1200, 760);
+
+/// The flipbook's script: `FRAMES` lists the frame numbers, `LAYERS` the map keys.
+const FLIPBOOK: &str = "const slider=document.getElementById('frame'),label=document.getElementById('frame-label');
+const pad=n=>String(n).padStart(4,'0');let timer=null;
+function show(){const f=FRAMES[slider.value],layer=document.querySelector('input[name=layer]:checked').value;
+const img=document.getElementById('view');img.src=layer==='frame'?'frame_'+pad(f)+'.png':'maps/frame_'+pad(f)+'_'+layer+'.png';
+label.textContent='frame '+f;const row=STATS[slider.value];
+document.getElementById('frame-stats').textContent=row?(row.samples+' samples, stopped on '+row.stop+', reused '+(100*row.reused_share).toFixed(1)+' %, EC max '+Number(row.ec_max).toFixed(2)):'';}
+slider.addEventListener('input',show);for(const e of document.querySelectorAll('input[name=layer]'))e.addEventListener('change',show);
+document.getElementById('play').addEventListener('click',()=>{if(timer){clearInterval(timer);timer=null;return;}
+timer=setInterval(()=>{slider.value=(Number(slider.value)+1)%FRAMES.length;show();},1000/FPS);});
+show();";
+
+/// Writes `DIR/report.html` (and its plots under `DIR/report/`) for the render in `dir`:
+/// every frame `stats.jsonl` lists as a flipbook with a frame slider, the maps switchable
+/// where `--maps` wrote them, and the per-frame plots.
+pub fn write_render_report(dir: &Path, header: &Header, fps: f32) -> Result<()> {
+    font()?;
+    let stats = FrameStats::read(&dir.join("stats.jsonl"))?;
+    let plots = dir.join("report");
+    std::fs::create_dir_all(&plots)
+        .with_context(|| format!("cannot create {}", plots.display()))?;
+    let mut svg = String::new();
+    draw_render(
+        SVGBackend::with_string(&mut svg, RENDER_FIGURE).into_drawing_area(),
+        &stats,
+    )?;
+    output::write_atomic(&plots.join("frames.svg"), svg.as_bytes())?;
+    let mut rgb = vec![0u8; (RENDER_FIGURE.0 * RENDER_FIGURE.1 * 3) as usize];
+    draw_render(
+        BitMapBackend::with_buffer(&mut rgb, RENDER_FIGURE).into_drawing_area(),
+        &stats,
+    )?;
+    let img = image::RgbImage::from_raw(RENDER_FIGURE.0, RENDER_FIGURE.1, rgb)
+        .context("the plots' bitmap has the wrong size")?;
+    let mut png = Vec::new();
+    img.write_to(&mut std::io::Cursor::new(&mut png), image::ImageFormat::Png)
+        .context("cannot encode the plots as PNG")?;
+    output::write_atomic(&plots.join("frames.png"), &png)?;
+
+    let layers: Vec<(&str, &str)> = MAP_LAYERS
+        .iter()
+        .copied()
+        .filter(|(key, _)| {
+            stats.frames.first().is_some_and(|f| {
+                dir.join("maps")
+                    .join(format!("frame_{f:04}_{key}.png"))
+                    .is_file()
+            })
+        })
+        .collect();
+    let mut h = String::new();
+    let _ = write!(
+        h,
+        "<!doctype html>\n<html lang=\"en\"><head><meta charset=\"utf-8\"><title>{}</title><style>{STYLE}\n#view{{width:640px;image-rendering:pixelated}}</style></head><body>\n<h1>{}</h1>\n",
+        esc(&header.title),
+        esc(&header.title)
+    );
+    for l in &header.lines {
+        let _ = writeln!(h, "<p>{}</p>", esc(l));
+    }
+    let _ = writeln!(
+        h,
+        "<pre id=\"command\">{}</pre>\n<p>attend {}</p>",
+        esc(&header.command),
+        env!("CARGO_PKG_VERSION")
+    );
+    let _ = write!(
+        h,
+        "<h2>Frames</h2>\n<div class=\"controls\"><button id=\"play\">play / pause</button> <input type=\"range\" id=\"frame\" min=\"0\" max=\"{}\" value=\"0\"> <span id=\"frame-label\"></span></div>\n<div class=\"controls\"><label><input type=\"radio\" name=\"layer\" value=\"frame\" checked> frame</label>",
+        stats.frames.len().saturating_sub(1)
+    );
+    for (key, label) in &layers {
+        let _ = write!(
+            h,
+            "<label><input type=\"radio\" name=\"layer\" value=\"{key}\"> {label}</label>"
+        );
+    }
+    if layers.is_empty() {
+        h.push_str(" <em>(render with --maps for the diagnostic maps)</em>");
+    }
+    h.push_str("</div>\n<figure><img id=\"view\" alt=\"frame\"><figcaption id=\"frame-stats\"></figcaption></figure>\n<h2>Per frame</h2>\n");
+    let _ = writeln!(
+        h,
+        "<figure id=\"plots\">{}</figure>",
+        svg.trim_start_matches(|c| c != '<')
+    );
+    h.push_str("<table id=\"stats\"><tr><th>frame</th><th>samples</th><th>rays</th><th>stopped on</th><th>reused</th><th>refined</th><th>EC max</th><th>EC mean</th><th>seconds</th></tr>\n");
+    for r in &stats.rows {
+        let num = |k: &str| r[k].as_f64().unwrap_or(f64::NAN);
+        let _ = writeln!(
+            h,
+            "<tr><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{:.1} %</td><td>{:.1} %</td><td>{:.2}</td><td>{:.2}</td><td>{:.3}</td></tr>",
+            r["frame"],
+            num("samples"),
+            num("rays"),
+            esc(r["stop"].as_str().unwrap_or("-")),
+            100.0 * num("reused_share"),
+            100.0 * num("refined_share"),
+            num("ec_max"),
+            num("ec_mean"),
+            num("total_seconds")
+        );
+    }
+    h.push_str("</table>\n");
+    let rows: Vec<String> = stats
+        .rows
+        .iter()
+        .map(|r| {
+            serde_json::json!({
+                "samples": r["samples"], "stop": r["stop"],
+                "reused_share": r["reused_share"], "ec_max": r["ec_max"],
+            })
+            .to_string()
+        })
+        .collect();
+    let frames: Vec<String> = stats.frames.iter().map(|f| f.to_string()).collect();
+    let _ = write!(
+        h,
+        "<script>const FRAMES=[{}];const STATS=[{}];const FPS={};\n{FLIPBOOK}</script>\n</body></html>\n",
+        frames.join(","),
+        rows.join(","),
+        fps.clamp(1.0, 120.0)
+    );
+    output::write_atomic(&dir.join("report.html"), h.as_bytes())
+}

@@ -1,6 +1,8 @@
-//! `attend eval sweep` on a tiny frame of the demo: every render judged on every region,
-//! the CSV files, the curves and the report; then the report in headless Chromium (when
-//! installed): the image viewer switches mode, budget and layer and shows the task mask.
+//! The pages people look at. `attend eval sweep` on a tiny frame of the demo: every
+//! render judged on every region, the CSV files, the curves and the report; then the
+//! report in headless Chromium (when installed): the image viewer switches mode, budget
+//! and layer and shows the task mask. `attend render --report`: the flipbook's slider
+//! and map switches show the frame and map asked for.
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -214,4 +216,72 @@ fn a_sweep_refuses_bad_budgets_and_shots_without_a_task() {
         assert!(err.contains(expect), "{args:?}: {err}");
     }
     assert!(!dir.join("out").join("report.html").exists());
+}
+
+#[test]
+fn a_render_report_flips_through_frames_and_maps() {
+    let dir = temp_dir("render");
+    let out = dir.join("render");
+    let o = Command::new(ATTEND)
+        .args([
+            "render", "--demo", "--frames", "0..4", "--spp", "2", "--size", "48x36", "--maps",
+            "--report", "--out",
+        ])
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(
+        o.status.success(),
+        "render failed: {}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    assert!(String::from_utf8_lossy(&o.stdout).contains("report.html"));
+    for f in ["report.html", "report/frames.svg", "report/frames.png"] {
+        assert!(std::fs::metadata(out.join(f)).unwrap().len() > 1000, "{f}");
+    }
+    let html = std::fs::read_to_string(out.join("report.html")).unwrap();
+    // One table row per frame, the stop reason of each.
+    assert_eq!(html.matches("<td>samples</td>").count(), 4, "{html}");
+    for remote in ["src=\"http", "href=\"http", "<link", "@import"] {
+        assert!(!html.contains(remote), "the report loads {remote}…");
+    }
+
+    let Some((chromium, chromedriver)) = browser() else {
+        return;
+    };
+    let driver = Driver::start(&chromium, &chromedriver, &dir.join("profile"));
+    driver.goto(&format!("file://{}", out.join("report.html").display()));
+    let src = || {
+        driver
+            .script("return document.getElementById('view').getAttribute('src');")
+            .as_str()
+            .unwrap()
+            .to_string()
+    };
+    assert_eq!(src(), "frame_0000.png");
+    assert_eq!(
+        driver.script("return document.getElementById('frame').max;"),
+        json!("3")
+    );
+    driver.script(
+        "const s=document.getElementById('frame');s.value=2;s.dispatchEvent(new Event('input'));",
+    );
+    assert_eq!(src(), "frame_0002.png");
+    driver.click("input[name=layer][value=ec]");
+    assert_eq!(src(), "maps/frame_0002_ec.png");
+    driver.wait(
+        "document.getElementById('view').complete && document.getElementById('view').naturalWidth == 48",
+        "the EC map to load",
+    );
+    let caption = driver
+        .script("return document.getElementById('frame-stats').textContent;")
+        .as_str()
+        .unwrap()
+        .to_string();
+    assert!(caption.contains("stopped on samples"), "{caption}");
+    // Every map the render wrote has its switch.
+    assert_eq!(
+        driver.script("return document.querySelectorAll('input[name=layer]').length;"),
+        json!(9)
+    );
 }
