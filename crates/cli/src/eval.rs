@@ -44,7 +44,7 @@ pub struct CompareJob {
     pub fps: Option<f32>,
     /// Print JSON instead of a table.
     pub json: bool,
-    /// Write FLIP and JOD heat maps (PNG) into this folder.
+    /// Write FLIP and JOD heat maps (PNG), the images and `report.html` into this folder.
     pub maps: Option<PathBuf>,
 }
 
@@ -208,6 +208,42 @@ pub fn compare(job: &CompareJob) -> Result<String> {
                 output::write_atomic(&dir.join(name), &png)?;
             }
         }
+        // The last frame of each, as shown, and the task region: what the maps are of.
+        let size = [w as u32, h as u32];
+        let shown = |img: &Image| -> Vec<glam::Vec3> {
+            img.pixels.iter().map(|&p| glam::Vec3::from(p)).collect()
+        };
+        let last = pairs.len() - 1;
+        output::write_png(
+            &dir.join("reference.png"),
+            &shown(&references[last]),
+            size,
+            0.0,
+        )?;
+        output::write_png(&dir.join("test.png"), &shown(&tests[last]), size, 0.0)?;
+        let mask = regions.as_ref().map(|r| r[r.len() - 1].mask(Region::Task));
+        if let Some(mask) = &mask {
+            crate::report::write_mask_png(&dir.join("task.png"), mask, size)?;
+        }
+        let header = crate::report::Header {
+            title: format!(
+                "attend eval compare: {} against {}",
+                job.test.display(),
+                job.reference.display()
+            ),
+            lines: vec![format!(
+                "{} frame{}, {w}×{h} px, {ppd:.1} px/° on an office display (100 cd/m², 1000:1, 250 lux){}",
+                pairs.len(),
+                if pairs.len() == 1 { "" } else { "s" },
+                if pairs.len() > 1 {
+                    format!(" at {fps} fps; images and maps of the last frame")
+                } else {
+                    String::new()
+                }
+            )],
+            command: std::env::args().collect::<Vec<_>>().join(" "),
+        };
+        crate::report::write_compare_report(&dir.join("report.html"), &header, &c, mask.is_some())?;
     }
     if job.json {
         return Ok(serde_json::to_string_pretty(&c)? + "\n");

@@ -445,7 +445,8 @@ enum EvalAction {
         /// Print the scores as JSON.
         #[arg(long)]
         json: bool,
-        /// Write FLIP and ColorVideoVDP heat maps (flip.png, jod.png) into this folder.
+        /// Write the FLIP and ColorVideoVDP heat maps (flip.png, jod.png), the images
+        /// compared (of the last frame) and report.html to look at them into this folder.
         #[arg(long)]
         maps: Option<PathBuf>,
     },

@@ -265,6 +265,100 @@ modeSel.addEventListener('change',()=>{fillBudgets();show();});budgetSel.addEven
 for(const e of document.querySelectorAll('input[name=layer],#showmask'))e.addEventListener('change',show);
 fillBudgets();show();";
 
+/// The task region as a PNG overlay: a translucent tint inside, clear outside.
+pub fn write_mask_png(path: &Path, mask: &[bool], [w, h]: [u32; 2]) -> Result<()> {
+    let img = image::RgbaImage::from_fn(w, h, |x, y| {
+        if mask[(y * w + x) as usize] {
+            image::Rgba([255, 200, 0, 110])
+        } else {
+            image::Rgba([0, 0, 0, 0])
+        }
+    });
+    let mut bytes = Vec::new();
+    img.write_to(
+        &mut std::io::Cursor::new(&mut bytes),
+        image::ImageFormat::Png,
+    )
+    .context("cannot encode the task mask")?;
+    output::write_atomic(path, &bytes)
+}
+
+/// Writes `attend eval compare`'s `report.html` beside its images (`reference.png`,
+/// `test.png`, `flip.png`, `jod.png`, `task.png`): the scores per region, and the test
+/// beside the reference with each map to switch on.
+pub fn write_compare_report(
+    path: &Path,
+    header: &Header,
+    c: &attend_eval::Comparison,
+    has_mask: bool,
+) -> Result<()> {
+    let mut h = String::new();
+    let _ = write!(
+        h,
+        "<!doctype html>\n<html lang=\"en\"><head><meta charset=\"utf-8\"><title>{}</title><style>{STYLE}</style></head><body>\n<h1>{}</h1>\n",
+        esc(&header.title),
+        esc(&header.title)
+    );
+    for l in &header.lines {
+        let _ = writeln!(h, "<p>{}</p>", esc(l));
+    }
+    let _ = writeln!(
+        h,
+        "<pre id=\"command\">{}</pre>\n<p>attend {}</p>",
+        esc(&header.command),
+        env!("CARGO_PKG_VERSION")
+    );
+    h.push_str("<table id=\"scores\"><tr><th>region</th><th>pixels</th><th>relMSE</th><th>LDR-FLIP</th><th>HDR-FLIP</th><th>JOD</th><th>frame change test / ref</th></tr>\n");
+    for r in &c.regions {
+        let _ = writeln!(
+            h,
+            "<tr><td>{}</td><td>{}</td><td>{:.5}</td><td>{:.4}</td><td>{:.4}</td><td>{}</td><td>{}</td></tr>",
+            r.region.name(),
+            r.pixels,
+            r.relmse,
+            r.flip_ldr,
+            r.flip_hdr,
+            r.jod.map_or("-".into(), |j| format!("{j:.3}")),
+            r.frame_change
+                .map_or("-".into(), |[t, f]| format!("{t:.4} / {f:.4}"))
+        );
+    }
+    h.push_str("</table>\n");
+    if let Some(f) = c.foveated_flip_ldr {
+        let _ = writeln!(
+            h,
+            "<p>Foveated LDR-FLIP (a viewer fixating the nearest task object): {f:.4}</p>"
+        );
+    }
+    let m = c.means_ratio;
+    let _ = writeln!(
+        h,
+        "<p>Channel means over the reference's: {:.4}, {:.4}, {:.4}</p>",
+        m[0], m[1], m[2]
+    );
+    h.push_str("<div class=\"controls\">");
+    for (value, label) in [
+        ("test", "test"),
+        ("flip", "FLIP map"),
+        ("jod", "ColorVideoVDP map"),
+    ] {
+        let _ = write!(
+            h,
+            "<label><input type=\"radio\" name=\"layer\" value=\"{value}\"{}> {label}</label>",
+            if value == "test" { " checked" } else { "" }
+        );
+    }
+    if has_mask {
+        h.push_str("<label><input type=\"checkbox\" id=\"showmask\"> task region</label>");
+    }
+    h.push_str("</div>\n<div class=\"pair\"><figure><img id=\"reference\" src=\"reference.png\" alt=\"reference\"><figcaption>reference</figcaption></figure>\n<figure><div class=\"stack\"><img id=\"test\" src=\"test.png\" alt=\"test\">");
+    if has_mask {
+        h.push_str("<img id=\"mask\" class=\"overlay\" src=\"task.png\" alt=\"task region\" style=\"display:none\">");
+    }
+    h.push_str("</div><figcaption id=\"caption\">test</figcaption></figure></div>\n<script>for(const e of document.querySelectorAll('input[name=layer]'))e.addEventListener('change',()=>{const v=document.querySelector('input[name=layer]:checked').value;document.getElementById('test').src=v+'.png';document.getElementById('caption').textContent=v==='test'?'test':v+' map';});\nconst m=document.getElementById('showmask');if(m)m.addEventListener('change',()=>{document.getElementById('mask').style.display=m.checked?'block':'none';});</script>\n</body></html>\n");
+    output::write_atomic(path, h.as_bytes())
+}
+
 /// Writes the sweep's `report.html`.
 pub fn write_sweep_report(
     path: &Path,

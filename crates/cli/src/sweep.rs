@@ -362,24 +362,6 @@ fn write_png(path: &Path, pixels: &[[f32; 3]], size: [u32; 2]) -> Result<()> {
     output::write_png(path, &px, size, 0.0)
 }
 
-/// The task region as a PNG overlay: a translucent tint inside, clear outside.
-fn write_mask_png(path: &Path, mask: &[bool], [w, h]: [u32; 2]) -> Result<()> {
-    let img = image::RgbaImage::from_fn(w, h, |x, y| {
-        if mask[(y * w + x) as usize] {
-            image::Rgba([255, 200, 0, 110])
-        } else {
-            image::Rgba([0, 0, 0, 0])
-        }
-    });
-    let mut bytes = Vec::new();
-    img.write_to(
-        &mut std::io::Cursor::new(&mut bytes),
-        image::ImageFormat::Png,
-    )
-    .context("cannot encode the task mask")?;
-    output::write_atomic(path, &bytes)
-}
-
 /// Runs the sweep, printing progress to `log`; returns the summary printed at the end.
 pub fn sweep(job: &SweepJob, log: &mut dyn std::io::Write) -> Result<String> {
     let shot = job.shot;
@@ -421,7 +403,7 @@ pub fn sweep(job: &SweepJob, log: &mut dyn std::io::Write) -> Result<String> {
     let regions = Regions::from_importance(&maps.task, w, h, ppd)?;
     let display = Display::office(ppd);
     write_png(&images.join("reference.png"), &reference.pixels, size)?;
-    write_mask_png(&images.join("task.png"), &regions.mask(Region::Task), size)?;
+    crate::report::write_mask_png(&images.join("task.png"), &regions.mask(Region::Task), size)?;
     let masks: Vec<(Region, Vec<bool>)> =
         Region::ALL.iter().map(|&r| (r, regions.mask(r))).collect();
 

@@ -981,7 +981,13 @@ fn eval_compare_scores_regions_of_frames_and_refuses_mismatches() {
         let change = r["frame_change"].as_array().unwrap();
         assert!(change[0].as_f64().unwrap() > change[1].as_f64().unwrap());
     }
-    assert!(dir.join("heat/flip.png").is_file() && dir.join("heat/jod.png").is_file());
+    for f in ["flip", "jod", "reference", "test", "task"] {
+        assert!(dir.join(format!("heat/{f}.png")).is_file(), "{f}.png");
+    }
+    let html = std::fs::read_to_string(dir.join("heat/report.html")).unwrap();
+    // The three regions' rows and the task mask's switch.
+    assert_eq!(html.matches("<tr><td>").count(), 3, "{html}");
+    assert!(html.contains("id=\"showmask\"") && html.contains("src=\"task.png\""));
     // The same image against itself: no error anywhere.
     let f0 = s(&a.join("frame_0000.exr"));
     let (ok, out, err) = attend(&["eval", "compare", &f0, &f0, "--json", "--ppd", "20"]);
