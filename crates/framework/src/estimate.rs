@@ -1,7 +1,7 @@
 //! Per-pixel sample accumulation and the relative error estimate (SPEC §3).
 
 use attend_perception::cache::prefetch;
-use attend_perception::ec::{LUMINANCE_FLOOR, LUMINANCE_WEIGHTS};
+use attend_perception::ec::{LUMINANCE_FLOOR, LUMINANCE_WEIGHTS, luminance};
 use attend_perception::{Accuracy, PixelMask};
 
 use crate::maps::Maps;
@@ -258,13 +258,6 @@ impl Samples {
         }
         std::array::from_fn(|c| (self.sum[i][c] + p.weight * p.color[c]) / n)
     }
-}
-
-fn luminance(c: [f32; 3]) -> f64 {
-    c.iter()
-        .zip(LUMINANCE_WEIGHTS)
-        .map(|(&v, w)| v as f64 * w)
-        .sum()
 }
 
 /// Relative error of every pixel (SPEC §3):

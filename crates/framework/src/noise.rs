@@ -32,7 +32,7 @@
 //!
 //! A pixel's estimate from n samples then has relative noise x = σ/(√n·L).
 
-use attend_perception::ec::LUMINANCE_WEIGHTS;
+use attend_perception::ec::luminance;
 
 use crate::estimate::Samples;
 use crate::maps::Maps;
@@ -94,13 +94,6 @@ pub struct NoiseModel {
     pub level: Vec<f32>,
     /// Display white: the frame's mean luminance over [`ADAPTATION_KEY`].
     pub white: f32,
-}
-
-fn luminance(c: [f32; 3]) -> f64 {
-    c.iter()
-        .zip(LUMINANCE_WEIGHTS)
-        .map(|(&v, w)| v as f64 * w)
-        .sum()
 }
 
 /// The sample variance of a pixel's own samples, largest channel (needs 2 or more).

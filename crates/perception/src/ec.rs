@@ -40,6 +40,14 @@ pub const UNKNOWN_RELATIVE_ERROR: f64 = 1.0;
 /// Rec. 709 luminance weights, used to turn a colour's error into a relative one.
 pub const LUMINANCE_WEIGHTS: [f64; 3] = [0.2126, 0.7152, 0.0722];
 
+/// Rec. 709 luminance of a linear RGB colour, by [`LUMINANCE_WEIGHTS`].
+pub fn luminance(c: [f32; 3]) -> f64 {
+    c.iter()
+        .zip(LUMINANCE_WEIGHTS)
+        .map(|(&v, w)| v as f64 * w)
+        .sum()
+}
+
 /// How well a pixel's value is known.
 #[derive(Clone, Copy, Debug, PartialEq, Default)]
 pub enum Accuracy {

@@ -39,7 +39,7 @@ pub mod texture;
 use std::path::Path;
 
 pub use error::{Result, SceneError};
-pub use eval::{CameraView, Emitter, Instance, PlacedLight, SceneAt};
+pub use eval::{CameraView, Emitter, Instance, PlacedLight, SceneAt, luminance};
 pub use model::*;
 pub use shot::{BudgetSpec, CameraRig, Frames, ModelSpec, Shot, ViewingSpec};
 pub use task::{Importance, Task};

@@ -7,6 +7,7 @@
 
 use std::f32::consts::{FRAC_1_PI, PI, TAU};
 
+use attend_scene::luminance;
 use glam::Vec3;
 
 /// Smallest GGX α (= roughness²) used, so a perfectly smooth surface stays a narrow
@@ -122,10 +123,6 @@ pub fn sample_cosine(u1: f32, u2: f32) -> Vec3 {
     let r = u1.sqrt();
     let phi = TAU * u2;
     Vec3::new(r * phi.cos(), r * phi.sin(), (1.0 - u1).max(0.0).sqrt())
-}
-
-fn luminance(c: Vec3) -> f32 {
-    c.dot(Vec3::new(0.2126, 0.7152, 0.0722))
 }
 
 impl Bsdf {

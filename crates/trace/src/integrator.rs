@@ -2,6 +2,7 @@
 //! sampling (power heuristic) for area lights and the environment, punctual lights by
 //! next-event estimation, Russian roulette, a maximum depth, an optional clamp.
 
+use attend_scene::luminance;
 use attend_scene::{Material, Scene, SceneAt};
 use glam::{Mat3, Vec2, Vec3};
 use rayon::prelude::*;
@@ -111,10 +112,6 @@ pub struct PathTracer<'a> {
 fn power_heuristic(a: f32, b: f32) -> f32 {
     let (a2, b2) = (a * a, b * b);
     if a2 + b2 > 0.0 { a2 / (a2 + b2) } else { 0.0 }
-}
-
-fn luminance(c: Vec3) -> f32 {
-    c.dot(Vec3::new(0.2126, 0.7152, 0.0722))
 }
 
 impl<'a> PathTracer<'a> {
