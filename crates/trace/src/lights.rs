@@ -612,14 +612,20 @@ impl Lights {
         })
     }
 
-    /// Chooses an area light for `p` (surface normal `n`) with `u`: its index and
-    /// probability.
-    fn choose(&self, p: Vec3, n: Vec3, u: f32) -> Option<(usize, f32)> {
-        let (g, prob, u) = self.choose_group(p, n, u)?;
+    /// Chooses an area light for `p` (surface normal `n`): its group with `u`, the
+    /// triangle within it with `u1`. Returns its index, probability and `u1` rescaled to
+    /// [0, 1) within the triangle's share, so that (u1, u2) stays one stratified 2-D
+    /// point over the whole group (a panel's two triangles as one quad).
+    fn choose(&self, p: Vec3, n: Vec3, u: f32, u1: f32) -> Option<(usize, f32, f32)> {
+        let (g, prob, _) = self.choose_group(p, n, u)?;
         let group = &self.groups[g];
         let cdf = &self.share_cdf[group.first..group.first + group.count];
-        let k = group.first + cdf.partition_point(|&c| c <= u).min(group.count - 1);
-        Some((k, prob * self.area[k].share))
+        let j = cdf.partition_point(|&c| c <= u1).min(group.count - 1);
+        let below = if j == 0 { 0.0 } else { cdf[j - 1] };
+        let k = group.first + j;
+        let share = self.area[k].share;
+        let rescaled = ((u1 - below) / share).clamp(0.0, ONE_BELOW);
+        Some((k, prob * share, rescaled))
     }
 
     /// Probability of choosing area light `k` at `p` (surface normal `n`).
@@ -639,7 +645,7 @@ impl Lights {
         u2: f32,
         emission: impl Fn(&AreaLight, Vec2) -> Vec3,
     ) -> Option<LightSample> {
-        let (k, prob) = self.choose(p, n, u)?;
+        let (k, prob, u1) = self.choose(p, n, u, u1)?;
         let l = &self.area[k];
         // Uniform point on the triangle (square-root parametrisation).
         let su = u1.sqrt();
@@ -920,10 +926,16 @@ mod tests {
                 .collect();
             let sum: f32 = probs.iter().sum();
             let mut counts = vec![0u32; lights.area.len()];
-            for i in 0..n_u {
-                if let Some((k, prob)) = lights.choose(p, n, (i as f32 + 0.5) / n_u as f32) {
-                    assert!((prob - probs[k]).abs() <= 1e-6, "{prob} vs {}", probs[k]);
-                    counts[k] += 1;
+            // The group by u, the triangle by u1: a grid over both.
+            let (n_g, n_t) = (n_u / 10, 10);
+            for a in 0..n_g {
+                for b in 0..n_t {
+                    let (u, u1) = ((a as f32 + 0.5) / n_g as f32, (b as f32 + 0.5) / n_t as f32);
+                    if let Some((k, prob, rescaled)) = lights.choose(p, n, u, u1) {
+                        assert!((prob - probs[k]).abs() <= 1e-6, "{prob} vs {}", probs[k]);
+                        assert!((0.0..1.0).contains(&rescaled));
+                        counts[k] += 1;
+                    }
                 }
             }
             if sum == 0.0 {
@@ -932,10 +944,11 @@ mod tests {
             }
             assert!((sum - 1.0).abs() < 1e-5, "Σ p = {sum}");
             for (k, &c) in counts.iter().enumerate() {
-                // Stratified u: each frequency is within one stratum of its probability.
+                // Stratified u: each group's frequency is within one of its 400 strata
+                // of its probability, and a quad's two triangles split it evenly.
                 let f = c as f32 / n_u as f32;
                 assert!(
-                    (f - probs[k]).abs() <= 1.5 / n_u as f32,
+                    (f - probs[k]).abs() <= 1.5 / (n_u / 10) as f32,
                     "light {k}: {f} vs {}",
                     probs[k]
                 );
