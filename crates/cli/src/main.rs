@@ -470,12 +470,39 @@ enum EvalAction {
         )]
         modes: Vec<ModeArg>,
         /// Budgets, average samples per pixel, comma-separated.
-        #[arg(long, value_delimiter = ',', default_value = "1,2,4,8,16,32,64")]
+        #[arg(
+            long,
+            value_delimiter = ',',
+            default_value = "1,2,4,8,16,32,64",
+            allow_negative_numbers = true
+        )]
         spp: Vec<f64>,
         /// Further budgets for the uniform mode alone, so that its curve reaches what the
         /// task mode reaches (savings beyond its largest budget are only bounds).
-        #[arg(long, value_delimiter = ',')]
+        #[arg(
+            long,
+            value_delimiter = ',',
+            conflicts_with = "seconds",
+            allow_negative_numbers = true
+        )]
         uniform_spp: Vec<f64>,
+        /// Time budgets instead, seconds per frame, comma-separated (what a user waits;
+        /// unlike sample budgets not repeatable to the sample).
+        #[arg(
+            long,
+            value_delimiter = ',',
+            conflicts_with = "spp",
+            allow_negative_numbers = true
+        )]
+        seconds: Vec<f64>,
+        /// Further time budgets for the uniform mode alone.
+        #[arg(
+            long,
+            value_delimiter = ',',
+            requires = "seconds",
+            allow_negative_numbers = true
+        )]
+        uniform_seconds: Vec<f64>,
         /// Seeds per render (mean ± sd over them).
         #[arg(long, default_value_t = 5, value_parser = clap::value_parser!(u32).range(1..=1000))]
         seeds: u32,
@@ -874,6 +901,8 @@ fn run(cli: Cli) -> Result<()> {
                     modes,
                     spp,
                     uniform_spp,
+                    seconds,
+                    uniform_seconds,
                     seeds,
                     reference_spp,
                     reference,
@@ -891,6 +920,18 @@ fn run(cli: Cli) -> Result<()> {
                     "--spp {s}: expected a budget above 0 and at most {MAX_SPP} samples per pixel"
                 );
             }
+            if let Some(t) = seconds
+                .iter()
+                .chain(&uniform_seconds)
+                .find(|&&t| !(t > 0.0 && t.is_finite()))
+            {
+                bail!("--seconds {t}: expected a positive number of seconds per frame");
+            }
+            let (unit, budgets, uniform_budgets) = if seconds.is_empty() {
+                (sweep::BudgetUnit::Spp, spp, uniform_spp)
+            } else {
+                (sweep::BudgetUnit::Seconds, seconds, uniform_seconds)
+            };
             if reference_spp == 0 {
                 bail!("--reference-spp must be positive");
             }
@@ -910,8 +951,9 @@ fn run(cli: Cli) -> Result<()> {
                 shot: &shot,
                 frame,
                 modes: unique,
-                budgets: spp,
-                uniform_budgets: uniform_spp,
+                budgets,
+                unit,
+                uniform_budgets,
                 seeds,
                 reference: match reference {
                     Some(path) => bench::Reference::File(path),

@@ -13,7 +13,7 @@ use plotters::coord::Shift;
 use plotters::prelude::*;
 
 use crate::output;
-use crate::sweep::{Metric, Point, Record, SweepSummary, budget_tag, curve, curve_by};
+use crate::sweep::{BudgetUnit, Metric, Point, Record, SweepSummary, budget_tag, curve, curve_by};
 
 /// Size of a curves figure, pixels: three panels side by side.
 const FIGURE: (u32, u32) = (1260, 420);
@@ -48,6 +48,7 @@ fn draw<B: DrawingBackend>(
     metric: Metric,
     records: &[Record],
     modes: &[&'static str],
+    unit: BudgetUnit,
 ) -> Result<()>
 where
     B::ErrorType: 'static,
@@ -57,8 +58,8 @@ where
     let panels = root.split_evenly((1, 3));
     let (mut b_lo, mut b_hi) = (f64::INFINITY, 0.0f64);
     for r in records {
-        b_lo = b_lo.min(r.budget_spp);
-        b_hi = b_hi.max(r.budget_spp);
+        b_lo = b_lo.min(r.budget);
+        b_hi = b_hi.max(r.budget);
     }
     for (panel, region) in panels.iter().zip(["whole", "task", "rest"]) {
         let curves: Vec<(&str, Vec<Point>)> = modes
@@ -82,7 +83,7 @@ where
             .x_label_area_size(36)
             .y_label_area_size(64);
         let budgets: Vec<f64> = {
-            let mut b: Vec<f64> = records.iter().map(|r| r.budget_spp).collect();
+            let mut b: Vec<f64> = records.iter().map(|r| r.budget).collect();
             b.sort_by(f64::total_cmp);
             b.dedup();
             b
@@ -98,7 +99,7 @@ where
                 .build_cartesian_2d(x, (lo - pad)..(hi + pad))
                 .map_err(err)?;
             c.configure_mesh()
-                .x_desc("samples per pixel (frame average)")
+                .x_desc(unit.axis())
                 .y_desc(metric.label())
                 .x_label_formatter(&x_label)
                 .light_line_style(TRANSPARENT)
@@ -117,7 +118,7 @@ where
             let y = (lo..hi).log_scale().with_key_points(log_ticks(lo, hi));
             let mut c = chart.build_cartesian_2d(x, y).map_err(err)?;
             c.configure_mesh()
-                .x_desc("samples per pixel (frame average)")
+                .x_desc(unit.axis())
                 .y_desc(metric.label())
                 .x_label_formatter(&x_label)
                 .light_line_style(TRANSPARENT)
@@ -194,6 +195,7 @@ pub fn write_curves(
     metric: Metric,
     records: &[Record],
     modes: &[&'static str],
+    unit: BudgetUnit,
 ) -> Result<()> {
     font()?;
     let mut svg = String::new();
@@ -202,6 +204,7 @@ pub fn write_curves(
         metric,
         records,
         modes,
+        unit,
     )?;
     output::write_atomic(&dir.join(format!("{}.svg", metric.key())), svg.as_bytes())?;
     let mut rgb = vec![0u8; (FIGURE.0 * FIGURE.1 * 3) as usize];
@@ -210,6 +213,7 @@ pub fn write_curves(
         metric,
         records,
         modes,
+        unit,
     )?;
     let img = image::RgbImage::from_raw(FIGURE.0, FIGURE.1, rgb)
         .context("the curves' bitmap has the wrong size")?;
@@ -255,7 +259,7 @@ th{background:#f3f3f3}td:first-child,th:first-child{text-align:left}pre{backgrou
 /// The image viewer's script: `VIEWER` maps each mode to its budgets' file stems.
 const SCRIPT: &str = "const modeSel=document.getElementById('mode'),budgetSel=document.getElementById('budget');
 function fillBudgets(){const keep=budgetSel.value;budgetSel.innerHTML='';
-for(const [b,stem] of VIEWER[modeSel.value]){const o=document.createElement('option');o.value=stem;o.textContent=b+' spp';budgetSel.appendChild(o);}
+for(const [b,stem] of VIEWER[modeSel.value]){const o=document.createElement('option');o.value=stem;o.textContent=b+' '+UNIT;budgetSel.appendChild(o);}
 if([...budgetSel.options].some(o=>o.value===keep))budgetSel.value=keep;}
 function show(){const stem=budgetSel.value,layer=document.querySelector('input[name=layer]:checked').value;
 const test=document.getElementById('test');test.src='images/'+stem+(layer==='image'?'':'_'+layer)+'.png';
@@ -304,9 +308,10 @@ pub fn write_compare_report(
     }
     let _ = writeln!(
         h,
-        "<pre id=\"command\">{}</pre>\n<p>attend {}</p>",
+        "<pre id=\"command\">{}</pre>\n<p>attend {}; {}</p>",
         esc(&header.command),
-        env!("CARGO_PKG_VERSION")
+        env!("CARGO_PKG_VERSION"),
+        attend_eval::JUDGES
     );
     h.push_str("<table id=\"scores\"><tr><th>region</th><th>pixels</th><th>relMSE</th><th>LDR-FLIP</th><th>HDR-FLIP</th><th>JOD</th><th>frame change test / ref</th></tr>\n");
     for r in &c.regions {
@@ -380,9 +385,10 @@ pub fn write_sweep_report(
     }
     let _ = writeln!(
         h,
-        "<pre id=\"command\">{}</pre>\n<p>attend {}; FLIP by flip-rs, ColorVideoVDP by colorvideovdp (both pinned against their reference implementations in attend-eval's tests).</p>",
+        "<pre id=\"command\">{}</pre>\n<p>attend {}; {} (pinned against their reference implementations in attend-eval's tests).</p>",
         esc(&header.command),
-        env!("CARGO_PKG_VERSION")
+        env!("CARGO_PKG_VERSION"),
+        attend_eval::JUDGES
     );
     h.push_str("<h2>Quality against cost</h2>\n<p>Mean ± sd over the seeds. The task region is the task objects dilated by 1°; a region's JOD is that of the render with only that region taken from it.</p>\n");
     for metric in Metric::ALL {
@@ -396,7 +402,7 @@ pub fn write_sweep_report(
             svg.trim_start_matches(|c| c != '<')
         );
     }
-    h.push_str("<h2>Savings against plain equal-spp rendering</h2>\n<p>The uniform budget that reaches each mode's mean quality, interpolated on the uniform curve; a bound where the curve does not reach it.</p>\n<table id=\"savings\"><tr><th>mode</th><th>budget (spp)</th><th>region</th><th>metric</th><th>quality</th><th>uniform spp</th><th>saving</th></tr>\n");
+    h.push_str("<h2>Savings against plain equal-spp rendering</h2>\n<p>The uniform budget that reaches each mode's mean quality, interpolated on the uniform curve; a bound where the curve does not reach it.</p>\n<table id=\"savings\"><tr><th>mode</th><th>budget</th><th>region</th><th>metric</th><th>quality</th><th>uniform budget</th><th>saving</th></tr>\n");
     for v in &summary.savings {
         let _ = writeln!(
             h,
@@ -433,7 +439,8 @@ pub fn write_sweep_report(
     for region in ["whole", "task", "rest"] {
         let _ = writeln!(
             h,
-            "<h3>{region}</h3>\n<table id=\"table-{region}\"><tr><th>mode</th><th>budget (spp)</th><th>spp in region</th><th>relMSE</th><th>LDR-FLIP</th><th>HDR-FLIP</th><th>JOD</th></tr>"
+            "<h3>{region}</h3>\n<table id=\"table-{region}\"><tr><th>mode</th><th>budget ({})</th><th>spp in region</th><th>relMSE</th><th>LDR-FLIP</th><th>HDR-FLIP</th><th>JOD</th></tr>",
+            summary.unit.short()
         );
         for &mode in modes {
             let spp = curve_by(&summary.records, mode, region, |r| Some(r.region_spp));
@@ -465,15 +472,16 @@ pub fn write_sweep_report(
         .map(|(m, budgets)| {
             let list: Vec<String> = budgets
                 .iter()
-                .map(|b| format!("[{b},\"{m}_{}\"]", budget_tag(*b)))
+                .map(|b| format!("[{b},\"{m}_{}\"]", budget_tag(*b, summary.unit)))
                 .collect();
             format!("\"{m}\":[{}]", list.join(","))
         })
         .collect();
     let _ = write!(
         h,
-        "<script>const VIEWER={{{}}};\n{SCRIPT}</script>\n</body></html>\n",
-        js_viewer.join(",")
+        "<script>const VIEWER={{{}}};const UNIT=\"{}\";\n{SCRIPT}</script>\n</body></html>\n",
+        js_viewer.join(","),
+        summary.unit.short()
     );
     output::write_atomic(path, h.as_bytes())
 }

@@ -23,6 +23,33 @@ use crate::bench::{Reference, reference_image};
 use crate::output;
 use crate::render::{traced_frame, viewing};
 
+/// What a sweep's budgets count.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum BudgetUnit {
+    /// Samples per pixel, averaged over the frame (deterministic).
+    Spp,
+    /// Seconds per frame (what a user waits; not repeatable to the sample).
+    Seconds,
+}
+
+impl BudgetUnit {
+    /// Short form: in `results.csv`, file names and tables.
+    pub fn short(self) -> &'static str {
+        match self {
+            BudgetUnit::Spp => "spp",
+            BudgetUnit::Seconds => "s",
+        }
+    }
+
+    /// Axis label.
+    pub fn axis(self) -> &'static str {
+        match self {
+            BudgetUnit::Spp => "samples per pixel (frame average)",
+            BudgetUnit::Seconds => "seconds per frame",
+        }
+    }
+}
+
 /// Options of a sweep.
 pub struct SweepJob<'a> {
     /// The shot (its task defines the task objects, its viewing the display).
@@ -31,8 +58,10 @@ pub struct SweepJob<'a> {
     pub frame: u32,
     /// Modes to render.
     pub modes: Vec<Mode>,
-    /// Budgets, average samples per pixel, of every mode.
+    /// Budgets of every mode, in `unit`s.
     pub budgets: Vec<f64>,
+    /// What the budgets count.
+    pub unit: BudgetUnit,
     /// Further budgets of the uniform mode alone, so that its curve reaches the quality
     /// the other modes reach at their largest budgets.
     pub uniform_budgets: Vec<f64>,
@@ -64,8 +93,8 @@ pub fn mode_name(mode: Mode) -> &'static str {
 pub struct Record {
     /// Mode.
     pub mode: &'static str,
-    /// Budget, average samples per pixel over the frame.
-    pub budget_spp: f64,
+    /// Budget, in the sweep's [`BudgetUnit`].
+    pub budget: f64,
     /// Seed of the render.
     pub seed: u64,
     /// Region.
@@ -174,7 +203,7 @@ pub fn curve_by(
     let mut budgets: Vec<f64> = records
         .iter()
         .filter(|r| r.mode == mode && r.region == region)
-        .map(|r| r.budget_spp)
+        .map(|r| r.budget)
         .collect();
     budgets.sort_by(f64::total_cmp);
     budgets.dedup();
@@ -183,7 +212,7 @@ pub fn curve_by(
         .filter_map(|b| {
             let xs: Vec<f64> = records
                 .iter()
-                .filter(|r| r.mode == mode && r.region == region && r.budget_spp == b)
+                .filter(|r| r.mode == mode && r.region == region && r.budget == b)
                 .filter_map(&value)
                 .collect();
             (!xs.is_empty()).then(|| {
@@ -293,22 +322,27 @@ pub fn savings(records: &[Record], modes: &[&'static str]) -> Vec<Saving> {
     out
 }
 
-/// `budget` as it appears in file names: 4 → "4", 0.5 → "0p5".
-pub fn budget_tag(budget: f64) -> String {
-    format!("{budget}").replace('.', "p")
+/// `budget` as it appears in file names: 4 spp → "4", 0.5 spp → "0p5", 2 seconds → "2s".
+pub fn budget_tag(budget: f64, unit: BudgetUnit) -> String {
+    let b = format!("{budget}").replace('.', "p");
+    match unit {
+        BudgetUnit::Spp => b,
+        BudgetUnit::Seconds => b + "s",
+    }
 }
 
-fn write_csv(path: &Path, records: &[Record]) -> Result<()> {
+fn write_csv(path: &Path, records: &[Record], unit: BudgetUnit) -> Result<()> {
     let mut s = String::from(
-        "mode,budget_spp,seed,region,pixels,region_spp,relmse,flip_ldr,flip_hdr,jod,foveated_flip_ldr,render_s,judge_s\n",
+        "mode,budget,unit,seed,region,pixels,region_spp,relmse,flip_ldr,flip_hdr,jod,foveated_flip_ldr,render_s,judge_s\n",
     );
     let opt = |v: Option<f64>| v.map_or(String::new(), |v| format!("{v}"));
     for r in records {
         let _ = writeln!(
             s,
-            "{},{},{},{},{},{},{},{},{},{},{},{},{}",
+            "{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
             r.mode,
-            r.budget_spp,
+            r.budget,
+            unit.short(),
             r.seed,
             r.region,
             r.pixels,
@@ -326,7 +360,7 @@ fn write_csv(path: &Path, records: &[Record]) -> Result<()> {
 }
 
 fn write_savings_csv(path: &Path, savings: &[Saving]) -> Result<()> {
-    let mut s = String::from("mode,budget_spp,region,metric,quality,uniform_spp,saving,bound\n");
+    let mut s = String::from("mode,budget,region,metric,quality,uniform_budget,saving,bound\n");
     for v in savings {
         let (u, ratio, bound) = match v.uniform {
             Ok(u) => (format!("{u}"), format!("{}", u / v.budget), ""),
@@ -354,6 +388,8 @@ pub struct SweepSummary {
     pub savings: Vec<Saving>,
     /// Seconds spent rendering and judging.
     pub seconds: (f64, f64),
+    /// What the budgets count.
+    pub unit: BudgetUnit,
 }
 
 /// Writes `pixels` (linear) as an sRGB PNG.
@@ -361,6 +397,10 @@ fn write_png(path: &Path, pixels: &[[f32; 3]], size: [u32; 2]) -> Result<()> {
     let px: Vec<Vec3> = pixels.iter().map(|&c| Vec3::from(c)).collect();
     output::write_png(path, &px, size, 0.0)
 }
+
+/// Most samples per pixel a frame under a time budget may take (the cap that makes its
+/// sample budget unbounded in practice, as `attend render --seconds-per-frame` has).
+pub const MAX_SWEEP_SPP: u64 = 1 << 20;
 
 /// Runs the sweep, printing progress to `log`; returns the summary printed at the end.
 pub fn sweep(job: &SweepJob, log: &mut dyn std::io::Write) -> Result<String> {
@@ -373,7 +413,7 @@ pub fn sweep(job: &SweepJob, log: &mut dyn std::io::Write) -> Result<String> {
         );
     }
     if job.modes.is_empty() || job.budgets.is_empty() || job.seeds == 0 {
-        bail!("--modes, --spp and --seeds need at least one value each");
+        bail!("--modes, --spp (or --seconds) and --seeds need at least one value each");
     }
     let importance = shot.task.at_frame(job.frame);
     if !importance.iter().any(|&i| i > 1.0) {
@@ -426,10 +466,18 @@ pub fn sweep(job: &SweepJob, log: &mut dyn std::io::Write) -> Result<String> {
     let mut records = Vec::new();
     let (mut render_total, mut judge_total) = (0.0, 0.0);
     for (k, &(mode, budget)) in runs.iter().enumerate() {
-        let settings = FrameSettings {
-            samples: (budget * (w * h) as f64).round().max(1.0) as u64,
-            mode,
-            ..job.settings
+        let settings = match job.unit {
+            BudgetUnit::Spp => FrameSettings {
+                samples: (budget * (w * h) as f64).round().max(1.0) as u64,
+                mode,
+                ..job.settings
+            },
+            BudgetUnit::Seconds => FrameSettings {
+                samples: (w * h) as u64 * MAX_SWEEP_SPP,
+                seconds: Some(budget),
+                mode,
+                ..job.settings
+            },
         };
         for (seed, tracer) in tracers.iter().enumerate() {
             let t = Instant::now();
@@ -455,7 +503,7 @@ pub fn sweep(job: &SweepJob, log: &mut dyn std::io::Write) -> Result<String> {
                     .fold((0.0f64, 0usize), |(a, n), (v, _)| (a + *v as f64, n + 1));
                 records.push(Record {
                     mode: mode_name(mode),
-                    budget_spp: budget,
+                    budget,
                     seed: seed as u64,
                     region: s.region.name(),
                     pixels: s.pixels,
@@ -470,7 +518,7 @@ pub fn sweep(job: &SweepJob, log: &mut dyn std::io::Write) -> Result<String> {
                 });
             }
             if seed == 0 {
-                let stem = format!("{}_{}", mode_name(mode), budget_tag(budget));
+                let stem = format!("{}_{}", mode_name(mode), budget_tag(budget, job.unit));
                 write_png(&images.join(format!("{stem}.png")), &test.pixels, size)?;
                 let flip = attend_perception::colormap::false_colour_png(
                     &c.flip_ldr_map,
@@ -486,16 +534,17 @@ pub fn sweep(job: &SweepJob, log: &mut dyn std::io::Write) -> Result<String> {
         }
         let whole: Vec<&Record> = records
             .iter()
-            .filter(|r| r.mode == mode_name(mode) && r.budget_spp == budget && r.region == "whole")
+            .filter(|r| r.mode == mode_name(mode) && r.budget == budget && r.region == "whole")
             .collect();
         let mean =
             |f: fn(&Record) -> f64| whole.iter().map(|r| f(r)).sum::<f64>() / whole.len() as f64;
         let _ = writeln!(
             log,
-            "[{}/{}] {} at {budget} spp: whole relMSE {:.5}, LDR-FLIP {:.4} ({} seeds, {:.1} s rendering)",
+            "[{}/{}] {} at {budget} {}: whole relMSE {:.5}, LDR-FLIP {:.4} ({} seeds, {:.1} s rendering)",
             k + 1,
             runs.len(),
             mode_name(mode),
+            job.unit.short(),
             mean(|r| r.relmse),
             mean(|r| r.flip_ldr),
             job.seeds,
@@ -504,15 +553,16 @@ pub fn sweep(job: &SweepJob, log: &mut dyn std::io::Write) -> Result<String> {
     }
     let modes: Vec<&'static str> = job.modes.iter().map(|&m| mode_name(m)).collect();
     let savings = savings(&records, &modes);
-    write_csv(&job.out.join("results.csv"), &records)?;
+    write_csv(&job.out.join("results.csv"), &records, job.unit)?;
     write_savings_csv(&job.out.join("savings.csv"), &savings)?;
     let summary = SweepSummary {
         records,
         savings,
         seconds: (render_total, judge_total),
+        unit: job.unit,
     };
     for metric in Metric::ALL {
-        crate::report::write_curves(&curves, metric, &summary.records, &modes)?;
+        crate::report::write_curves(&curves, metric, &summary.records, &modes, job.unit)?;
     }
     let header = crate::report::Header {
         title: format!("attend eval sweep: {}", shot.path.display()),
@@ -601,9 +651,10 @@ fn text_summary(summary: &SweepSummary, modes: &[&'static str], out: &Path) -> S
             };
             let _ = writeln!(
                 s,
-                "  {:<9} {:>6} spp: {:>10}   whole {}, rest {}",
+                "  {:<9} {:>6} {}: {:>10}   whole {}, rest {}",
                 v.mode,
                 v.budget,
+                summary.unit.short(),
                 v.ratio_text(),
                 pair("whole"),
                 pair("rest")

@@ -89,7 +89,7 @@ fn a_sweep_judges_every_render_and_reports_it() {
     assert_eq!(pixels("whole"), 96 * 72);
     // (At 1 spp the first-order pass's pairs of samples leave some pixels none.)
     for r in &rows {
-        let budget: f64 = r[col("budget_spp")].parse().unwrap();
+        let budget: f64 = r[col("budget")].parse().unwrap();
         let spp: f64 = r[col("region_spp")].parse().unwrap();
         let equal = r[col("mode")] == "uniform" && budget >= 2.0;
         if r[col("region")] == "whole" || equal {
@@ -106,7 +106,7 @@ fn a_sweep_judges_every_render_and_reports_it() {
             .filter(|r| {
                 r[col("mode")] == "uniform"
                     && r[col("region")] == "whole"
-                    && r[col("budget_spp")] == budget
+                    && r[col("budget")] == budget
             })
             .map(|r| r[col("relmse")].parse().unwrap())
             .collect();
@@ -134,6 +134,7 @@ fn a_sweep_judges_every_render_and_reports_it() {
     }
     let html = std::fs::read_to_string(out.join("report.html")).unwrap();
     assert!(html.contains("<svg") && html.contains("eval sweep builtin:demo"));
+    assert!(html.contains("flip-rs 0.1.2") && html.contains("colorvideovdp 0.1.1"));
     // It opens from disk: nothing is fetched from elsewhere.
     for remote in ["src=\"http", "href=\"http", "<link", "@import"] {
         assert!(!html.contains(remote), "the report loads {remote}…");
@@ -196,6 +197,71 @@ fn a_sweep_judges_every_render_and_reports_it() {
     );
 }
 
+/// Time budgets: every render stops on time, the files are named by seconds, and the
+/// uniform mode's extra budgets extend its curve.
+#[test]
+fn a_sweep_under_time_budgets() {
+    let dir = temp_dir("seconds");
+    let out = dir.join("sweep");
+    let o = Command::new(ATTEND)
+        .args([
+            "eval",
+            "sweep",
+            "builtin:demo",
+            "--size",
+            "96x72",
+            "--modes",
+            "task,uniform",
+            "--seconds",
+            "0.05,0.1",
+            "--uniform-seconds",
+            "0.2",
+            "--seeds",
+            "1",
+            "--reference-spp",
+            "32",
+            "--out",
+        ])
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let csv = std::fs::read_to_string(out.join("results.csv")).unwrap();
+    let rows: Vec<Vec<&str>> = csv
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').collect())
+        .collect();
+    // (2 modes × 2 budgets + uniform at 0.2 s) × 3 regions, all counted in seconds.
+    assert_eq!(rows.len(), 5 * 3);
+    assert!(rows.iter().all(|r| r[2] == "s"), "{csv}");
+    for stem in ["task_0p05s", "uniform_0p1s", "uniform_0p2s"] {
+        assert!(
+            out.join("images").join(format!("{stem}.png")).is_file(),
+            "{stem}"
+        );
+    }
+    let html = std::fs::read_to_string(out.join("report.html")).unwrap();
+    assert!(html.contains("const UNIT=\"s\""));
+    // Budgets of one kind only.
+    let o = Command::new(ATTEND)
+        .args([
+            "eval",
+            "sweep",
+            "builtin:demo",
+            "--spp",
+            "1",
+            "--seconds",
+            "1",
+        ])
+        .arg("--out")
+        .arg(dir.join("both"))
+        .output()
+        .unwrap();
+    assert!(!o.status.success());
+    assert!(String::from_utf8_lossy(&o.stderr).contains("--seconds"));
+}
+
 #[test]
 fn a_sweep_refuses_bad_budgets_and_shots_without_a_task() {
     let dir = temp_dir("bad");
@@ -203,6 +269,7 @@ fn a_sweep_refuses_bad_budgets_and_shots_without_a_task() {
         (vec!["--spp", "0"], "--spp 0"),
         (vec!["--spp", "1", "--modes", "fast"], "fast"),
         (vec!["--spp", "1", "--frame", "999"], "--frame 999"),
+        (vec!["--seconds", "-1"], "--seconds -1"),
     ] {
         let o = Command::new(ATTEND)
             .args(["eval", "sweep", "builtin:demo", "--size", "16x12"])

@@ -47,3 +47,7 @@ pub use display::Display;
 pub use error::{EvalError, Result};
 pub use image::Image;
 pub use regions::{Region, Regions};
+
+/// The judges' implementations and versions, as reports should state them (a test holds
+/// them to `Cargo.lock`).
+pub const JUDGES: &str = "FLIP 1.7 by flip-rs 0.1.2, ColorVideoVDP 0.5.7 by colorvideovdp 0.1.1";

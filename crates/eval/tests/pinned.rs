@@ -200,3 +200,15 @@ fn foveated_pooling_ranks_noise_as_fovvdp_does() {
         }
     }
 }
+
+/// [`attend_eval::JUDGES`] names the versions the workspace builds with.
+#[test]
+fn judges_name_the_locked_versions() {
+    let lock = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../../Cargo.lock"))
+        .expect("the workspace's Cargo.lock");
+    for (name, claimed) in [("flip-rs", "0.1.2"), ("colorvideovdp", "0.1.1")] {
+        let entry = format!("name = \"{name}\"\nversion = \"{claimed}\"");
+        assert!(lock.contains(&entry), "Cargo.lock has no {name} {claimed}");
+        assert!(attend_eval::JUDGES.contains(&format!("{name} {claimed}")));
+    }
+}
