@@ -13,7 +13,7 @@
 //! * [`regions`]: the whole frame, the task objects dilated by one degree (the paper's
 //!   region of interest) and the rest, and a foveated weighting by cortical
 //!   magnification around the nearest task object;
-//! * [`compare`]: all of it for one test against one reference, as a [`Comparison`].
+//! * [`compare()`]: all of it for one test against one reference, as a [`Comparison`].
 //!
 //! ```
 //! use attend_eval::{Display, Image, Region, Regions, compare};
