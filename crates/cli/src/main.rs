@@ -8,6 +8,7 @@ mod info;
 mod output;
 mod render;
 mod report;
+mod stats;
 mod stills;
 mod sweep;
 

@@ -438,20 +438,12 @@ pub fn render(job: &RenderJob) -> Result<String> {
             carry = carried;
         }
     }
-    let mut stats = String::new();
-    if first > job.frames.start {
-        if let Ok(old) = std::fs::read_to_string(job.out.join("stats.jsonl")) {
-            for line in old.lines() {
-                let frame = line
-                    .strip_prefix("{\"frame\":")
-                    .and_then(|r| r.split(',').next())
-                    .and_then(|n| n.parse::<u32>().ok());
-                if frame.is_some_and(|f| f < first) {
-                    stats.push_str(line);
-                    stats.push('\n');
-                }
-            }
-        }
+    // The records of the frames before the first rendered now (a resumed run).
+    let mut stats: Vec<crate::stats::FrameRecord> = Vec::new();
+    let stats_path = job.out.join("stats.jsonl");
+    if first > job.frames.start && stats_path.is_file() {
+        stats = crate::stats::read(&stats_path)?;
+        stats.retain(|r| r.frame < first);
     }
     let bar = indicatif::ProgressBar::new((job.frames.end - first) as u64);
     bar.set_style(
@@ -542,26 +534,19 @@ pub fn render(job: &RenderJob) -> Result<String> {
             Some((_, k)) => *k += 1,
             None => stops.push((s.stop.name(), 1)),
         }
-        let mut stages = format!("\"scene\":{scene_s:.6},");
-        for (k, n) in attend_framework::STAGES.iter().enumerate() {
-            let _ = write!(stages, "\"{n}\":{:.6},", s.seconds[k]);
-        }
-        let _ = writeln!(
-            stats,
-            "{{\"frame\":{f},\"time\":{t},\"budget\":{{\"samples\":{samples_budget},\"rays\":{},\"seconds\":{}}},\"seconds\":{{{stages}\"output\":{output_s:.6}}},\"total_seconds\":{:.6},\"samples\":{},\"rays\":{},\"refined_share\":{:.6},\"reused_share\":{:.6},\"ec_max\":{},\"ec_mean\":{:.6},\"rounds\":{},\"stop\":\"{}\"}}",
-            rays_budget.map_or("null".to_string(), |r| r.to_string()),
-            seconds_budget.map_or("null".to_string(), |s| format!("{s:.6}")),
-            frame_start.elapsed().as_secs_f64(),
-            s.samples,
-            s.rays,
-            s.refined_share,
-            s.reused_share,
-            s.ec_max,
-            s.ec_mean,
-            s.rounds,
-            s.stop.name()
-        );
-        output::write_atomic(&job.out.join("stats.jsonl"), stats.as_bytes())?;
+        stats.push(crate::stats::FrameRecord::new(
+            f,
+            t,
+            crate::stats::BudgetRecord {
+                samples: samples_budget,
+                rays: rays_budget,
+                seconds: seconds_budget,
+            },
+            (scene_s, output_s, frame_start.elapsed().as_secs_f64()),
+            &s,
+        ));
+        let lines: String = stats.iter().map(|r| r.line() + "\n").collect();
+        output::write_atomic(&stats_path, lines.as_bytes())?;
         let state = frame.into_previous();
         output::write_atomic(
             &job.out.join(checkpoint::FILE),

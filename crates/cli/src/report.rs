@@ -13,6 +13,7 @@ use plotters::coord::Shift;
 use plotters::prelude::*;
 
 use crate::output;
+use crate::stats::FrameRecord;
 use crate::sweep::{BudgetUnit, Metric, Point, Record, SweepSummary, budget_tag, curve, curve_by};
 
 /// Size of a curves figure, pixels: three panels side by side.
@@ -486,21 +487,6 @@ pub fn write_sweep_report(
     output::write_atomic(path, h.as_bytes())
 }
 
-/// Stages of a frame as `stats.jsonl` names them under `seconds`, in the order of
-/// Figure 9.
-const STAGES: [&str; 10] = [
-    "scene",
-    "maps",
-    "first_order",
-    "ibr",
-    "error_map",
-    "ec_map",
-    "ordering",
-    "refinement",
-    "filtering",
-    "output",
-];
-
 /// Maps `attend render --maps` writes per frame, as `maps/frame_NNNN_KEY.png`.
 const MAP_LAYERS: [(&str, &str); 8] = [
     ("task", "task map"),
@@ -591,29 +577,18 @@ fn frame_panel<B: DrawingBackend>(
     Ok(())
 }
 
-/// Per-frame statistics of a render, from its `stats.jsonl` (the last line of each
-/// frame: a resumed run appends).
+/// Per-frame statistics of a render, from its `stats.jsonl`: the last record of each
+/// frame, in frame order.
 struct FrameStats {
     frames: Vec<u32>,
-    rows: Vec<serde_json::Value>,
+    rows: Vec<FrameRecord>,
 }
 
 impl FrameStats {
     fn read(path: &Path) -> Result<Self> {
-        let text = std::fs::read_to_string(path)
-            .with_context(|| format!("cannot read {}", path.display()))?;
         let mut by_frame = std::collections::BTreeMap::new();
-        for (n, line) in text
-            .lines()
-            .enumerate()
-            .filter(|(_, l)| !l.trim().is_empty())
-        {
-            let v: serde_json::Value = serde_json::from_str(line)
-                .with_context(|| format!("{}:{}: not a JSON line", path.display(), n + 1))?;
-            let f = v["frame"]
-                .as_u64()
-                .with_context(|| format!("{}:{}: no frame number", path.display(), n + 1))?;
-            by_frame.insert(f as u32, v);
+        for r in crate::stats::read(path)? {
+            by_frame.insert(r.frame, r);
         }
         Ok(Self {
             frames: by_frame.keys().copied().collect(),
@@ -621,11 +596,8 @@ impl FrameStats {
         })
     }
 
-    fn column(&self, pick: impl Fn(&serde_json::Value) -> Option<f64>) -> Vec<f64> {
-        self.rows
-            .iter()
-            .map(|r| pick(r).unwrap_or(f64::NAN))
-            .collect()
+    fn column(&self, pick: impl Fn(&FrameRecord) -> f64) -> Vec<f64> {
+        self.rows.iter().map(pick).collect()
     }
 }
 
@@ -638,14 +610,16 @@ where
     root.fill(&WHITE).map_err(err)?;
     let panels = root.split_evenly((2, 2));
     let frames: Vec<f64> = stats.frames.iter().map(|&f| f as f64).collect();
-    let stages: Vec<(&str, Vec<f64>)> = STAGES
-        .iter()
-        .map(|&s| (s, stats.column(|r| r["seconds"][s].as_f64())))
+    let stages: Vec<(&str, Vec<f64>)> = (0..10)
+        .map(|k| {
+            let name = stats.rows.first().map_or("", |r| r.seconds.named()[k].0);
+            (name, stats.column(|r| r.seconds.named()[k].1))
+        })
         .collect();
     frame_panel(&panels[0], "time per stage", "seconds", &frames, &stages).map_err(err)?;
     let samples = [
-        ("samples", stats.column(|r| r["samples"].as_f64())),
-        ("rays", stats.column(|r| r["rays"].as_f64())),
+        ("samples", stats.column(|r| r.samples as f64)),
+        ("rays", stats.column(|r| r.rays as f64)),
     ];
     frame_panel(
         &panels[1],
@@ -656,13 +630,16 @@ where
     )
     .map_err(err)?;
     let shares = [
-        ("reused (IBR)", stats.column(|r| r["reused_share"].as_f64())),
-        ("refined", stats.column(|r| r["refined_share"].as_f64())),
+        ("reused (IBR)", stats.column(|r| r.reused_share)),
+        ("refined", stats.column(|r| r.refined_share)),
     ];
     frame_panel(&panels[2], "share of the pixels", "share", &frames, &shares).map_err(err)?;
     let ec = [
-        ("EC max", stats.column(|r| r["ec_max"].as_f64())),
-        ("EC mean", stats.column(|r| r["ec_mean"].as_f64())),
+        (
+            "EC max",
+            stats.column(|r| r.ec_max.map_or(f64::NAN, f64::from)),
+        ),
+        ("EC mean", stats.column(|r| r.ec_mean.unwrap_or(f64::NAN))),
     ];
     frame_panel(&panels[3], "error conspicuity", "JND", &frames, &ec).map_err(err)?;
     root.present().map_err(err)?;
@@ -678,7 +655,7 @@ const pad=n=>String(n).padStart(4,'0');let timer=null;
 function show(){const f=FRAMES[slider.value],layer=document.querySelector('input[name=layer]:checked').value;
 const img=document.getElementById('view');img.src=layer==='frame'?'frame_'+pad(f)+'.png':'maps/frame_'+pad(f)+'_'+layer+'.png';
 label.textContent='frame '+f;const row=STATS[slider.value];
-document.getElementById('frame-stats').textContent=row?(row.samples+' samples, stopped on '+row.stop+', reused '+(100*row.reused_share).toFixed(1)+' %, EC max '+Number(row.ec_max).toFixed(2)):'';}
+document.getElementById('frame-stats').textContent=row?(row.samples+' samples, stopped on '+row.stop+', reused '+(100*row.reused_share).toFixed(1)+' %, EC max '+(row.ec_max==null?'-':row.ec_max.toFixed(2))):'';}
 slider.addEventListener('input',show);for(const e of document.querySelectorAll('input[name=layer]'))e.addEventListener('change',show);
 document.getElementById('play').addEventListener('click',()=>{if(timer){clearInterval(timer);timer=null;return;}
 timer=setInterval(()=>{slider.value=(Number(slider.value)+1)%FRAMES.length;show();},1000/FPS);});
@@ -760,19 +737,19 @@ pub fn write_render_report(dir: &Path, header: &Header, fps: f32) -> Result<()> 
     );
     h.push_str("<table id=\"stats\"><tr><th>frame</th><th>samples</th><th>rays</th><th>stopped on</th><th>reused</th><th>refined</th><th>EC max</th><th>EC mean</th><th>seconds</th></tr>\n");
     for r in &stats.rows {
-        let num = |k: &str| r[k].as_f64().unwrap_or(f64::NAN);
+        let ec = |v: Option<f64>| v.map_or("-".into(), |v| format!("{v:.2}"));
         let _ = writeln!(
             h,
-            "<tr><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{:.1} %</td><td>{:.1} %</td><td>{:.2}</td><td>{:.2}</td><td>{:.3}</td></tr>",
-            r["frame"],
-            num("samples"),
-            num("rays"),
-            esc(r["stop"].as_str().unwrap_or("-")),
-            100.0 * num("reused_share"),
-            100.0 * num("refined_share"),
-            num("ec_max"),
-            num("ec_mean"),
-            num("total_seconds")
+            "<tr><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{:.1} %</td><td>{:.1} %</td><td>{}</td><td>{}</td><td>{:.3}</td></tr>",
+            r.frame,
+            r.samples,
+            r.rays,
+            esc(&r.stop),
+            100.0 * r.reused_share,
+            100.0 * r.refined_share,
+            ec(r.ec_max.map(f64::from)),
+            ec(r.ec_mean),
+            r.total_seconds
         );
     }
     h.push_str("</table>\n");
@@ -781,8 +758,8 @@ pub fn write_render_report(dir: &Path, header: &Header, fps: f32) -> Result<()> 
         .iter()
         .map(|r| {
             serde_json::json!({
-                "samples": r["samples"], "stop": r["stop"],
-                "reused_share": r["reused_share"], "ec_max": r["ec_max"],
+                "samples": r.samples, "stop": r.stop,
+                "reused_share": r.reused_share, "ec_max": r.ec_max,
             })
             .to_string()
         })
