@@ -319,6 +319,20 @@ fn csv_field(s: &str) -> String {
     }
 }
 
+/// First characters with which a spreadsheet reads a cell as a formula (OWASP, "CSV
+/// Injection"): `=`, `+`, `-`, `@`, tab and carriage return.
+const FORMULA_STARTS: [char; 6] = ['=', '+', '-', '@', '\t', '\r'];
+
+/// A participant's free text made safe for a spreadsheet: text it would run as a
+/// formula gets a leading `'` (OWASP's advice), so it shows as the text it was.
+fn inert(s: &str) -> String {
+    if s.starts_with(FORMULA_STARTS) {
+        format!("'{s}")
+    } else {
+        s.to_string()
+    }
+}
+
 /// Every participant's raw answers, one CSV line each (for analyses of one's own):
 /// id, condition, times, each image's count, display time, frames, decode time and
 /// exposures, the questionnaire, the forced choices. Missing answers are empty fields.
@@ -349,16 +363,18 @@ pub fn raw_csv(records: &[Record]) -> String {
         }
         let q = r.questionnaire.as_ref();
         f.push(opt(q.and_then(|q| q.age).map(|a| a.to_string())));
+        // What participants typed, made safe to open in a spreadsheet.
+        let text = |v: Option<&String>| v.map_or(String::new(), |t| inert(t));
         for v in [
-            q.map(|q| q.sex.clone()),
-            q.map(|q| q.cg_experience.clone()),
-            q.map(|q| q.noticed.clone()),
-            q.map(|q| q.better.clone()),
-            q.map(|q| q.quality_first.to_string()),
-            q.map(|q| q.quality_second.to_string()),
-            q.map(|q| q.remarks.clone()),
+            text(q.map(|q| &q.sex)),
+            text(q.map(|q| &q.cg_experience)),
+            text(q.map(|q| &q.noticed)),
+            text(q.map(|q| &q.better)),
+            opt(q.map(|q| q.quality_first.to_string())),
+            opt(q.map(|q| q.quality_second.to_string())),
+            text(q.map(|q| &q.remarks)),
         ] {
-            f.push(opt(v));
+            f.push(v);
         }
         for pos in [1u8, 2] {
             let c = r.forced.iter().find(|c| c.position == pos);
@@ -427,6 +443,24 @@ mod tests {
                 r.p
             );
             assert_eq!(r.df, df);
+        }
+    }
+
+    /// OWASP's CSV-injection advice: a cell a spreadsheet would evaluate starts with `'`.
+    #[test]
+    fn participant_text_cannot_be_a_formula() {
+        for (typed, written) in [
+            (
+                "=HYPERLINK(\"http://x\",\"y\")",
+                "\"'=HYPERLINK(\"\"http://x\"\",\"\"y\"\")\"",
+            ),
+            ("+1", "'+1"),
+            ("-2+3", "'-2+3"),
+            ("@SUM(A1)", "'@SUM(A1)"),
+            ("\tx", "'\tx"),
+            ("fine = ok", "fine = ok"),
+        ] {
+            assert_eq!(csv_field(&inert(typed)), written, "{typed:?}");
         }
     }
 
