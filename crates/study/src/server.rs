@@ -134,6 +134,8 @@ struct Reply {
     status: u16,
     content_type: &'static str,
     body: Vec<u8>,
+    /// The methods the path takes (a 405's `Allow` header).
+    allow: Option<&'static str>,
 }
 
 fn json_reply(status: u16, v: Value) -> Reply {
@@ -141,11 +143,20 @@ fn json_reply(status: u16, v: Value) -> Reply {
         status,
         content_type: "application/json",
         body: serde_json::to_vec(&v).expect("JSON values serialise"),
+        allow: None,
     }
 }
 
 fn error(status: u16, message: impl std::fmt::Display) -> Reply {
     json_reply(status, json!({ "error": message.to_string() }))
+}
+
+/// A 405 naming the methods the path takes.
+fn not_allowed(allow: &'static str) -> Reply {
+    Reply {
+        allow: Some(allow),
+        ..error(405, format!("method not allowed (this path takes {allow})"))
+    }
 }
 
 fn handle(state: &State, mut request: Request) {
@@ -159,9 +170,12 @@ fn handle(state: &State, mut request: Request) {
         ("X-Frame-Options", "DENY"),
         (
             "Content-Security-Policy",
-            "default-src 'self'; img-src 'self'; style-src 'self'; script-src 'self'",
+            "default-src 'self'; img-src 'self'; style-src 'self'; script-src 'self'; base-uri 'none'; form-action 'self'; frame-ancestors 'none'",
         ),
-    ] {
+    ]
+    .into_iter()
+    .chain(reply.allow.map(|a| ("Allow", a)))
+    {
         response.add_header(
             Header::from_bytes(k.as_bytes(), v.as_bytes()).expect("static headers are valid"),
         );
@@ -170,10 +184,15 @@ fn handle(state: &State, mut request: Request) {
 }
 
 fn read_body(request: &mut Request) -> Result<Value, Reply> {
-    let json = request
-        .headers()
-        .iter()
-        .any(|h| h.field.equiv("Content-Type") && h.value.as_str().starts_with("application/json"));
+    // The media type exactly (parameters such as charset aside).
+    let json = request.headers().iter().any(|h| {
+        h.field.equiv("Content-Type")
+            && h.value
+                .as_str()
+                .split(';')
+                .next()
+                .is_some_and(|t| t.trim().eq_ignore_ascii_case("application/json"))
+    });
     if !json {
         return Err(error(415, "expected Content-Type: application/json"));
     }
@@ -189,7 +208,12 @@ fn read_body(request: &mut Request) -> Result<Value, Reply> {
     if body.len() > MAX_BODY_BYTES {
         return Err(error(413, format!("body over {MAX_BODY_BYTES} bytes")));
     }
-    serde_json::from_slice(&body).map_err(|e| error(400, format!("malformed JSON: {e}")))
+    let v: Value =
+        serde_json::from_slice(&body).map_err(|e| error(400, format!("malformed JSON: {e}")))?;
+    if !v.is_object() {
+        return Err(error(400, "expected a JSON object"));
+    }
+    Ok(v)
 }
 
 fn parse<T: for<'de> Deserialize<'de>>(v: Value) -> Result<T, Reply> {
@@ -207,6 +231,7 @@ fn route(state: &State, request: &mut Request) -> Reply {
         status: 200,
         content_type,
         body: body.as_bytes().to_vec(),
+        allow: None,
     };
     match segments.as_slice() {
         [""] | ["index.html"] if get => page("text/html; charset=utf-8", INDEX_HTML),
@@ -229,9 +254,15 @@ fn route(state: &State, request: &mut Request) -> Reply {
             };
             answer(state, id, rest, body)
         }
-        [""] | ["index.html"] | ["app.js"] | ["style.css"] | ["images", _] | ["api", ..] => {
-            error(405, "method not allowed")
-        }
+        [""]
+        | ["index.html"]
+        | ["app.js"]
+        | ["style.css"]
+        | ["images", _]
+        | ["api", "study"]
+        | ["api", "participants", _] => not_allowed("GET, HEAD"),
+        ["api", "participants"] | ["api", "participants", _, ..] => not_allowed("POST"),
+        ["api", ..] => error(404, "not found"),
         _ => error(404, "not found"),
     }
 }
@@ -252,6 +283,7 @@ fn image(state: &State, name: &str) -> Reply {
             status: 200,
             content_type: "image/png",
             body: bytes,
+            allow: None,
         },
         Err(_) => error(404, "not found"),
     }

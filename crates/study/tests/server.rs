@@ -302,9 +302,37 @@ fn bad_input_is_refused_with_a_reason() {
             .0
             .contains(" 413 ")
     );
-    // Methods.
-    let req = "DELETE /api/study HTTP/1.1\r\nHost: x\r\nConnection: close\r\n\r\n";
-    assert!(raw(addr, req.as_bytes()).0.contains(" 405 "));
+    // The exact media type, and objects only.
+    for (content_type, body, wanted) in [
+        ("application/jsonfoo", "{}", " 415 "),
+        ("application/json", "[true]", " 400 "),
+    ] {
+        let req = format!(
+            "POST /api/participants HTTP/1.1\r\nHost: x\r\nContent-Type: {content_type}\r\nContent-Length: {}\r\nConnection: close\r\n\r\n{body}",
+            body.len()
+        );
+        let (status, _) = raw(addr, req.as_bytes());
+        assert!(status.contains(wanted), "{content_type} {body}: {status}");
+    }
+    // Methods: a 405 says which ones the path takes.
+    for (req, allow) in [
+        ("DELETE /api/study", "GET, HEAD"),
+        ("PUT /api/participants", "POST"),
+        ("POST /style.css", "GET, HEAD"),
+    ] {
+        let req = format!("{req} HTTP/1.1\r\nHost: x\r\nConnection: close\r\n\r\n");
+        let mut s = TcpStream::connect(addr).unwrap();
+        s.write_all(req.as_bytes()).unwrap();
+        let mut out = String::new();
+        s.read_to_string(&mut out).unwrap();
+        assert!(out.starts_with("HTTP/1.1 405 "), "{out}");
+        assert!(
+            out.lines()
+                .any(|l| l.eq_ignore_ascii_case(&format!("allow: {allow}"))),
+            "{req}: {out}"
+        );
+        assert!(out.contains("frame-ancestors 'none'") && out.contains("base-uri 'none'"));
+    }
     running.shutdown();
 }
 
