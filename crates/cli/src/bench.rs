@@ -178,6 +178,22 @@ impl<'a> EqualSpp<'a> {
     }
 }
 
+/// The task's importance at frame `frame` of `shot`: an error if the shot has no such
+/// frame or its task marks no object above importance 1 (no task region to judge).
+pub fn task_importance(shot: &Shot, frame: u32) -> Result<Vec<f32>> {
+    if frame >= shot.frames.count {
+        bail!(
+            "--frame {frame}: the shot has frames 0..{}",
+            shot.frames.count
+        );
+    }
+    let importance = shot.task.at_frame(frame);
+    if !importance.iter().any(|&i| i > 1.0) {
+        bail!("the shot's task marks no object with importance above 1: no task region to judge");
+    }
+    Ok(importance)
+}
+
 /// The converged reference of frame `frame`: read (and checked against the shot's size)
 /// or rendered here with equal samples per pixel and saved to `save`; what it did goes to
 /// `report`.
@@ -238,17 +254,7 @@ pub fn reference_image(
 /// completes (a run at several budgets takes minutes).
 pub fn speedup(job: &SpeedupJob, report: &mut dyn std::io::Write) -> Result<()> {
     let shot = job.shot;
-    if job.frame >= shot.frames.count {
-        bail!(
-            "--frame {}: the shot has frames 0..{}",
-            job.frame,
-            shot.frames.count
-        );
-    }
-    let importance = shot.task.at_frame(job.frame);
-    if !importance.iter().any(|&i| i > 1.0) {
-        bail!("the shot's task marks no object with importance above 1: nothing to measure");
-    }
+    let importance = task_importance(shot, job.frame)?;
     if job.seeds == 0 || job.budgets.is_empty() {
         bail!("--seeds and --spp need at least one value");
     }

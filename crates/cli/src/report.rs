@@ -198,30 +198,41 @@ pub fn write_curves(
     modes: &[&'static str],
     unit: BudgetUnit,
 ) -> Result<()> {
+    write_figure(
+        dir,
+        metric.key(),
+        FIGURE,
+        |area| draw(area, metric, records, modes, unit),
+        |area| draw(area, metric, records, modes, unit),
+    )?;
+    Ok(())
+}
+
+/// Draws a figure of `size` twice, with `svg` and `png` (the same drawing on each
+/// backend), to `DIR/NAME.svg` and `DIR/NAME.png`; returns the SVG text.
+fn write_figure(
+    dir: &Path,
+    name: &str,
+    size: (u32, u32),
+    svg: impl FnOnce(DrawingArea<SVGBackend, Shift>) -> Result<()>,
+    png: impl FnOnce(DrawingArea<BitMapBackend, Shift>) -> Result<()>,
+) -> Result<String> {
     font()?;
-    let mut svg = String::new();
-    draw(
-        SVGBackend::with_string(&mut svg, FIGURE).into_drawing_area(),
-        metric,
-        records,
-        modes,
-        unit,
-    )?;
-    output::write_atomic(&dir.join(format!("{}.svg", metric.key())), svg.as_bytes())?;
-    let mut rgb = vec![0u8; (FIGURE.0 * FIGURE.1 * 3) as usize];
-    draw(
-        BitMapBackend::with_buffer(&mut rgb, FIGURE).into_drawing_area(),
-        metric,
-        records,
-        modes,
-        unit,
-    )?;
-    let img = image::RgbImage::from_raw(FIGURE.0, FIGURE.1, rgb)
-        .context("the curves' bitmap has the wrong size")?;
-    let mut png = Vec::new();
-    img.write_to(&mut std::io::Cursor::new(&mut png), image::ImageFormat::Png)
-        .context("cannot encode the curves as PNG")?;
-    output::write_atomic(&dir.join(format!("{}.png", metric.key())), &png)
+    let mut text = String::new();
+    svg(SVGBackend::with_string(&mut text, size).into_drawing_area())?;
+    output::write_atomic(&dir.join(format!("{name}.svg")), text.as_bytes())?;
+    let mut rgb = vec![0u8; (size.0 * size.1 * 3) as usize];
+    png(BitMapBackend::with_buffer(&mut rgb, size).into_drawing_area())?;
+    let img = image::RgbImage::from_raw(size.0, size.1, rgb)
+        .context("the figure's bitmap has the wrong size")?;
+    let mut bytes = Vec::new();
+    img.write_to(
+        &mut std::io::Cursor::new(&mut bytes),
+        image::ImageFormat::Png,
+    )
+    .context("cannot encode the figure as PNG")?;
+    output::write_atomic(&dir.join(format!("{name}.png")), &bytes)?;
+    Ok(text)
 }
 
 /// What a report says about how it was made.
@@ -232,6 +243,31 @@ pub struct Header {
     pub lines: Vec<String>,
     /// The command line that produced it.
     pub command: String,
+}
+
+impl Header {
+    /// The start of a report page: head (the shared style and `style`), title, lines,
+    /// command line, and the versions of attend and the judges (`judges_note` after them).
+    fn page(&self, style: &str, judges_note: &str) -> String {
+        let mut h = String::new();
+        let _ = write!(
+            h,
+            "<!doctype html>\n<html lang=\"en\"><head><meta charset=\"utf-8\"><title>{}</title><style>{STYLE}\n{style}</style></head><body>\n<h1>{}</h1>\n",
+            esc(&self.title),
+            esc(&self.title)
+        );
+        for l in &self.lines {
+            let _ = writeln!(h, "<p>{}</p>", esc(l));
+        }
+        let _ = writeln!(
+            h,
+            "<pre id=\"command\">{}</pre>\n<p>attend {}; {}{judges_note}</p>",
+            esc(&self.command),
+            env!("CARGO_PKG_VERSION"),
+            attend_eval::JUDGES
+        );
+        h
+    }
 }
 
 /// `s` escaped for HTML text and attribute values.
@@ -297,23 +333,7 @@ pub fn write_compare_report(
     c: &attend_eval::Comparison,
     has_mask: bool,
 ) -> Result<()> {
-    let mut h = String::new();
-    let _ = write!(
-        h,
-        "<!doctype html>\n<html lang=\"en\"><head><meta charset=\"utf-8\"><title>{}</title><style>{STYLE}</style></head><body>\n<h1>{}</h1>\n",
-        esc(&header.title),
-        esc(&header.title)
-    );
-    for l in &header.lines {
-        let _ = writeln!(h, "<p>{}</p>", esc(l));
-    }
-    let _ = writeln!(
-        h,
-        "<pre id=\"command\">{}</pre>\n<p>attend {}; {}</p>",
-        esc(&header.command),
-        env!("CARGO_PKG_VERSION"),
-        attend_eval::JUDGES
-    );
+    let mut h = header.page("", "");
     h.push_str("<table id=\"scores\"><tr><th>region</th><th>pixels</th><th>relMSE</th><th>LDR-FLIP</th><th>HDR-FLIP</th><th>JOD</th><th>frame change test / ref</th></tr>\n");
     for r in &c.regions {
         let _ = writeln!(
@@ -374,22 +394,9 @@ pub fn write_sweep_report(
     viewer: &[(&'static str, Vec<f64>)],
     curves: &Path,
 ) -> Result<()> {
-    let mut h = String::new();
-    let _ = write!(
-        h,
-        "<!doctype html>\n<html lang=\"en\"><head><meta charset=\"utf-8\"><title>{}</title><style>{STYLE}</style></head><body>\n<h1>{}</h1>\n",
-        esc(&header.title),
-        esc(&header.title)
-    );
-    for l in &header.lines {
-        let _ = writeln!(h, "<p>{}</p>", esc(l));
-    }
-    let _ = writeln!(
-        h,
-        "<pre id=\"command\">{}</pre>\n<p>attend {}; {} (pinned against their reference implementations in attend-eval's tests).</p>",
-        esc(&header.command),
-        env!("CARGO_PKG_VERSION"),
-        attend_eval::JUDGES
+    let mut h = header.page(
+        "",
+        " (pinned against their reference implementations in attend-eval's tests)",
     );
     h.push_str("<h2>Quality against cost</h2>\n<p>Mean ± sd over the seeds. The task region is the task objects dilated by 1°; a region's JOD is that of the render with only that region taken from it.</p>\n");
     for metric in Metric::ALL {
@@ -665,28 +672,17 @@ show();";
 /// every frame `stats.jsonl` lists as a flipbook with a frame slider, the maps switchable
 /// where `--maps` wrote them, and the per-frame plots.
 pub fn write_render_report(dir: &Path, header: &Header, fps: f32) -> Result<()> {
-    font()?;
     let stats = FrameStats::read(&dir.join("stats.jsonl"))?;
     let plots = dir.join("report");
     std::fs::create_dir_all(&plots)
         .with_context(|| format!("cannot create {}", plots.display()))?;
-    let mut svg = String::new();
-    draw_render(
-        SVGBackend::with_string(&mut svg, RENDER_FIGURE).into_drawing_area(),
-        &stats,
+    let svg = write_figure(
+        &plots,
+        "frames",
+        RENDER_FIGURE,
+        |area| draw_render(area, &stats),
+        |area| draw_render(area, &stats),
     )?;
-    output::write_atomic(&plots.join("frames.svg"), svg.as_bytes())?;
-    let mut rgb = vec![0u8; (RENDER_FIGURE.0 * RENDER_FIGURE.1 * 3) as usize];
-    draw_render(
-        BitMapBackend::with_buffer(&mut rgb, RENDER_FIGURE).into_drawing_area(),
-        &stats,
-    )?;
-    let img = image::RgbImage::from_raw(RENDER_FIGURE.0, RENDER_FIGURE.1, rgb)
-        .context("the plots' bitmap has the wrong size")?;
-    let mut png = Vec::new();
-    img.write_to(&mut std::io::Cursor::new(&mut png), image::ImageFormat::Png)
-        .context("cannot encode the plots as PNG")?;
-    output::write_atomic(&plots.join("frames.png"), &png)?;
 
     let layers: Vec<(&str, &str)> = MAP_LAYERS
         .iter()
@@ -699,22 +695,7 @@ pub fn write_render_report(dir: &Path, header: &Header, fps: f32) -> Result<()> 
             })
         })
         .collect();
-    let mut h = String::new();
-    let _ = write!(
-        h,
-        "<!doctype html>\n<html lang=\"en\"><head><meta charset=\"utf-8\"><title>{}</title><style>{STYLE}\n#view{{width:640px;image-rendering:pixelated}}</style></head><body>\n<h1>{}</h1>\n",
-        esc(&header.title),
-        esc(&header.title)
-    );
-    for l in &header.lines {
-        let _ = writeln!(h, "<p>{}</p>", esc(l));
-    }
-    let _ = writeln!(
-        h,
-        "<pre id=\"command\">{}</pre>\n<p>attend {}</p>",
-        esc(&header.command),
-        env!("CARGO_PKG_VERSION")
-    );
+    let mut h = header.page("#view{width:640px;image-rendering:pixelated}", "");
     let _ = write!(
         h,
         "<h2>Frames</h2>\n<div class=\"controls\"><button id=\"play\">play / pause</button> <input type=\"range\" id=\"frame\" min=\"0\" max=\"{}\" value=\"0\"> <span id=\"frame-label\"></span></div>\n<div class=\"controls\"><label><input type=\"radio\" name=\"layer\" value=\"frame\" checked> frame</label>",

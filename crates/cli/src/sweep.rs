@@ -405,19 +405,9 @@ pub const MAX_SWEEP_SPP: u64 = 1 << 20;
 /// Runs the sweep, printing progress to `log`; returns the summary printed at the end.
 pub fn sweep(job: &SweepJob, log: &mut dyn std::io::Write) -> Result<String> {
     let shot = job.shot;
-    if job.frame >= shot.frames.count {
-        bail!(
-            "--frame {}: the shot has frames 0..{}",
-            job.frame,
-            shot.frames.count
-        );
-    }
+    let importance = crate::bench::task_importance(shot, job.frame)?;
     if job.modes.is_empty() || job.budgets.is_empty() || job.seeds == 0 {
         bail!("--modes, --spp (or --seconds) and --seeds need at least one value each");
-    }
-    let importance = shot.task.at_frame(job.frame);
-    if !importance.iter().any(|&i| i > 1.0) {
-        bail!("the shot's task marks no object with importance above 1: no task region to judge");
     }
     let images = job.out.join("images");
     let curves = job.out.join("curves");
