@@ -72,9 +72,12 @@ enum Command {
         /// Image size as WIDTHxHEIGHT (default: the shot's resolution).
         #[arg(long, value_parser = parse_size)]
         size: Option<[u32; 2]>,
-        /// Samples per pixel, a whole number (required unless --quality is given).
-        #[arg(long, value_parser = parse_still_spp, allow_hyphen_values = true, required_unless_present = "quality")]
-        spp: Option<u32>,
+        /// Samples per pixel, as an average (required unless --quality is given). A
+        /// fractional rate of at least 1 gives an evenly spread share of the pixels one
+        /// sample more; below 1, one sample per pixel of a coarser image, reconstructed
+        /// (as `--quality lq --lq-spp`).
+        #[arg(long, allow_hyphen_values = true, required_unless_present = "quality")]
+        spp: Option<f64>,
         /// The experiment's stills: hq (--hq-spp everywhere), lq (--lq-spp everywhere) or
         /// sq (lq, but hq within a --foveal-deg circle around each task object).
         #[arg(long, conflicts_with = "spp")]
@@ -318,11 +321,7 @@ impl RenderBudget {
             None if rays.is_some() || seconds.is_some() => cap,
             None => DEFAULT_RENDER_SPP * pixels,
             Some(SampleBudget::PerPixel(spp)) => {
-                if !(spp > 0.0 && spp <= MAX_SPP as f64) {
-                    bail!(
-                        "--spp {spp}: expected an average above 0 and at most {MAX_SPP} samples per pixel"
-                    );
-                }
+                check_spp(spp)?;
                 let n = (spp * pixels as f64).ceil() as u64;
                 if n < first {
                     bail!("--spp {spp}: {}", first_note("samples"));
@@ -368,19 +367,13 @@ impl From<ModeArg> for attend_framework::Mode {
     }
 }
 
-/// A still's samples per pixel: whole, 1 to [`MAX_SPP`]. Fewer than one a pixel is what
-/// the LQ still does (a coarser image, reconstructed), so the message points there.
-fn parse_still_spp(s: &str) -> Result<u32, String> {
-    let x: f64 = s
-        .trim()
-        .parse()
-        .map_err(|_| format!("\"{s}\": expected a whole number of samples per pixel"))?;
-    if x.fract() != 0.0 || !(1.0..=MAX_SPP as f64).contains(&x) {
-        return Err(format!(
-            "{s}: a still takes 1 to {MAX_SPP} whole samples per pixel (for fewer, --quality lq --lq-spp {s} renders a coarser image and reconstructs it)"
-        ));
+/// Refuses a per-pixel sample budget outside (0, [`MAX_SPP`]], the same way for every
+/// command that takes `--spp`.
+fn check_spp(spp: f64) -> Result<()> {
+    if !(spp > 0.0 && spp <= MAX_SPP as f64) {
+        bail!("--spp {spp}: expected an average above 0 and at most {MAX_SPP} samples per pixel");
     }
-    Ok(x as u32)
+    Ok(())
 }
 
 fn parse_range(s: &str) -> Result<std::ops::Range<u32>, String> {
@@ -658,6 +651,9 @@ fn run(cli: Cli) -> Result<()> {
             if maps && quality.as_deref() != Some("sq") {
                 bail!("--maps writes the SQ mask: it needs --quality sq");
             }
+            if let Some(spp) = spp {
+                check_spp(spp)?;
+            }
             let shot = open(&file)?;
             let t = time.unwrap_or(shot.frames.start);
             if !t.is_finite() || !exposure.is_finite() {
@@ -753,7 +749,12 @@ fn run(cli: Cli) -> Result<()> {
             }
             let spp = spp.expect("clap requires --spp without --quality");
             let render_start = Instant::now();
-            let img = tracer.render(spp, &|n| bar.inc(n as u64));
+            let img = if spp < 1.0 {
+                // Below a sample a pixel: the LQ still's coarser image, reconstructed.
+                stills::uniform(&tracer, spp)?
+            } else {
+                tracer.render_rate(spp, &|n| bar.inc(n as u64))
+            };
             let render_s = render_start.elapsed().as_secs_f64();
             bar.finish_and_clear();
             output::write_image(&out, format, &img.pixels, size, exposure)?;
@@ -912,14 +913,8 @@ fn run(cli: Cli) -> Result<()> {
                     out,
                 },
         } => {
-            if let Some(s) = spp
-                .iter()
-                .chain(&uniform_spp)
-                .find(|&&s| !(s > 0.0 && s <= MAX_SPP as f64))
-            {
-                bail!(
-                    "--spp {s}: expected a budget above 0 and at most {MAX_SPP} samples per pixel"
-                );
+            for &s in spp.iter().chain(&uniform_spp) {
+                check_spp(s)?;
             }
             if let Some(t) = seconds
                 .iter()
@@ -1011,10 +1006,8 @@ fn run(cli: Cli) -> Result<()> {
                     "--seconds-per-frame and --frames are frame-time's: speedup compares one frame (--frame) at sample budgets (--spp)"
                 );
             }
-            if let Some(s) = spp.iter().find(|&&s| !(s > 0.0 && s <= MAX_SPP as f64)) {
-                bail!(
-                    "--spp {s}: expected a budget above 0 and at most {MAX_SPP} samples per pixel"
-                );
+            for &s in spp.iter() {
+                check_spp(s)?;
             }
             if reference_spp == 0 {
                 bail!("--reference-spp must be positive");

@@ -4,40 +4,29 @@
 //!
 //! A *sampling rate* is samples per display pixel: the paper's 3072² samples on a 1024²
 //! display is 9 spp; 768² is 0.5625. Rates of at least one take that many samples per
-//! pixel (rounded); fractional rates render one sample per pixel of a coarser image
+//! pixel on average (an evenly spread share of the pixels one more where the rate is
+//! fractional); rates below one render one sample per pixel of a coarser image
 //! (side × √rate) and reconstruct the display image by bilinear interpolation.
 
 use anyhow::{Result, bail};
 use attend_framework::NO_OBJECT;
 use attend_scene::Shot;
 use attend_study::config::Level;
-use attend_trace::PathTracer;
+use attend_trace::integrator::takes_extra_sample;
+use attend_trace::{PathTracer, RenderedImage};
 use glam::{Vec2, Vec3};
 
 /// Width of the blend at the rim of an SQ circle, as a share of its radius.
 pub const SQ_RIM_SHARE: f32 = 0.1;
 
-/// A rendered still with its cost.
-pub struct Still {
-    /// Linear RGB, row-major.
-    pub pixels: Vec<Vec3>,
-    /// Samples taken.
-    pub samples: u64,
-}
-
 /// Renders `tracer`'s full image at `rate` samples per display pixel.
-pub fn uniform(tracer: &PathTracer, rate: f64) -> Result<Still> {
+pub fn uniform(tracer: &PathTracer, rate: f64) -> Result<RenderedImage> {
     if !(rate > 0.0 && rate.is_finite()) {
         bail!("sampling rate {rate}: expected a positive number of samples per pixel");
     }
     let [w, h] = tracer.camera().size;
     if rate >= 1.0 {
-        let spp = rate.round() as u32;
-        let img = tracer.render(spp, &|_| {});
-        return Ok(Still {
-            pixels: img.pixels,
-            samples: img.samples,
-        });
+        return Ok(tracer.render_rate(rate, &|_| {}));
     }
     // A coarser image, one sample per coarse pixel, upsampled bilinearly.
     let s = rate.sqrt();
@@ -64,9 +53,10 @@ pub fn uniform(tracer: &PathTracer, rate: f64) -> Result<Still> {
             pixels.push(top.lerp(bottom, fy));
         }
     }
-    Ok(Still {
+    Ok(RenderedImage {
+        size: [w, h],
         pixels,
-        samples: coarse.samples,
+        ..coarse
     })
 }
 
@@ -113,47 +103,63 @@ pub fn sq_mask(size: [u32; 2], centres: &[Vec2], radius_px: f32) -> Vec<f32> {
 }
 
 /// SQ: the LQ image with HQ samples blended in where `mask` > 0.
-pub fn selective(tracer: &PathTracer, lq: &Still, hq_rate: f64, mask: &[f32]) -> Result<Still> {
+pub fn selective(
+    tracer: &PathTracer,
+    lq: &RenderedImage,
+    hq_rate: f64,
+    mask: &[f32],
+) -> Result<RenderedImage> {
     if !(hq_rate >= 1.0 && hq_rate.is_finite()) {
         bail!("HQ rate {hq_rate}: SQ needs at least one sample per pixel inside the circles");
     }
-    let spp = hq_rate.round() as u32;
+    let (whole, share) = (hq_rate.floor() as u32, hq_rate.fract());
     let [w, _] = tracer.camera().size;
     use rayon::prelude::*;
-    let hq: Vec<Option<Vec3>> = mask
+    // Each circle pixel's HQ mean with its samples and rays.
+    let hq: Vec<Option<(Vec3, u64, u64)>> = mask
         .par_iter()
         .enumerate()
         .map(|(i, &m)| {
             (m > 0.0).then(|| {
                 let (x, y) = ((i % w as usize) as u32, (i / w as usize) as u32);
-                (0..spp)
-                    .map(|k| tracer.sample(x, y, k).radiance)
-                    .sum::<Vec3>()
-                    / spp as f32
+                let n = whole + u32::from(takes_extra_sample(x, y, share));
+                let (mut sum, mut rays) = (Vec3::ZERO, 0u64);
+                for k in 0..n {
+                    let smp = tracer.sample(x, y, k);
+                    sum += smp.radiance;
+                    rays += smp.rays as u64;
+                }
+                (sum / n as f32, n as u64, rays)
             })
         })
         .collect();
-    let extra = hq.iter().filter(|h| h.is_some()).count() as u64 * spp as u64;
+    let (extra, extra_rays) = hq
+        .iter()
+        .flatten()
+        .fold((0, 0), |(s, r), &(_, n, rays)| (s + n, r + rays));
     let pixels = lq
         .pixels
         .iter()
         .zip(&hq)
         .zip(mask)
         .map(|((l, h), &m)| match h {
-            Some(h) => l.lerp(*h, m),
+            Some((h, _, _)) => l.lerp(*h, m),
             None => *l,
         })
         .collect();
-    Ok(Still {
+    Ok(RenderedImage {
+        size: lq.size,
         pixels,
         samples: lq.samples + extra,
+        rays: lq.rays + extra_rays,
+        invalid: lq.invalid,
     })
 }
 
 /// A still at one quality level, with the SQ mask for selective levels.
 pub struct LevelStill {
     /// The image and its cost.
-    pub still: Still,
+    pub still: RenderedImage,
     /// Where the foveal rate applies (selective levels only).
     pub mask: Option<Vec<f32>>,
 }

@@ -230,6 +230,34 @@ fn still_is_bit_identical_across_thread_counts() {
     assert_eq!(&std::fs::read(&png).unwrap()[1..4], b"PNG");
 }
 
+/// `still --spp` takes what `render --spp` and `bench --spp` take: 2.5 is two samples a
+/// pixel and a third on half of them; 0.25 is the LQ still's coarser image (20×15 here).
+#[test]
+fn still_takes_fractional_rates() {
+    let d = temp("still-fraction");
+    for (spp, low, high) in [("2.5", 2970, 3030), ("0.25", 300, 300)] {
+        let out = d.join(format!("{spp}.exr"));
+        let (ok, stdout, err) = attend(&[
+            "still",
+            "builtin:demo",
+            "--size",
+            "40x30",
+            "--spp",
+            spp,
+            "--out",
+            out.to_str().unwrap(),
+        ]);
+        assert!(ok, "{err}");
+        let samples: u64 = stdout
+            .split(", ")
+            .find_map(|part| part.strip_suffix(" samples")?.parse().ok())
+            .unwrap_or_else(|| panic!("no sample count in {stdout}"));
+        assert!((low..=high).contains(&samples), "--spp {spp}: {stdout}");
+        assert!(stdout.contains(&format!("{spp} spp")), "{stdout}");
+        assert!(out.exists());
+    }
+}
+
 #[test]
 fn still_refuses_bad_arguments() {
     let d = temp("still-bad");
@@ -851,12 +879,8 @@ fn options_that_would_be_ignored_are_refused() {
     let o = o.to_str().unwrap();
     for (args, needle) in [
         (
-            vec!["still", "builtin:demo", "--spp", "0.5", "--out", o],
-            "a still takes 1 to",
-        ),
-        (
             vec!["still", "builtin:demo", "--spp", "-3", "--out", o],
-            "a still takes 1 to",
+            "--spp -3: expected an average above 0",
         ),
         (
             vec!["still", "builtin:demo", "--spp", "4", "--maps", "--out", o],

@@ -491,39 +491,76 @@ pub struct RenderedImage {
     pub invalid: u64,
 }
 
+/// Whether pixel (`x`, `y`) takes one sample more than the others when an image is
+/// rendered at a fractional rate whose fraction is `share` ∈ [0, 1): a 2D Kronecker
+/// lattice on the plastic number (Roberts' R2 sequence), so that the pixels with the
+/// extra sample are evenly spread and make up `share` of any large window.
+pub fn takes_extra_sample(x: u32, y: u32, share: f64) -> bool {
+    // The plastic number g, the real root of g³ = g + 1; its powers make the lattice's
+    // two steps (Roberts 2018, "The unreasonable effectiveness of quasirandom sequences").
+    const G: f64 = 1.324_717_957_244_746;
+    let t = (0.5 + x as f64 / G + y as f64 / (G * G)).fract();
+    t < share
+}
+
 impl PathTracer<'_> {
     /// Renders every pixel with `spp` samples (rows in parallel; the result does not
     /// depend on the thread count). `progress` is called with each finished row count.
     pub fn render(&self, spp: u32, progress: &(dyn Fn(u32) + Sync)) -> RenderedImage {
+        self.render_counts(&|_, _| spp, progress)
+    }
+
+    /// Renders at an average of `spp` samples per pixel, fractional allowed: every pixel
+    /// takes ⌊spp⌋ samples and an evenly spread share spp − ⌊spp⌋ of them one more (see
+    /// [`takes_extra_sample`]). Rates below 1 are rendered at 1: an image with pixels
+    /// left unsampled needs a reconstruction this renderer does not make.
+    pub fn render_rate(&self, spp: f64, progress: &(dyn Fn(u32) + Sync)) -> RenderedImage {
+        let spp = if spp.is_finite() { spp.max(1.0) } else { 1.0 };
+        let (whole, share) = (spp.floor() as u32, spp.fract());
+        self.render_counts(
+            &|x, y| whole + u32::from(takes_extra_sample(x, y, share)),
+            progress,
+        )
+    }
+
+    /// Renders pixel (x, y) with `count(x, y)` samples (at least one is taken).
+    fn render_counts(
+        &self,
+        count: &(dyn Fn(u32, u32) -> u32 + Sync),
+        progress: &(dyn Fn(u32) + Sync),
+    ) -> RenderedImage {
         let [w, h] = self.camera.size;
-        let rows: Vec<(Vec<Vec3>, u64, u64)> = (0..h)
+        let rows: Vec<(Vec<Vec3>, u64, u64, u64)> = (0..h)
             .into_par_iter()
             .map(|y| {
                 let mut row = Vec::with_capacity(w as usize);
-                let (mut rays, mut invalid) = (0u64, 0u64);
+                let (mut samples, mut rays, mut invalid) = (0u64, 0u64, 0u64);
                 for x in 0..w {
+                    let n = count(x, y).max(1);
                     let mut sum = Vec3::ZERO;
-                    for k in 0..spp {
+                    for k in 0..n {
                         let smp = self.sample(x, y, k);
                         sum += smp.radiance;
                         rays += smp.rays as u64;
                         invalid += smp.invalid as u64;
                     }
-                    row.push(sum / spp.max(1) as f32);
+                    samples += n as u64;
+                    row.push(sum / n as f32);
                 }
                 progress(1);
-                (row, rays, invalid)
+                (row, samples, rays, invalid)
             })
             .collect();
         let mut img = RenderedImage {
             size: [w, h],
             pixels: Vec::with_capacity(w as usize * h as usize),
-            samples: w as u64 * h as u64 * spp as u64,
+            samples: 0,
             rays: 0,
             invalid: 0,
         };
-        for (row, rays, invalid) in rows {
+        for (row, samples, rays, invalid) in rows {
             img.pixels.extend(row);
+            img.samples += samples;
             img.rays += rays;
             img.invalid += invalid;
         }

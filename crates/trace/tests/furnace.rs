@@ -70,6 +70,63 @@ fn diffuse_sphere_in_uniform_environment() {
     assert!((img.pixels[0].x - 2.0).abs() < 1e-6);
 }
 
+/// A fractional rate: 2.3 samples per pixel on average is 2 everywhere and one more on
+/// an evenly spread 30 % of the pixels. The image stays the furnace's answer, the sample
+/// count is the rate's within the lattice's discrepancy, and every 16×16 window holds
+/// 30 % ± 3 % extra samples (white noise would stray by ±8 % in some windows).
+#[test]
+fn fractional_rate_spreads_its_extra_samples() {
+    use attend_trace::integrator::takes_extra_sample;
+    let mut s = Scene::default();
+    sphere(&mut s, 0.5);
+    s.environment = Environment::Constant(Vec3::splat(2.0));
+    let view = CameraView::look_at(Vec3::new(0.0, 0.0, 2.2), Vec3::ZERO, Vec3::Y, 1.2).unwrap();
+    let size = [40, 40];
+    let meshes = MeshBvhs::build(&s);
+    let tracer = PathTracer::new(
+        &s,
+        &meshes,
+        s.at(0.0, 0.0),
+        Camera::new(view, size),
+        TraceSettings::default(),
+        0,
+    );
+    let img = tracer.render_rate(2.3, &|_| {});
+    let expected = 2.3 * 1600.0;
+    assert!(
+        (img.samples as f64 - expected).abs() <= 0.01 * expected,
+        "{} samples at 2.3 spp on 1600 pixels",
+        img.samples
+    );
+    let inner: Vec<f32> = (0..size[1])
+        .flat_map(|y| (0..size[0]).map(move |x| (x, y)))
+        .filter(|&(x, y)| ((x as f32 - 19.5).powi(2) + (y as f32 - 19.5).powi(2)).sqrt() < 10.0)
+        .map(|(x, y)| img.pixels[(y * size[0] + x) as usize].x)
+        .collect();
+    let (m, se) = stats(&inner);
+    assert!(
+        (m - 1.0).abs() < 4.0 * se + 0.005,
+        "sphere radiance {m} ± {se}"
+    );
+    // A whole rate is the plain render, bit for bit.
+    assert_eq!(
+        tracer.render_rate(2.0, &|_| {}).pixels,
+        tracer.render(2, &|_| {}).pixels
+    );
+    for share in [0.1, 0.3, 0.5, 0.9] {
+        for (ox, oy) in [(0, 0), (13, 57), (200, 31), (1000, 999)] {
+            let n = (ox..ox + 16)
+                .flat_map(|x| (oy..oy + 16).map(move |y| (x, y)))
+                .filter(|&(x, y)| takes_extra_sample(x, y, share))
+                .count() as f64;
+            assert!(
+                (n - share * 256.0).abs() <= 8.0,
+                "share {share}: {n} of 256 at ({ox}, {oy})"
+            );
+        }
+    }
+}
+
 /// Direct light from five panels of different radiance, size, distance and tilt, plus
 /// one facing away and one under the floor: the pixel's radiance is albedo/π · Σ Lᵢ Eᵢ
 /// over the panels that face the point, each Eᵢ from Lambert's formula. Lights are
