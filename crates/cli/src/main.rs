@@ -2,6 +2,7 @@
 
 mod bench;
 mod checkpoint;
+mod cluster;
 mod eval;
 mod experiment;
 mod info;
@@ -152,6 +153,11 @@ enum Command {
         /// Do not carry budget over, even where the shot's `[budget]` says `carry_over`.
         #[arg(long, overrides_with = "carry_over")]
         no_carry_over: bool,
+        /// A key frame every N frames (frames 0, N, 2N, …): it starts afresh, without
+        /// pixels reused from the frame before or budget carried into it (replaces the
+        /// shot's `[budget] keyframe_every`).
+        #[arg(long, value_parser = clap::value_parser!(u32).range(1..))]
+        keyframe_every: Option<u32>,
         /// task (the paper's framework), adaptive (error-driven, task-blind) or uniform
         /// (equal samples per pixel: the baseline).
         #[arg(long, value_enum, default_value_t = ModeArg::Task)]
@@ -173,6 +179,12 @@ enum Command {
         /// checkpoint of another render (a changed shot, scene or setting), replacing it.
         #[arg(long)]
         restart: bool,
+        /// This run is one chunk of a render cut at key frames (`[budget]
+        /// keyframe_every`) into the same --out folder, as `attend cluster` runs it: its
+        /// checkpoint and statistics go to OUT/chunks/AAAA-BBBB/, so that chunks running
+        /// at once never write the same file; --frames must start at a key frame.
+        #[arg(long)]
+        chunk: bool,
         /// Also write OUT/report.html: the frames as a flipbook with a frame slider, the
         /// maps (with --maps) switchable, and per-frame plots of the stage times,
         /// samples, reused share and EC.
@@ -223,6 +235,13 @@ enum Command {
     Eval {
         #[command(subcommand)]
         action: EvalAction,
+    },
+    /// Render a shot's frames on a cluster: a Slurm job array with one chunk of frames
+    /// per task, chunks cut at the shot's key frames so that the frames are those one
+    /// machine renders.
+    Cluster {
+        #[command(subcommand)]
+        action: ClusterAction,
     },
     /// The paper's inattentional-blindness study, run in a browser: prepare its images,
     /// serve it to participants, analyse their answers.
@@ -405,6 +424,66 @@ fn parse_size(s: &str) -> Result<[u32; 2], String> {
         .map_err(|e| format!("height \"{h}\": {e}"))?;
     check_resolution([w, h])?;
     Ok([w, h])
+}
+
+#[derive(Subcommand)]
+enum ClusterAction {
+    /// Write OUT/cluster/render.sbatch (a job array, one `attend render --chunk` per
+    /// task) and OUT/cluster/plan.json; print the sbatch command, or submit it.
+    Slurm {
+        /// A shot .toml whose [budget] sets `keyframe_every`.
+        shot: PathBuf,
+        /// Output folder: the frames, the chunks' state, cluster/ (script, plan, logs).
+        #[arg(long, visible_alias = "output")]
+        out: PathBuf,
+        /// Frames A..B (default: all); A must be a key frame.
+        #[arg(long, value_parser = parse_range)]
+        frames: Option<std::ops::Range<u32>>,
+        /// A key frame every N frames, replacing the shot's `[budget] keyframe_every`.
+        #[arg(long, value_parser = clap::value_parser!(u32).range(1..))]
+        keyframe_every: Option<u32>,
+        /// Frames per task, a multiple of keyframe_every (default: keyframe_every). A
+        /// chunk should run minutes, so that scheduling costs little beside it.
+        #[arg(long)]
+        chunk: Option<u32>,
+        /// Slurm partition.
+        #[arg(long)]
+        partition: Option<String>,
+        /// Time limit per task (HH:MM:SS).
+        #[arg(long)]
+        time: Option<String>,
+        /// CPUs per task (attend's threads).
+        #[arg(long)]
+        cpus_per_task: Option<u32>,
+        /// Memory per task (e.g. 8G).
+        #[arg(long)]
+        mem: Option<String>,
+        /// Most tasks running at once.
+        #[arg(long)]
+        max_parallel: Option<u32>,
+        /// Submit with sbatch and print the job id.
+        #[arg(long)]
+        submit: bool,
+        /// Further `attend render` options for every chunk, after `--` (e.g. `-- --spp 8
+        /// --maps`).
+        #[arg(last = true, allow_hyphen_values = true)]
+        render_args: Vec<String>,
+    },
+    /// Frames written, missing and running per chunk, each chunk's time and samples,
+    /// failed tasks, and the command that resubmits only what is missing.
+    Status {
+        /// The --out folder of `cluster slurm`.
+        out: PathBuf,
+        /// Submit the missing chunks again (sbatch --array=…).
+        #[arg(long)]
+        resubmit: bool,
+    },
+    /// Check that every frame is written and merge the chunks' statistics into
+    /// OUT/stats.jsonl in frame order.
+    Collect {
+        /// The --out folder of `cluster slurm`.
+        out: PathBuf,
+    },
 }
 
 #[derive(Subcommand)]
@@ -788,12 +867,14 @@ fn run(cli: Cli) -> Result<()> {
             no_until_invisible,
             carry_over,
             no_carry_over,
+            keyframe_every,
             mode,
             maps,
             out,
             seed,
             size,
             restart,
+            chunk,
             report,
         } => {
             let mut shot = match (file, demo) {
@@ -804,6 +885,9 @@ fn run(cli: Cli) -> Result<()> {
             };
             if let Some(size) = size {
                 shot.resolution = size;
+            }
+            if keyframe_every.is_some() {
+                shot.budget.keyframe_every = keyframe_every;
             }
             let mode = mode.into();
             let b = &shot.budget;
@@ -856,6 +940,7 @@ fn run(cli: Cli) -> Result<()> {
                 out: &out,
                 seed,
                 restart,
+                chunk,
                 report,
             };
             print!("{}", render::render(&job)?);
@@ -962,6 +1047,93 @@ fn run(cli: Cli) -> Result<()> {
             };
             print!("{}", sweep::sweep(&job, &mut std::io::stderr())?);
         }
+        Command::Cluster { action } => match action {
+            ClusterAction::Slurm {
+                shot: shot_path,
+                out,
+                frames,
+                keyframe_every,
+                chunk,
+                partition,
+                time,
+                cpus_per_task,
+                mem,
+                max_parallel,
+                submit,
+                render_args,
+            } => {
+                let shot = load_shot(&shot_path)?;
+                let frames = frames.unwrap_or(0..shot.frames.count);
+                render::check_frames(&frames, &shot)?;
+                // Every chunk's command must parse as `attend render` would parse it.
+                cluster::check_render_args(&render_args)?;
+                let probe = [
+                    "attend", "render", "SHOT", "--frames", "0..1", "--out", "OUT", "--chunk",
+                ]
+                .into_iter()
+                .map(String::from)
+                .chain(render_args.iter().cloned());
+                if let Err(e) = Cli::try_parse_from(probe) {
+                    let text = e.to_string();
+                    bail!(
+                        "the render options after --: {}",
+                        text.lines()
+                            .next()
+                            .unwrap_or(&text)
+                            .trim_start_matches("error: ")
+                    );
+                }
+                let (mut plan, _) = cluster::plan(&cluster::SlurmRequest {
+                    shot: shot_path,
+                    frames,
+                    keyframe_every: keyframe_every.or(shot.budget.keyframe_every),
+                    out,
+                    chunk,
+                    partition,
+                    time,
+                    cpus_per_task,
+                    mem,
+                    max_parallel,
+                    render_args,
+                })?;
+                let script = plan.out.join(cluster::CLUSTER_DIR).join(cluster::SCRIPT);
+                println!(
+                    "wrote {} ({} tasks of up to {} frames, frames {}..{})",
+                    script.display(),
+                    plan.chunks.len(),
+                    plan.chunks.iter().map(|[a, b]| b - a).max().unwrap_or(0),
+                    plan.chunks[0][0],
+                    plan.chunks[plan.chunks.len() - 1][1]
+                );
+                if submit {
+                    let id = cluster::submit(&mut plan, None)?;
+                    println!(
+                        "submitted job {id}; `attend cluster status {}` follows it",
+                        plan.out.display()
+                    );
+                } else {
+                    println!(
+                        "submit it with:\n  sbatch {}\n(or run this again with --submit, which records the job id for `attend cluster status`)",
+                        script.display()
+                    );
+                }
+            }
+            ClusterAction::Status { out, resubmit } => {
+                let mut plan = cluster::Plan::read(&out)?;
+                let chunks = cluster::status(&plan)?;
+                print!("{}", cluster::describe(&plan, &chunks));
+                let again = cluster::to_resubmit(&chunks);
+                if resubmit && !again.is_empty() {
+                    let list: Vec<String> = again.iter().map(|i| i.to_string()).collect();
+                    let id = cluster::submit(&mut plan, Some(&list.join(",")))?;
+                    println!("resubmitted chunks {} as job {id}", list.join(","));
+                }
+            }
+            ClusterAction::Collect { out } => {
+                let plan = cluster::Plan::read(&out)?;
+                print!("{}", cluster::collect(&plan)?);
+            }
+        },
         Command::Experiment { action } => match action {
             ExperimentAction::Prepare { study, out } => {
                 print!("{}", experiment::prepare(&study, &out)?)
@@ -1072,6 +1244,7 @@ fn run(cli: Cli) -> Result<()> {
                 out: &out,
                 seed: 0,
                 restart,
+                chunk: false,
                 report: true,
             };
             print!("\n{}", render::render(&job)?);

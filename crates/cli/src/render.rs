@@ -130,6 +130,9 @@ pub struct RenderJob<'a> {
     pub seed: u64,
     /// Start again from the first frame, replacing another render's checkpoint.
     pub restart: bool,
+    /// One chunk of a render cut at key frames into the same output folder (see
+    /// [`chunk_dir`]).
+    pub chunk: bool,
     /// Write `report.html`: the frames as a flipbook, the maps, per-frame plots.
     pub report: bool,
 }
@@ -390,14 +393,51 @@ fn run_key(job: &RenderJob) -> checkpoint::RunKey {
     .value("jnd", job.jnd)
     .value("until invisible", job.until_invisible)
     .value("carry over", job.carry_over)
+    .value(
+        "key frame every",
+        optional(shot.budget.keyframe_every.map(|n| n.to_string())),
+    )
 }
+
+/// Folder of the checkpoint and statistics of the chunk `frames` of a render into
+/// `out`: chunks share the frames' folder and nothing else.
+pub fn chunk_dir(out: &Path, frames: &std::ops::Range<u32>) -> std::path::PathBuf {
+    out.join(CHUNKS_DIR)
+        .join(format!("{:04}-{:04}", frames.start, frames.end))
+}
+
+/// Sub-folder of a render's output folder holding one folder per chunk.
+pub const CHUNKS_DIR: &str = "chunks";
 
 /// Renders the job's frames; returns the summary lines.
 pub fn render(job: &RenderJob) -> Result<String> {
     let shot = job.shot;
     check_frames(&job.frames, shot)?;
+    if job.chunk {
+        if job.frames.start != 0 && !shot.budget.is_keyframe(job.frames.start) {
+            bail!(
+                "--chunk --frames {}..{}: a chunk must start at a key frame, so that it renders what one uninterrupted run would{}",
+                job.frames.start,
+                job.frames.end,
+                match shot.budget.keyframe_every {
+                    Some(n) => format!(" (the shot has one every {n} frames)"),
+                    None => " (the shot has none: set [budget] keyframe_every)".into(),
+                }
+            );
+        }
+        if job.report {
+            bail!("--report covers a whole render, not one --chunk of it");
+        }
+    }
     std::fs::create_dir_all(job.out)
         .with_context(|| format!("cannot create {}", job.out.display()))?;
+    let state_dir = if job.chunk {
+        chunk_dir(job.out, &job.frames)
+    } else {
+        job.out.to_path_buf()
+    };
+    std::fs::create_dir_all(&state_dir)
+        .with_context(|| format!("cannot create {}", state_dir.display()))?;
     let maps_dir = job.out.join("maps");
     if job.maps {
         std::fs::create_dir_all(&maps_dir)
@@ -421,7 +461,7 @@ pub fn render(job: &RenderJob) -> Result<String> {
     let resumed = if job.restart {
         None
     } else {
-        checkpoint::load(job.out, &key)?
+        checkpoint::load(&state_dir, &key)?
     };
     if let Some((last, carried, state)) = resumed {
         if last + 1 >= job.frames.end {
@@ -440,7 +480,7 @@ pub fn render(job: &RenderJob) -> Result<String> {
     }
     // The records of the frames before the first rendered now (a resumed run).
     let mut stats: Vec<crate::stats::FrameRecord> = Vec::new();
-    let stats_path = job.out.join("stats.jsonl");
+    let stats_path = state_dir.join(crate::stats::FILE);
     if first > job.frames.start && stats_path.is_file() {
         stats = crate::stats::read(&stats_path)?;
         stats.retain(|r| r.frame < first);
@@ -458,6 +498,11 @@ pub fn render(job: &RenderJob) -> Result<String> {
     let (mut samples, mut rays) = (0u64, 0u64);
     let start = Instant::now();
     for f in first..job.frames.end {
+        if shot.budget.is_keyframe(f) {
+            // A key frame starts afresh, as the first frame of a chunk starting here does.
+            previous_frame = None;
+            carry = Carry::default();
+        }
         let t = shot.frames.time(f);
         let frame_start = Instant::now();
         let importance = shot.task.at_frame(f);
@@ -549,7 +594,7 @@ pub fn render(job: &RenderJob) -> Result<String> {
         output::write_atomic(&stats_path, lines.as_bytes())?;
         let state = frame.into_previous();
         output::write_atomic(
-            &job.out.join(checkpoint::FILE),
+            &state_dir.join(checkpoint::FILE),
             &checkpoint::encode(&key, f, carry, &state),
         )?;
         bar.set_message(format!(
@@ -634,6 +679,7 @@ mod tests {
             out: Path::new("unused"),
             seed: 0,
             restart: false,
+            chunk: false,
             report: false,
         };
         // A frame that stopped early, at 300 samples, 1200 rays and 0.5 s of its budget.

@@ -672,7 +672,7 @@ show();";
 /// every frame `stats.jsonl` lists as a flipbook with a frame slider, the maps switchable
 /// where `--maps` wrote them, and the per-frame plots.
 pub fn write_render_report(dir: &Path, header: &Header, fps: f32) -> Result<()> {
-    let stats = FrameStats::read(&dir.join("stats.jsonl"))?;
+    let stats = FrameStats::read(&dir.join(crate::stats::FILE))?;
     let plots = dir.join("report");
     std::fs::create_dir_all(&plots)
         .with_context(|| format!("cannot create {}", plots.display()))?;

@@ -6,6 +6,9 @@ use std::path::Path;
 use anyhow::{Context, Result};
 use serde::{Deserialize, Serialize};
 
+/// File name of the records in a render's output folder (and in each chunk's folder).
+pub const FILE: &str = "stats.jsonl";
+
 /// A frame's budget, as given.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct BudgetRecord {

@@ -703,6 +703,7 @@ impl FrameState<'_> {
             (Estimates::Pilot(p), Some(room)) => p.runs(&self.samples, &list, room),
             _ => None,
         };
+        let before = self.budget.used;
         match runs {
             Some((pixels, runs)) => self.refine_runs(&pixels, &runs),
             None if exact => {
@@ -715,6 +716,11 @@ impl FrameState<'_> {
         }
         self.round += 1;
         self.pool.recycle(list);
+        if self.budget.used == before {
+            // A round that takes no sample would be followed by the same round forever.
+            self.stop = Some(Stop::Exhausted);
+            return false;
+        }
         true
     }
 

@@ -215,9 +215,17 @@ impl Pilot {
             .par_iter()
             .enumerate()
             .flat_map_iter(|(k, &i)| {
+                // A pixel's further sample is taken only after the ones before it, so
+                // it counts at no more than their keys: a key that rises with the count
+                // (a gain growing as the error nears its threshold) would otherwise set
+                // the cut above every key that can be taken, and take nothing.
+                let mut chain = self.primary[i];
                 self.model
                     .further(samples, i, floor, MAX_RUN - 1)
-                    .map(move |key| (k as u32, key))
+                    .map(move |key| {
+                        chain = chain.min(key);
+                        (k as u32, chain)
+                    })
             })
             .collect();
         let mut runs = vec![0u32; list.len()];

@@ -127,6 +127,18 @@ pub struct BudgetSpec {
     pub carry_over: bool,
     /// Noticeable difference ND of EC = S·max(E·CSF/ND − 1, 0), in JNDs.
     pub jnd: f64,
+    /// Every this many frames a key frame (frames 0, N, 2N, …) starts afresh, like a
+    /// video codec's I-frame: no pixels reused from the frame before and no budget
+    /// carried into it, so that a render cut at key frames (`attend cluster`) gives
+    /// the frames one uninterrupted run gives. `None`: only the first frame rendered.
+    pub keyframe_every: Option<u32>,
+}
+
+impl BudgetSpec {
+    /// Whether frame `f` is a key frame.
+    pub fn is_keyframe(&self, f: u32) -> bool {
+        self.keyframe_every.is_some_and(|n| f % n == 0)
+    }
 }
 
 impl Default for BudgetSpec {
@@ -138,6 +150,7 @@ impl Default for BudgetSpec {
             until_invisible: false,
             carry_over: false,
             jnd: DEFAULT_JND,
+            keyframe_every: None,
         }
     }
 }
@@ -677,6 +690,7 @@ struct RawBudget {
     until_invisible: Option<bool>,
     carry_over: Option<bool>,
     jnd: Option<f64>,
+    keyframe_every: Option<u32>,
 }
 
 impl RawBudget {
@@ -694,6 +708,9 @@ impl RawBudget {
         if !(jnd > 0.0 && jnd.is_finite()) {
             return Err(format!("jnd = {jnd}: expected a positive number of JNDs"));
         }
+        if self.keyframe_every == Some(0) {
+            return Err("keyframe_every = 0: expected a key frame every 1 or more frames".into());
+        }
         Ok(BudgetSpec {
             samples_per_frame: self.samples_per_frame,
             rays_per_frame: self.rays_per_frame,
@@ -701,6 +718,7 @@ impl RawBudget {
             until_invisible: self.until_invisible.unwrap_or(false),
             carry_over: self.carry_over.unwrap_or(false),
             jnd,
+            keyframe_every: self.keyframe_every,
         })
     }
 }
