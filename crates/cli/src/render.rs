@@ -179,7 +179,7 @@ pub fn frame_settings(shot: &Shot, shutter: f32, jnd: f64) -> FrameSettings {
     use attend_perception::{CsfVariant, Eccentricity, Neighbourhood, Pursuit};
     use attend_scene::shot::{
         CsfSpec, EccentricitySpec, EstimatorSpec, FirstOrderSpec, ModelPreset, PursuitSpec,
-        RankingSpec, SaliencySpec,
+        RankingSpec, ReuseCheckSpec, SaliencySpec,
     };
     let m = shot.model;
     let mut s = match m.preset {
@@ -255,6 +255,12 @@ pub fn frame_settings(shot: &Shot, shutter: f32, jnd: f64) -> FrameSettings {
         };
     }
     s.pilot_samples = m.pilot_samples.unwrap_or(s.pilot_samples);
+    if let Some(r) = m.reuse_check {
+        s.reuse_check = match r {
+            ReuseCheckSpec::Pooled => attend_framework::ibr::ReuseCheck::Pooled,
+            ReuseCheckSpec::Paper => attend_framework::ibr::ReuseCheck::Paper,
+        };
+    }
     s
 }
 

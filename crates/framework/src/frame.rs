@@ -497,7 +497,13 @@ impl FrameState<'_> {
             Estimates::Pilot(p) => p.accuracy(),
             Estimates::Paper(p) => p.errors_before_reuse(&self.samples, &self.maps),
         };
-        let reuses = ibr::reuse(previous, &self.maps, &self.samples, &judged);
+        let reuses = ibr::reuse(
+            previous,
+            &self.maps,
+            &self.samples,
+            &judged,
+            self.settings.reuse_check,
+        );
         match &mut self.estimates {
             Estimates::Pilot(p) => p.reuse(&mut self.samples, &reuses),
             Estimates::Paper(p) => p.reuse(&mut self.samples, &reuses),

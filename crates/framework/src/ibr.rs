@@ -1,5 +1,11 @@
 //! Image-based reuse (SPEC §4): before refining a frame, pixels whose surface point was
 //! seen, more accurately, in the previous frame take that colour as one sample.
+//!
+//! Two departures from SPEC §4 ([`ReuseCheck::Pooled`], the default; both measured on
+//! the demo in BENCHMARKS.md, session 11): the shading check compares neighbourhoods,
+//! not one old pixel with one new sample, and the reused estimate's error counts its
+//! misregistration (the previous pixel's centre is up to half a pixel from the point
+//! reprojected), not only its noise. [`ReuseCheck::Paper`] is SPEC §4 as written.
 
 use attend_perception::Accuracy;
 
@@ -12,11 +18,30 @@ use crate::renderer::NO_OBJECT;
 pub const IBR_IMPROVEMENT: f32 = 0.15;
 /// Largest relative depth difference at the previous position (SPEC §2: 3 %).
 pub const DEPTH_TOLERANCE: f32 = 0.03;
-/// Largest relative per-channel difference between the old colour and the nearest
-/// current sample on the same object (SPEC §4: 32 %, the shadow/highlight check).
+/// Largest relative per-channel difference between the old colour and the current
+/// samples on the same object (SPEC §4: 32 %, the shadow/highlight check).
 pub const COLOUR_TOLERANCE: f32 = 0.32;
-/// How far (pixels) the colour check looks for a current same-object sample.
+/// How far (pixels) the colour check looks for current same-object samples.
 pub const COLOUR_CHECK_RADIUS: i32 = 3;
+/// Half-width (pixels) of the previous frame's neighbourhood whose mean the colour check
+/// compares: 1, a 3×3 block. SPEC §4 compares the reused pixel's own old colour with the
+/// nearest current sample; a decision that depends on the very values it keeps selects
+/// them — under path tracing's skewed noise a one- or two-sample current estimate is
+/// mostly below its mean, so darker old estimates passed more often and frames with IBR
+/// came out 0.6–0.9 % dark. Pooled on both sides, a shadow or highlight that moved still
+/// fails the check, and a pixel's own value weighs a ninth of it.
+pub const COLOUR_CHECK_POOL: i32 = 1;
+
+/// How reuse judges an old estimate.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub enum ReuseCheck {
+    /// Neighbourhoods compared for the shading check ([`COLOUR_CHECK_POOL`]), and the
+    /// misregistration counted in the old estimate's error.
+    #[default]
+    Pooled,
+    /// SPEC §4: the old pixel against the nearest current sample; its error its own.
+    Paper,
+}
 
 /// What image-based reuse keeps of the previous frame (and what a checkpoint stores).
 #[derive(Clone, Debug, PartialEq)]
@@ -53,7 +78,13 @@ pub struct Reuse {
 /// frame's own samples — a pixel another reuses is no current sample — so pixels are
 /// judged in parallel. The reused estimate *replaces* the pixel's (paper §4, ranimove's
 /// `refine_first`): the caller sets it, see [`Samples::reuse`].
-pub fn reuse(prev: &Previous, maps: &Maps, samples: &Samples, accuracy: &[Accuracy]) -> Vec<Reuse> {
+pub fn reuse(
+    prev: &Previous,
+    maps: &Maps,
+    samples: &Samples,
+    accuracy: &[Accuracy],
+    check: ReuseCheck,
+) -> Vec<Reuse> {
     use rayon::prelude::*;
     let (w, h) = (maps.width, maps.height);
     if prev.maps.width != w || prev.maps.height != h || w == 0 {
@@ -64,7 +95,7 @@ pub fn reuse(prev: &Previous, maps: &Maps, samples: &Samples, accuracy: &[Accura
         .map(|y| {
             (y * w..(y + 1) * w)
                 .filter_map(|i| {
-                    judge(prev, maps, samples, accuracy, i).map(|(color, error)| Reuse {
+                    judge(prev, maps, samples, accuracy, i, check).map(|(color, error)| Reuse {
                         pixel: i,
                         color,
                         error,
@@ -84,6 +115,7 @@ fn judge(
     samples: &Samples,
     accuracy: &[Accuracy],
     i: usize,
+    check: ReuseCheck,
 ) -> Option<([f32; 3], f32)> {
     let (w, h) = (maps.width, maps.height);
     let o = maps.object[i];
@@ -107,36 +139,131 @@ fn judge(
     if (dq - d).abs() > DEPTH_TOLERANCE * d {
         return None;
     }
-    // 2. The old pixel is better by 15 % (an unknown current error always is worse).
-    let e_prev = error_of(prev.accuracy[q])?;
+    // 2. The old pixel is better by 15 % (an unknown current error always is worse),
+    //    counting the error of taking its centre's value for the reprojected point.
+    let old = prev.samples.mean(q);
+    let offset = [x as f32 + m[0] - qx, y as f32 + m[1] - qy];
+    let e_prev = match check {
+        ReuseCheck::Pooled => error_of(prev.accuracy[q])?.hypot(misregistration(prev, q, offset)),
+        ReuseCheck::Paper => error_of(prev.accuracy[q])?,
+    };
     if let Some(e) = error_of(accuracy[i])
         && e_prev >= e * (1.0 - IBR_IMPROVEMENT)
     {
         return None;
     }
-    // 3. The old colour agrees with the nearest current sample on the same object.
-    let old = prev.samples.mean(q);
+    // 3. The old colour around q agrees with the current samples around i on the same
+    //    object (none within reach: nothing to check against).
+    let (pool, reach) = match check {
+        ReuseCheck::Pooled => (COLOUR_CHECK_POOL, COLOUR_CHECK_RADIUS),
+        ReuseCheck::Paper => (0, 0),
+    };
+    let old_around = pooled(
+        (qx as i32, qy as i32),
+        pool,
+        (w, h),
+        |k| (prev.maps.object[k] == o && prev.samples.is_sampled(k)).then_some(1.0),
+        |k| prev.samples.mean(k),
+    );
+    let new_around = match check {
+        ReuseCheck::Pooled => pooled(
+            (x as i32, y as i32),
+            reach,
+            (w, h),
+            |j| (samples.count[j] > 0 && maps.object[j] == o).then_some(samples.count[j] as f32),
+            |j| samples.mean(j),
+        ),
+        ReuseCheck::Paper => nearest_sample(samples, maps, (x, y), o),
+    };
+    if let (Some(a), Some(b)) = (old_around, new_around)
+        && !colours_agree(a, b)
+    {
+        return None;
+    }
+    Some((old, e_prev / (1.0 - IBR_IMPROVEMENT)))
+}
+
+/// The mean of the current same-object sample nearest to (`x`, `y`) within
+/// [`COLOUR_CHECK_RADIUS`] (SPEC §4).
+fn nearest_sample(
+    samples: &Samples,
+    maps: &Maps,
+    (x, y): (usize, usize),
+    o: u32,
+) -> Option<[f32; 3]> {
+    let (w, h) = (maps.width as i32, maps.height as i32);
     let mut nearest: Option<(i32, usize)> = None;
     for dy in -COLOUR_CHECK_RADIUS..=COLOUR_CHECK_RADIUS {
         for dx in -COLOUR_CHECK_RADIUS..=COLOUR_CHECK_RADIUS {
             let (nx, ny) = (x as i32 + dx, y as i32 + dy);
-            if nx < 0 || ny < 0 || nx >= w as i32 || ny >= h as i32 {
+            if nx < 0 || ny < 0 || nx >= w || ny >= h {
                 continue;
             }
-            let j = ny as usize * w + nx as usize;
+            let j = (ny * w + nx) as usize;
             let d2 = dx * dx + dy * dy;
             if samples.count[j] > 0 && maps.object[j] == o && nearest.is_none_or(|(b, _)| d2 < b) {
                 nearest = Some((d2, j));
             }
         }
     }
-    if let Some((_, j)) = nearest {
-        let cur = samples.mean(j);
-        if !colours_agree(old, cur) {
-            return None;
+    nearest.map(|(_, j)| samples.mean(j))
+}
+
+/// The weighted mean of `value` over the pixels within `radius` (a square) of `centre`
+/// that `weight` admits; `None` where it admits none.
+fn pooled(
+    (cx, cy): (i32, i32),
+    radius: i32,
+    (w, h): (usize, usize),
+    weight: impl Fn(usize) -> Option<f32>,
+    value: impl Fn(usize) -> [f32; 3],
+) -> Option<[f32; 3]> {
+    let (mut sum, mut total) = ([0.0f32; 3], 0.0f32);
+    for y in (cy - radius).max(0)..=(cy + radius).min(h as i32 - 1) {
+        for x in (cx - radius).max(0)..=(cx + radius).min(w as i32 - 1) {
+            let k = y as usize * w + x as usize;
+            if let Some(wt) = weight(k) {
+                let v = value(k);
+                for c in 0..3 {
+                    sum[c] += wt * v[c];
+                }
+                total += wt;
+            }
         }
     }
-    Some((old, e_prev / (1.0 - IBR_IMPROVEMENT)))
+    (total > 0.0).then(|| sum.map(|s| s / total))
+}
+
+/// The relative error of taking previous pixel `q`'s value for a point `offset` pixels
+/// from its centre (each coordinate within ±½ after rounding): the luminance gradient at
+/// `q`, by central differences over same-object neighbours (one-sided at an edge, none
+/// without a neighbour), along the offset. Where a pixel is known to a few per cent —
+/// the task objects after refinement — half a pixel of shading gradient outweighs its
+/// noise: reused there without this term, pixels had 2–4 times the error of fresh ones.
+fn misregistration(prev: &Previous, q: usize, offset: [f32; 2]) -> f32 {
+    let (w, h) = (prev.maps.width, prev.maps.height);
+    let (x, y) = ((q % w) as i32, (q / w) as i32);
+    let lum = |c: [f32; 3]| attend_perception::ec::luminance(c) as f32;
+    let here = lum(prev.samples.mean(q));
+    let at = |dx: i32, dy: i32| {
+        let (nx, ny) = (x + dx, y + dy);
+        if nx < 0 || ny < 0 || nx >= w as i32 || ny >= h as i32 {
+            return None;
+        }
+        let k = ny as usize * w + nx as usize;
+        (prev.maps.object[k] == prev.maps.object[q] && prev.samples.is_sampled(k))
+            .then(|| lum(prev.samples.mean(k)))
+    };
+    let slope = |minus: Option<f32>, plus: Option<f32>| match (minus, plus) {
+        (Some(a), Some(b)) => 0.5 * (b - a),
+        (None, Some(b)) => b - here,
+        (Some(a), None) => here - a,
+        (None, None) => 0.0,
+    };
+    let gx = slope(at(-1, 0), at(1, 0));
+    let gy = slope(at(0, -1), at(0, 1));
+    let change = (gx * offset[0] + gy * offset[1]).abs();
+    change / here.abs().max(1e-6)
 }
 
 /// Whether two colours differ by at most [`COLOUR_TOLERANCE`] per channel, relative to
@@ -155,8 +282,10 @@ mod tests {
     /// The colour check compares with this frame's own samples, never with a pixel that
     /// took an old colour a moment before: in a row whose previous frame was grey, the
     /// current frame's sample at x = 0 is grey and the one at x = 6 dark (a shadow came
-    /// in). Pixels 4…9, nearest to the dark sample, keep the old grey out; pixels 0…3
-    /// (nearest the grey sample) and 10, 11 (no current sample within reach) take it.
+    /// in). Pixels 3…9, with the dark sample among the current samples within reach, keep
+    /// the old grey out (at 3 the pooled grey and dark, 0.3, is still 67 % below it);
+    /// pixels 0…2 (the grey sample alone) and 10, 11 (no current sample within reach)
+    /// take it.
     #[test]
     fn reused_pixels_do_not_vouch_for_their_neighbours() {
         let (w, h) = (12usize, 1usize);
@@ -181,11 +310,111 @@ mod tests {
                 _ => Accuracy::Estimated(0.5),
             })
             .collect();
-        let taken = reuse(&prev, &maps, &samples, &accuracy);
+        let taken = reuse(&prev, &maps, &samples, &accuracy, ReuseCheck::Pooled);
         let which: Vec<usize> = taken.iter().map(|r| r.pixel).collect();
-        assert_eq!(which, [0, 1, 2, 3, 10, 11]);
+        assert_eq!(which, [0, 1, 2, 10, 11]);
         assert!(taken.iter().all(|r| r.color == grey));
         assert_eq!(taken[1].error, 0.01 / (1.0 - IBR_IMPROVEMENT));
+    }
+
+    fn hash(i: u64) -> f32 {
+        let mut z = i.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        ((z ^ (z >> 31)) >> 40) as f32 / (1u64 << 24) as f32
+    }
+
+    /// Which old estimates are reused must not depend on their values: a static grey
+    /// surface of true value 0.5, old estimates spread ±30 % around it, and this frame's
+    /// first-order samples (one pixel in four) skewed as path tracing's are (0.3 nine
+    /// times in ten, 2.3 once: mean 0.5). The reused estimates average what all old
+    /// estimates average, within 1 %. (Compared one old pixel with its nearest sample,
+    /// as SPEC §4 has it, the 573 reused ones averaged 26 % low.)
+    #[test]
+    fn which_pixels_are_reused_does_not_depend_on_their_values() {
+        let (w, h) = (64usize, 64usize);
+        let n = w * h;
+        let maps = Maps::flat(w, h, vec![0; n]);
+        let mut old = Samples::new(n);
+        for i in 0..n {
+            old.add(i, [0.5 * (0.7 + 0.6 * hash(i as u64)); 3]);
+        }
+        let prev = Previous {
+            maps: maps.clone(),
+            samples: old,
+            accuracy: vec![Accuracy::Estimated(0.01); n],
+        };
+        let mut samples = Samples::new(n);
+        for i in (0..n).filter(|i| (i % w) % 2 == 0 && (i / w) % 2 == 0) {
+            let v = if hash(1 << 40 | i as u64) < 0.9 {
+                0.3
+            } else {
+                2.3
+            };
+            samples.add(i, [v; 3]);
+        }
+        let accuracy: Vec<Accuracy> = (0..n)
+            .map(|i| match samples.count[i] {
+                0 => Accuracy::Unknown,
+                _ => Accuracy::Estimated(0.5),
+            })
+            .collect();
+        let taken = reuse(&prev, &maps, &samples, &accuracy, ReuseCheck::Pooled);
+        assert!(taken.len() > n / 4, "{} reused", taken.len());
+        let mean = |v: &mut dyn Iterator<Item = f32>| {
+            let (s, k) = v.fold((0.0f64, 0.0f64), |(s, k), x| (s + x as f64, k + 1.0));
+            s / k
+        };
+        let all = mean(&mut (0..n).map(|i| prev.samples.mean(i)[0]));
+        let reused = mean(&mut taken.iter().map(|r| r.color[0]));
+        assert!(
+            (reused / all - 1.0).abs() < 0.01,
+            "reused estimates average {reused:.4}, all {all:.4}"
+        );
+        let taken = reuse(&prev, &maps, &samples, &accuracy, ReuseCheck::Paper);
+        let paper = mean(&mut taken.iter().map(|r| r.color[0]));
+        assert!(
+            paper / all < 0.8,
+            "SPEC §4's check: {paper:.4} against {all:.4}"
+        );
+    }
+
+    /// A shading ramp seen 0.4 px off the previous pixel's centre: its misregistration,
+    /// slope · 0.4 / value, joins the old estimate's error. A gentle ramp (5 % a pixel:
+    /// 2 %) leaves the old estimate better than the current one (5 %, less 15 %), a steep
+    /// one (20 % a pixel: 8 %) does not; the reused error says which it was.
+    #[test]
+    fn misregistration_counts_in_the_reused_error() {
+        let (w, h) = (16usize, 1usize);
+        let n = w * h;
+        for (slope, reused) in [(0.05f32, true), (0.2, false)] {
+            let mut maps = Maps::flat(w, h, vec![0; n]);
+            maps.motion = vec![[0.4, 0.0]; n];
+            let mut old = Samples::new(n);
+            for i in 0..n {
+                old.add(i, [0.5 * (1.0 + slope * (i as f32 - 8.0)); 3]);
+            }
+            let prev = Previous {
+                maps: maps.clone(),
+                samples: old,
+                accuracy: vec![Accuracy::Estimated(0.001); n],
+            };
+            let samples = Samples::new(n);
+            let accuracy = vec![Accuracy::Estimated(0.05); n];
+            let taken = reuse(&prev, &maps, &samples, &accuracy, ReuseCheck::Pooled);
+            // Pixel 7 reprojects to 7.4, rounded to 7 (value 0.5 · (1 − slope)).
+            let at7 = taken.iter().find(|r| r.pixel == 7);
+            assert_eq!(at7.is_some(), reused, "slope {slope}");
+            if let Some(r) = at7 {
+                let expected =
+                    0.001f32.hypot(slope * 0.4 / (1.0 - slope)) / (1.0 - IBR_IMPROVEMENT);
+                assert!(
+                    (r.error - expected).abs() < 1e-4,
+                    "{} vs {expected}",
+                    r.error
+                );
+            }
+        }
     }
 
     /// ranimove's `bigdiff`: the difference relative to the smaller value. 0.5 against

@@ -172,6 +172,8 @@ pub struct FrameSettings {
     pub viewing: Viewing,
     /// EC-map parameters (fps, CSF …); its `shutter` also sets the motion blur.
     pub ec: EcParams,
+    /// How image-based reuse judges an old estimate.
+    pub reuse_check: ibr::ReuseCheck,
 }
 
 impl Default for FrameSettings {
@@ -190,6 +192,7 @@ impl Default for FrameSettings {
             pilot_samples: PILOT_SAMPLES,
             viewing: Viewing::paper(640),
             ec: EcParams::default(),
+            reuse_check: ibr::ReuseCheck::Pooled,
         }
     }
 }
@@ -197,7 +200,7 @@ impl Default for FrameSettings {
 impl FrameSettings {
     /// The paper's model exactly (SPEC §3–§6): its estimate from each pixel's own samples,
     /// ranking by EC level, no equal passes, the paper's CSF tracking and no
-    /// eccentricity; one first-order sample a pixel.
+    /// eccentricity; one first-order sample a pixel; SPEC §4's reuse check.
     pub fn paper() -> Self {
         Self {
             estimator: Estimator::Paper,
@@ -205,6 +208,7 @@ impl FrameSettings {
             equal_share: 0.0,
             pilot_samples: 1,
             ec: EcParams::paper(),
+            reuse_check: ibr::ReuseCheck::Paper,
             ..Self::default()
         }
     }

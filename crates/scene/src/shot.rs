@@ -252,6 +252,16 @@ pub enum SaliencySpec {
     Cross,
 }
 
+/// How image-based reuse judges an old estimate (`reuse_check`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum ReuseCheckSpec {
+    /// Neighbourhoods compared, misregistration counted (attend's default).
+    Pooled,
+    /// SPEC §4: the old pixel against the nearest current sample.
+    Paper,
+}
+
 /// The first-order pattern (`first_order`).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Deserialize)]
 pub enum FirstOrderSpec {
@@ -303,6 +313,8 @@ pub struct ModelSpec {
     pub first_order: Option<FirstOrderSpec>,
     /// Samples per first-order pixel (1..=16; the pilot estimator needs 2 or more).
     pub pilot_samples: Option<u32>,
+    /// How image-based reuse judges an old estimate.
+    pub reuse_check: Option<ReuseCheckSpec>,
 }
 
 impl ModelSpec {
