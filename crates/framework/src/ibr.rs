@@ -278,6 +278,7 @@ pub fn colours_agree(a: [f32; 3], b: [f32; 3]) -> bool {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::pilot::scatter;
 
     /// The colour check compares with this frame's own samples, never with a pixel that
     /// took an old colour a moment before: in a row whose previous frame was grey, the
@@ -304,12 +305,7 @@ mod tests {
         let mut samples = Samples::new(n);
         samples.add(0, grey);
         samples.add(6, dark);
-        let accuracy: Vec<Accuracy> = (0..n)
-            .map(|i| match samples.count[i] {
-                0 => Accuracy::Unknown,
-                _ => Accuracy::Estimated(0.5),
-            })
-            .collect();
+        let accuracy = one_sample_errors(&samples);
         let taken = reuse(&prev, &maps, &samples, &accuracy, ReuseCheck::Pooled);
         let which: Vec<usize> = taken.iter().map(|r| r.pixel).collect();
         assert_eq!(which, [0, 1, 2, 10, 11]);
@@ -317,11 +313,16 @@ mod tests {
         assert_eq!(taken[1].error, 0.01 / (1.0 - IBR_IMPROVEMENT));
     }
 
-    fn hash(i: u64) -> f32 {
-        let mut z = i.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        ((z ^ (z >> 31)) >> 40) as f32 / (1u64 << 24) as f32
+    /// This frame's errors as the tests set them: unknown without a sample, 50 % with.
+    fn one_sample_errors(samples: &Samples) -> Vec<Accuracy> {
+        samples
+            .count
+            .iter()
+            .map(|&c| match c {
+                0 => Accuracy::Unknown,
+                _ => Accuracy::Estimated(0.5),
+            })
+            .collect()
     }
 
     /// Which old estimates are reused must not depend on their values: a static grey
@@ -337,7 +338,7 @@ mod tests {
         let maps = Maps::flat(w, h, vec![0; n]);
         let mut old = Samples::new(n);
         for i in 0..n {
-            old.add(i, [0.5 * (0.7 + 0.6 * hash(i as u64)); 3]);
+            old.add(i, [0.5 * (0.7 + 0.6 * scatter(i)); 3]);
         }
         let prev = Previous {
             maps: maps.clone(),
@@ -346,19 +347,10 @@ mod tests {
         };
         let mut samples = Samples::new(n);
         for i in (0..n).filter(|i| (i % w) % 2 == 0 && (i / w) % 2 == 0) {
-            let v = if hash(1 << 40 | i as u64) < 0.9 {
-                0.3
-            } else {
-                2.3
-            };
+            let v = if scatter(1 << 40 | i) < 0.9 { 0.3 } else { 2.3 };
             samples.add(i, [v; 3]);
         }
-        let accuracy: Vec<Accuracy> = (0..n)
-            .map(|i| match samples.count[i] {
-                0 => Accuracy::Unknown,
-                _ => Accuracy::Estimated(0.5),
-            })
-            .collect();
+        let accuracy = one_sample_errors(&samples);
         let taken = reuse(&prev, &maps, &samples, &accuracy, ReuseCheck::Pooled);
         assert!(taken.len() > n / 4, "{} reused", taken.len());
         let mean = |v: &mut dyn Iterator<Item = f32>| {
