@@ -88,6 +88,7 @@ pub struct Participant {
 
 /// What the page reports about the display it ran on.
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct Screen {
     /// CSS pixels.
     pub width: u32,

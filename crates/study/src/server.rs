@@ -208,12 +208,77 @@ fn read_body(request: &mut Request) -> Result<Value, Reply> {
     if body.len() > MAX_BODY_BYTES {
         return Err(error(413, format!("body over {MAX_BODY_BYTES} bytes")));
     }
-    let v: Value =
+    let StrictJson(v) =
         serde_json::from_slice(&body).map_err(|e| error(400, format!("malformed JSON: {e}")))?;
     if !v.is_object() {
         return Err(error(400, "expected a JSON object"));
     }
     Ok(v)
+}
+
+/// A JSON value in which no object repeats a key: `{"consent":false,"consent":true}`
+/// is refused instead of taking the last (which a proxy or a log reading the first would
+/// see otherwise).
+struct StrictJson(Value);
+
+impl<'de> Deserialize<'de> for StrictJson {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        struct Visitor;
+        impl<'de> serde::de::Visitor<'de> for Visitor {
+            type Value = StrictJson;
+            fn expecting(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+                f.write_str("a JSON value")
+            }
+            fn visit_bool<E>(self, v: bool) -> Result<StrictJson, E> {
+                Ok(StrictJson(Value::Bool(v)))
+            }
+            fn visit_i64<E>(self, v: i64) -> Result<StrictJson, E> {
+                Ok(StrictJson(v.into()))
+            }
+            fn visit_u64<E>(self, v: u64) -> Result<StrictJson, E> {
+                Ok(StrictJson(v.into()))
+            }
+            fn visit_f64<E>(self, v: f64) -> Result<StrictJson, E> {
+                Ok(StrictJson(
+                    serde_json::Number::from_f64(v).map_or(Value::Null, Value::Number),
+                ))
+            }
+            fn visit_str<E>(self, v: &str) -> Result<StrictJson, E> {
+                Ok(StrictJson(Value::String(v.to_string())))
+            }
+            fn visit_string<E>(self, v: String) -> Result<StrictJson, E> {
+                Ok(StrictJson(Value::String(v)))
+            }
+            fn visit_unit<E>(self) -> Result<StrictJson, E> {
+                Ok(StrictJson(Value::Null))
+            }
+            fn visit_seq<A: serde::de::SeqAccess<'de>>(
+                self,
+                mut seq: A,
+            ) -> Result<StrictJson, A::Error> {
+                let mut items = Vec::new();
+                while let Some(StrictJson(v)) = seq.next_element()? {
+                    items.push(v);
+                }
+                Ok(StrictJson(Value::Array(items)))
+            }
+            fn visit_map<A: serde::de::MapAccess<'de>>(
+                self,
+                mut map: A,
+            ) -> Result<StrictJson, A::Error> {
+                let mut object = serde_json::Map::new();
+                while let Some(key) = map.next_key::<String>()? {
+                    if object.contains_key(&key) {
+                        return Err(serde::de::Error::custom(format!("duplicate key \"{key}\"")));
+                    }
+                    let StrictJson(v) = map.next_value()?;
+                    object.insert(key, v);
+                }
+                Ok(StrictJson(Value::Object(object)))
+            }
+        }
+        d.deserialize_any(Visitor)
+    }
 }
 
 fn parse<T: for<'de> Deserialize<'de>>(v: Value) -> Result<T, Reply> {

@@ -306,6 +306,17 @@ fn bad_input_is_refused_with_a_reason() {
     for (content_type, body, wanted) in [
         ("application/jsonfoo", "{}", " 415 "),
         ("application/json", "[true]", " 400 "),
+        // No repeated keys (the last would win), no unknown fields at any depth.
+        (
+            "application/json",
+            r#"{"consent":false,"consent":true}"#,
+            " 400 ",
+        ),
+        (
+            "application/json",
+            r#"{"consent":true,"screen":{"width":1,"height":1,"pixel_ratio":1,"x":1}}"#,
+            " 400 ",
+        ),
     ] {
         let req = format!(
             "POST /api/participants HTTP/1.1\r\nHost: x\r\nContent-Type: {content_type}\r\nContent-Length: {}\r\nConnection: close\r\n\r\n{body}",
