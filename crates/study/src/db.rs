@@ -227,6 +227,12 @@ pub struct Responses {
     conn: Connection,
 }
 
+/// Seconds after joining at which a participant who has not finished stops holding a
+/// place in the balance of conditions (our choice: the paper's session takes minutes;
+/// an hour leaves slow participants ample room). Their answers stay, and they may still
+/// finish: a participant counts again once complete.
+pub const ABANDONED_AFTER_S: f64 = 3600.0;
+
 fn now() -> f64 {
     SystemTime::now()
         .duration_since(UNIX_EPOCH)
@@ -263,7 +269,9 @@ impl Responses {
     }
 
     /// Creates a participant, assigning the condition with the fewest participants
-    /// relative to its weight (ties broken by `random`), in one transaction.
+    /// relative to its weight (ties broken by `random`), in one transaction. Counted are
+    /// the participants who finished and those who joined within [`ABANDONED_AFTER_S`]:
+    /// a closed tab does not keep its condition short of finished participants.
     pub fn create_participant(
         &mut self,
         study: &Study,
@@ -281,8 +289,9 @@ impl Responses {
         for c in &study.conditions {
             let n: u64 = tx
                 .query_row(
-                    "SELECT COUNT(*) FROM participants WHERE condition = ?1",
-                    [c.label()],
+                    "SELECT COUNT(*) FROM participants WHERE condition = ?1
+                     AND (completed_at IS NOT NULL OR created_at > ?2)",
+                    params![c.label(), now() - ABANDONED_AFTER_S],
                     |r| r.get(0),
                 )
                 .map_err(&err)?;
@@ -571,5 +580,67 @@ impl Responses {
         }
         tx.commit().map_err(&err)?;
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Two conditions of equal weight, four participants (two in each). Both of one
+    /// condition abandoned two hours ago: the next two participants go to it, not one to
+    /// each. A finished participant who joined as long ago still counts.
+    #[test]
+    fn abandoned_participants_release_their_condition() {
+        let dir = std::env::temp_dir().join(format!("attend-db-balance-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).unwrap();
+        let study = Study::parse(
+            "title = \"t\"\nconditions = [\"HQ/HQ\", \"HQ/LQ\"]\n[[scenes]]\nname = \"a\"\nshot = \"a.toml\"\n",
+        )
+        .unwrap();
+        let mut db = Responses::open(&dir.join("r.sqlite")).unwrap();
+        let screen = Screen::default();
+        let made: Vec<Participant> = (0..4u64)
+            .map(|k| {
+                db.create_participant(&study, &format!("p{k}"), k * 7919, "test", &screen)
+                    .unwrap()
+            })
+            .collect();
+        let left = made[0].condition.clone();
+        let gone: Vec<&str> = made
+            .iter()
+            .filter(|p| p.condition == left)
+            .map(|p| p.id.as_str())
+            .collect();
+        assert_eq!(gone.len(), 2);
+        let long_ago = now() - 2.0 * ABANDONED_AFTER_S;
+        for id in &gone {
+            db.conn
+                .execute(
+                    "UPDATE participants SET created_at = ?2 WHERE id = ?1",
+                    params![id, long_ago],
+                )
+                .unwrap();
+        }
+        for k in 4..6u64 {
+            let p = db
+                .create_participant(&study, &format!("p{k}"), k * 7919, "test", &screen)
+                .unwrap();
+            assert_eq!(p.condition, left, "participant {k}");
+        }
+        // One of the old ones finished after all: it holds its place again, and the
+        // condition is now ahead (3 against 2), so the next goes to the other.
+        db.conn
+            .execute(
+                "UPDATE participants SET completed_at = ?2 WHERE id = ?1",
+                params![gone[0], now()],
+            )
+            .unwrap();
+        let p = db
+            .create_participant(&study, "p6", 6 * 7919, "test", &screen)
+            .unwrap();
+        assert_ne!(p.condition, left);
+        let _ = std::fs::remove_dir_all(&dir);
     }
 }
