@@ -168,6 +168,8 @@ fn handle(state: &State, mut request: Request) {
         ("X-Content-Type-Options", "nosniff"),
         ("Referrer-Policy", "no-referrer"),
         ("X-Frame-Options", "DENY"),
+        // Instead of the HTTP library's banner (its name and language).
+        ("Server", "attend"),
         (
             "Content-Security-Policy",
             "default-src 'self'; img-src 'self'; style-src 'self'; script-src 'self'; base-uri 'none'; form-action 'self'; frame-ancestors 'none'",

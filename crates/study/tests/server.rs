@@ -343,6 +343,13 @@ fn bad_input_is_refused_with_a_reason() {
             "{req}: {out}"
         );
         assert!(out.contains("frame-ancestors 'none'") && out.contains("base-uri 'none'"));
+        // No banner naming the HTTP library.
+        assert!(
+            out.lines()
+                .any(|l| l.eq_ignore_ascii_case("server: attend"))
+                && !out.to_ascii_lowercase().contains("tiny-http"),
+            "{out}"
+        );
     }
     running.shutdown();
 }
