@@ -431,7 +431,7 @@ enum ClusterAction {
     /// Write OUT/cluster/render.sbatch (a job array, one `attend render --chunk` per
     /// task) and OUT/cluster/plan.json; print the sbatch command, or submit it.
     Slurm {
-        /// A shot .toml whose [budget] sets `keyframe_every`.
+        /// A shot .toml whose `[budget]` sets `keyframe_every` (or give --keyframe-every).
         shot: PathBuf,
         /// Output folder: the frames, the chunks' state, cluster/ (script, plan, logs).
         #[arg(long, visible_alias = "output")]

@@ -27,7 +27,7 @@ use tiny_http::{Header, Method, Request, Response};
 
 use crate::Error;
 use crate::config::Task;
-use crate::db::{ForcedChoice, Questionnaire, Refusal, Responses, Screen, Stage, Trial};
+use crate::db::{ForcedChoice, Questionnaire, Record, Refusal, Responses, Screen, Stage, Trial};
 use crate::design;
 use crate::manifest::{DATABASE_FILE, IMAGES_DIR, Manifest};
 
@@ -61,6 +61,8 @@ struct State {
     manifest: Manifest,
     dir: PathBuf,
     db: Mutex<Responses>,
+    /// The byte length every image is served at (see [`padded_png`]).
+    image_bytes: usize,
 }
 
 /// A running server.
@@ -107,7 +109,19 @@ pub fn serve(dir: &Path, bind: SocketAddr) -> Result<Running, Error> {
         message: "not an IP socket".into(),
     })?;
     let server = Arc::new(server);
+    // Every image is served padded to one length: the longest file plus a padding
+    // chunk's 12 bytes of framing, so that each has room for one.
+    let mut longest = 0;
+    for img in &manifest.images {
+        let path = dir.join(IMAGES_DIR).join(&img.file);
+        let len = std::fs::metadata(&path).map_err(|e| Error::Io {
+            path: path.clone(),
+            source: e,
+        })?;
+        longest = longest.max(len.len() as usize);
+    }
     let state = Arc::new(State {
+        image_bytes: longest + PNG_CHUNK_FRAMING,
         manifest,
         dir: dir.to_path_buf(),
         db: Mutex::new(db),
@@ -304,13 +318,13 @@ fn route(state: &State, request: &mut Request) -> Reply {
         [""] | ["index.html"] if get => page("text/html; charset=utf-8", INDEX_HTML),
         ["app.js"] if get => page("text/javascript; charset=utf-8", APP_JS),
         ["style.css"] if get => page("text/css; charset=utf-8", STYLE_CSS),
-        ["images", name] if get => image(state, name),
         ["api", "study"] if get => study_info(state),
         ["api", "participants"] if post => match read_body(request) {
             Ok(body) => create(state, request, body),
             Err(r) => r,
         },
         ["api", "participants", id] if get => participant(state, id),
+        ["api", "participants", id, "images", slot] if get => participant_image(state, id, slot),
         ["api", "participants", id, rest @ ..] if post => {
             if !design::is_participant_id(id) {
                 return error(404, "no such participant");
@@ -325,45 +339,103 @@ fn route(state: &State, request: &mut Request) -> Reply {
         | ["index.html"]
         | ["app.js"]
         | ["style.css"]
-        | ["images", _]
         | ["api", "study"]
-        | ["api", "participants", _] => not_allowed("GET, HEAD"),
+        | ["api", "participants", _]
+        | ["api", "participants", _, "images", _] => not_allowed("GET, HEAD"),
         ["api", "participants"] | ["api", "participants", _, ..] => not_allowed("POST"),
         ["api", ..] => error(404, "not found"),
         _ => error(404, "not found"),
     }
 }
 
-fn image(state: &State, name: &str) -> Reply {
-    let Some(index) = name
-        .strip_suffix(".png")
-        .filter(|n| !n.is_empty() && n.len() <= 6 && n.bytes().all(|b| b.is_ascii_digit()))
-        .and_then(|n| n.parse::<usize>().ok())
-    else {
+/// Bytes a PNG chunk adds around its data: length, type, CRC.
+const PNG_CHUNK_FRAMING: usize = 12;
+
+/// Which of a participant's images a slot names: a trial's ("1", "2") or one side of a
+/// forced choice ("1-left" … "2-right"); none names a quality level or a manifest
+/// position, and each is served only at the stage that shows it, so that neither the
+/// URLs nor the API tell a participant (or a script) the condition before it is over.
+fn slot_image<'a>(state: &'a State, rec: &Record, slot: &str) -> Option<&'a str> {
+    let study = &state.manifest.study;
+    let p = &rec.participant;
+    let (scene_pos, level) = match (slot, rec.stage()) {
+        ("1", Stage::Trial(1)) => (1u8, &p.first_level),
+        ("2", Stage::Trial(2)) => (2, &p.second_level),
+        (side, Stage::Forced(n)) => {
+            let left = match side.strip_prefix(&format!("{n}-"))? {
+                "left" => true,
+                "right" => false,
+                _ => return None,
+            };
+            let [high, low] = &study.forced_choice;
+            let high_left = p.high_left[n as usize - 1];
+            (n, if left == high_left { high } else { low })
+        }
+        _ => return None,
+    };
+    let scene = &study.scene_for(scene_pos).name;
+    state
+        .manifest
+        .images
+        .iter()
+        .find(|i| &i.scene == scene && &i.level == level)
+        .map(|i| i.file.as_str())
+}
+
+/// Participant `id`'s record, or the reply that says there is none.
+fn record_of(state: &State, id: &str) -> Result<Record, Reply> {
+    if !design::is_participant_id(id) {
+        return Err(error(404, "no such participant"));
+    }
+    let db = state.db.lock().unwrap_or_else(|p| p.into_inner());
+    match db.record(id) {
+        Ok(Some(r)) => Ok(r),
+        Ok(None) => Err(error(404, "no such participant")),
+        Err(e) => Err(error(500, e)),
+    }
+}
+
+fn participant_image(state: &State, id: &str, slot: &str) -> Reply {
+    let rec = match record_of(state, id) {
+        Ok(r) => r,
+        Err(reply) => return reply,
+    };
+    let Some(file) = slot_image(state, &rec, slot) else {
         return error(404, "not found");
     };
-    let Some(img) = state.manifest.images.get(index) else {
-        return error(404, "not found");
-    };
-    match std::fs::read(state.dir.join(IMAGES_DIR).join(&img.file)) {
-        Ok(bytes) => Reply {
-            status: 200,
-            content_type: "image/png",
-            body: bytes,
-            allow: None,
+    match std::fs::read(state.dir.join(IMAGES_DIR).join(file)) {
+        Ok(bytes) => match padded_png(bytes, state.image_bytes) {
+            Some(body) => Reply {
+                status: 200,
+                content_type: "image/png",
+                body,
+                allow: None,
+            },
+            None => error(500, "an image changed after the server started"),
         },
         Err(_) => error(404, "not found"),
     }
 }
 
-fn image_url(state: &State, scene: &str, level: &str) -> String {
-    let i = state
-        .manifest
-        .images
-        .iter()
-        .position(|i| i.scene == scene && i.level == level)
-        .expect("the manifest was checked to hold every image the study needs");
-    format!("/images/{i}.png")
+/// `png` grown to exactly `len` bytes by a private ancillary chunk (`paDd`: ancillary,
+/// private, safe to copy — decoders skip it) before IEND, so that every image of a study
+/// has the same size and a transfer's length does not tell HQ from LQ. `None` when the
+/// file is not a PNG ending in IEND or has no room for the chunk.
+fn padded_png(mut png: Vec<u8>, len: usize) -> Option<Vec<u8>> {
+    const IEND: usize = 12;
+    if png.len() < 8 + IEND || &png[png.len() - 8..png.len() - 4] != b"IEND" {
+        return None;
+    }
+    let data = len.checked_sub(png.len() + PNG_CHUNK_FRAMING)?;
+    let mut chunk = Vec::with_capacity(data + PNG_CHUNK_FRAMING);
+    chunk.extend((data as u32).to_be_bytes());
+    chunk.extend(b"paDd");
+    chunk.resize(8 + data, 0);
+    let crc = crc32fast::hash(&chunk[4..]);
+    chunk.extend(crc.to_be_bytes());
+    let at = png.len() - IEND;
+    png.splice(at..at, chunk);
+    Some(png)
 }
 
 fn study_info(state: &State) -> Reply {
@@ -431,34 +503,27 @@ fn create(state: &State, request: &Request, body: Value) -> Reply {
 }
 
 fn participant(state: &State, id: &str) -> Reply {
-    if !design::is_participant_id(id) {
-        return error(404, "no such participant");
-    }
-    let db = state.db.lock().unwrap_or_else(|p| p.into_inner());
-    let rec = match db.record(id) {
-        Ok(Some(r)) => r,
-        Ok(None) => return error(404, "no such participant"),
-        Err(e) => return error(500, e),
+    let rec = match record_of(state, id) {
+        Ok(r) => r,
+        Err(reply) => return reply,
     };
-    drop(db);
-    let study = &state.manifest.study;
     let p = &rec.participant;
-    let levels = [&p.first_level, &p.second_level];
-    let images: Vec<String> = [1u8, 2]
-        .iter()
-        .map(|&pos| image_url(state, &study.scene_for(pos).name, levels[pos as usize - 1]))
-        .collect();
+    // Only what the current stage shows: a trial's image at that trial, a forced
+    // choice's pair at that choice.
+    let url = |slot: String| {
+        slot_image(state, &rec, &slot)
+            .map(|_| Value::String(format!("/api/participants/{}/images/{slot}", p.id)))
+            .unwrap_or(Value::Null)
+    };
+    let images: Vec<Value> = [1u8, 2].iter().map(|pos| url(pos.to_string())).collect();
     let forced: Vec<Value> = [1u8, 2]
         .iter()
-        .map(|&pos| {
-            let scene = &study.scene_for(pos).name;
-            let [high, low] = &study.forced_choice;
-            let (l, r) = if p.high_left[pos as usize - 1] {
-                (high, low)
-            } else {
-                (low, high)
-            };
-            json!({ "left": image_url(state, scene, l), "right": image_url(state, scene, r) })
+        .map(|pos| match rec.stage() {
+            Stage::Forced(n) if n == *pos => json!({
+                "left": url(format!("{pos}-left")),
+                "right": url(format!("{pos}-right")),
+            }),
+            _ => Value::Null,
         })
         .collect();
     let (stage, position) = match rec.stage() {

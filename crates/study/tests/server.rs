@@ -19,9 +19,12 @@ fn fixture(name: &str) -> PathBuf {
     )
     .unwrap();
     let mut images = Vec::new();
-    for (scene, level) in study.images_needed() {
+    for (k, (scene, level)) in study.images_needed().into_iter().enumerate() {
         let file = image_file_name(&scene, &level);
-        let img = image::RgbImage::from_pixel(4, 3, image::Rgb([10, 20, 30]));
+        // Contents that compress differently, so that the files' sizes differ.
+        let img = image::RgbImage::from_fn(4 + k as u32, 3, |x, y| {
+            image::Rgb([(x * 37 + y * 11 * k as u32) as u8, 20, (y * 91) as u8])
+        });
         img.save(dir.join("images").join(&file)).unwrap();
         images.push(Image {
             scene,
@@ -60,6 +63,11 @@ impl Client {
     }
 
     fn get(&self, path: &str) -> (u16, Value) {
+        let (status, body) = self.get_bytes(path);
+        (status, serde_json::from_slice(&body).unwrap_or(Value::Null))
+    }
+
+    fn get_bytes(&self, path: &str) -> (u16, Vec<u8>) {
         let mut r = ureq::get(&format!("{}{path}", self.base))
             .config()
             .http_status_as_error(false)
@@ -67,7 +75,7 @@ impl Client {
             .call()
             .unwrap();
         let status = r.status().as_u16();
-        (status, r.body_mut().read_json().unwrap_or(Value::Null))
+        (status, r.body_mut().read_to_vec().unwrap_or_default())
     }
 
     fn post(&self, path: &str, body: Value) -> (u16, Value) {
@@ -128,15 +136,14 @@ fn a_participant_goes_through_in_order_and_answers_are_final() {
         (state["stage"].as_str(), state["position"].as_u64()),
         (Some("trial"), Some(1))
     );
-    // Image URLs are numbers, so they do not give the quality level away; they load.
-    for url in state["images"].as_array().unwrap() {
-        let url = url.as_str().unwrap();
-        assert!(
-            url.starts_with("/images/") && url[8..].trim_end_matches(".png").parse::<u32>().is_ok()
-        );
-        let r = ureq::get(&format!("{}{url}", c.base)).call().unwrap();
-        assert_eq!(r.headers()["content-type"], "image/png");
-    }
+    // Only the first trial's image, at a URL naming the participant's slot (not a level
+    // or a manifest position); it loads.
+    assert_eq!(state["images"][1], Value::Null);
+    assert_eq!(state["forced"], json!([null, null]));
+    let url = state["images"][0].as_str().unwrap();
+    assert_eq!(url, format!("/api/participants/{id}/images/1"));
+    let r = ureq::get(&format!("{}{url}", c.base)).call().unwrap();
+    assert_eq!(r.headers()["content-type"], "image/png");
     // Out of order: the questionnaire before the images.
     let (s, _) = c.post(
         &format!("/api/participants/{id}/questionnaire"),
@@ -196,6 +203,82 @@ fn a_participant_goes_through_in_order_and_answers_are_final() {
     );
     assert_eq!(r.trials[0].exposures, 1);
     assert!(r.participant.completed_at.is_some());
+}
+
+/// Nothing tells a participant, or a script using only the API, the condition before
+/// it is over: each stage offers only the images it shows, at URLs that name the
+/// participant's slot, every other slot is 404, and every image of the study is served
+/// at the same byte length (the fixture's files differ in size) and decodes to the
+/// file's pixels.
+#[test]
+fn the_condition_does_not_leak() {
+    let dir = fixture("leak");
+    let running = start(&dir);
+    let c = Client::new(running.addr());
+    let fetch = |url: &str| c.get_bytes(url);
+    let mut lengths = std::collections::BTreeSet::new();
+    let mut decoded_ok = 0;
+    let sizes: std::collections::BTreeSet<u64> = std::fs::read_dir(dir.join("images"))
+        .unwrap()
+        .map(|e| e.unwrap().metadata().unwrap().len())
+        .collect();
+    assert!(
+        sizes.len() > 1,
+        "the fixture's images should differ in size"
+    );
+    for _ in 0..4 {
+        let id = c.participant();
+        let base = format!("/api/participants/{id}/images");
+        let slots = [
+            "1", "2", "1-left", "1-right", "2-left", "2-right", "0", "3-left",
+        ];
+        let mut offered = |stage_slots: &[&str]| {
+            for slot in slots {
+                let (status, body) = fetch(&format!("{base}/{slot}"));
+                if stage_slots.contains(&slot) {
+                    assert_eq!(status, 200, "{slot}");
+                    lengths.insert(body.len());
+                    let img = image::load_from_memory(&body).unwrap();
+                    assert!(img.width() >= 4);
+                    decoded_ok += 1;
+                } else {
+                    assert_eq!(status, 404, "{slot} offered too early or late");
+                }
+            }
+        };
+        offered(&["1"]);
+        c.post(&format!("/api/participants/{id}/exposures/1"), json!({}));
+        let (_, state) = c.post(&format!("/api/participants/{id}/trials/1"), trial(5));
+        assert_eq!(state["images"][0], Value::Null);
+        assert_eq!(state["forced"], json!([null, null]));
+        offered(&["2"]);
+        c.post(&format!("/api/participants/{id}/exposures/2"), json!({}));
+        c.post(&format!("/api/participants/{id}/trials/2"), trial(3));
+        let (_, state) = c.post(
+            &format!("/api/participants/{id}/questionnaire"),
+            questionnaire(),
+        );
+        assert_eq!(state["images"], json!([null, null]));
+        assert_eq!(state["forced"][1], Value::Null);
+        assert_eq!(state["forced"][0]["left"], json!(format!("{base}/1-left")));
+        offered(&["1-left", "1-right"]);
+        c.post(
+            &format!("/api/participants/{id}/forced/1"),
+            json!({ "side": "left" }),
+        );
+        offered(&["2-left", "2-right"]);
+        c.post(
+            &format!("/api/participants/{id}/forced/2"),
+            json!({ "side": "left" }),
+        );
+        offered(&[]);
+    }
+    assert_eq!(lengths.len(), 1, "served lengths {lengths:?}");
+    assert_eq!(decoded_ok, 4 * 6);
+    // The old fixed positions are gone.
+    let (status, _) = fetch("/images/0.png");
+    assert_eq!(status, 404);
+    running.shutdown();
 }
 
 #[test]
@@ -388,8 +471,8 @@ fn no_file_outside_the_served_set_can_be_read() {
             "{path}: {body}"
         );
     }
-    // What is served: the pages and the listed images.
-    for path in ["/", "/app.js", "/style.css", "/images/0.png"] {
+    // What is served: the pages (images only to their participant, at their stage).
+    for path in ["/", "/app.js", "/style.css"] {
         let req = format!("GET {path} HTTP/1.1\r\nHost: x\r\nConnection: close\r\n\r\n");
         assert!(raw(addr, req.as_bytes()).0.contains(" 200 "), "{path}");
     }
