@@ -39,6 +39,12 @@ pub const MAX_REMARKS_CHARS: usize = 2000;
 pub const MAX_USER_AGENT_CHARS: usize = 512;
 /// Threads answering requests.
 pub const WORKERS: usize = 4;
+/// Most participants one network address may create within [`JOIN_WINDOW_S`] (our
+/// choice: a lab's machines start a participant every few minutes each; a script
+/// flooding the database with participants, or fishing for a condition, is stopped).
+pub const MAX_JOINS_PER_ADDRESS: usize = 60;
+/// The window of [`MAX_JOINS_PER_ADDRESS`], seconds.
+pub const JOIN_WINDOW_S: u64 = 60;
 /// Largest count accepted as an answer.
 pub const MAX_COUNT: u32 = 10_000;
 /// Largest display or decode time accepted from the page, in milliseconds.
@@ -63,6 +69,8 @@ struct State {
     db: Mutex<Responses>,
     /// The byte length every image is served at (see [`padded_png`]).
     image_bytes: usize,
+    /// When each address created its recent participants.
+    joins: Mutex<std::collections::HashMap<std::net::IpAddr, Vec<std::time::Instant>>>,
 }
 
 /// A running server.
@@ -122,6 +130,7 @@ pub fn serve(dir: &Path, bind: SocketAddr) -> Result<Running, Error> {
     }
     let state = Arc::new(State {
         image_bytes: longest + PNG_CHUNK_FRAMING,
+        joins: Mutex::new(std::collections::HashMap::new()),
         manifest,
         dir: dir.to_path_buf(),
         db: Mutex::new(db),
@@ -469,6 +478,25 @@ fn create(state: &State, request: &Request, body: Value) -> Reply {
     };
     if !new.consent {
         return error(400, "consent is required to take part");
+    }
+    if let Some(addr) = request.remote_addr() {
+        let window = std::time::Duration::from_secs(JOIN_WINDOW_S);
+        let now = std::time::Instant::now();
+        let mut joins = state.joins.lock().unwrap_or_else(|p| p.into_inner());
+        joins.retain(|_, times| {
+            times.retain(|t| now.duration_since(*t) < window);
+            !times.is_empty()
+        });
+        let times = joins.entry(addr.ip()).or_default();
+        if times.len() >= MAX_JOINS_PER_ADDRESS {
+            return error(
+                429,
+                format!(
+                    "this address created {MAX_JOINS_PER_ADDRESS} participants in the last {JOIN_WINDOW_S} s: try again later"
+                ),
+            );
+        }
+        times.push(now);
     }
     let mut screen = new.screen.unwrap_or_default();
     if !(screen.pixel_ratio.is_finite() && (0.0..=16.0).contains(&screen.pixel_ratio)) {

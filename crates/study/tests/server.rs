@@ -281,6 +281,24 @@ fn the_condition_does_not_leak() {
     running.shutdown();
 }
 
+/// One address may create at most MAX_JOINS_PER_ADDRESS participants a minute; past
+/// that it is told 429 with the reason, while its participants go on.
+#[test]
+fn creating_participants_is_rate_limited_per_address() {
+    let dir = fixture("rate");
+    let running = start(&dir);
+    let c = Client::new(running.addr());
+    let ids: Vec<String> = (0..server::MAX_JOINS_PER_ADDRESS)
+        .map(|_| c.participant())
+        .collect();
+    let (s, v) = c.post("/api/participants", json!({ "consent": true }));
+    assert_eq!(s, 429, "{v}");
+    assert!(v.to_string().contains("try again later"), "{v}");
+    let (s, _) = c.get(&format!("/api/participants/{}", ids[0]));
+    assert_eq!(s, 200);
+    running.shutdown();
+}
+
 #[test]
 fn bad_input_is_refused_with_a_reason() {
     let dir = fixture("bad");
