@@ -80,7 +80,7 @@ pub fn prepare(study_file: &Path, out: &Path) -> Result<String> {
             }
             let level: &Level = &study.levels[level_name];
             let start = Instant::now();
-            let rendered = stills::render_level(&tracer, shot, level)?;
+            let rendered = stills::render_level(&tracer, shot, level, 0)?;
             let seconds = start.elapsed().as_secs_f64();
             let file = image_file_name(&scene.name, level_name);
             output::write_png(

@@ -801,7 +801,8 @@ fn run(cli: Cli) -> Result<()> {
                     },
                     other => bail!("--quality {other}: expected hq, lq or sq"),
                 };
-                let rendered = stills::render_level(&tracer, &shot, &level)?;
+                let rendered =
+                    stills::render_level(&tracer, &shot, &level, shot.frames.nearest(t))?;
                 if let (true, Some(mask)) = (maps, &rendered.mask) {
                     let stem = out.with_extension("");
                     stills::write_mask(

@@ -166,8 +166,13 @@ pub struct LevelStill {
 
 /// Renders the shot's frame in `tracer` at `level`. A selective level's circles have the
 /// foveal angle's diameter under the shot's viewing conditions, scaled to the tracer's
-/// image size.
-pub fn render_level(tracer: &PathTracer, shot: &Shot, level: &Level) -> Result<LevelStill> {
+/// image size, around the objects that are task objects at `frame` (the still's).
+pub fn render_level(
+    tracer: &PathTracer,
+    shot: &Shot,
+    level: &Level,
+    frame: u32,
+) -> Result<LevelStill> {
     match *level {
         Level::Uniform { spp } => Ok(LevelStill {
             still: uniform(tracer, spp)?,
@@ -184,7 +189,7 @@ pub fn render_level(tracer: &PathTracer, shot: &Shot, level: &Level) -> Result<L
             let size = tracer.camera().size;
             let radius = (foveal_deg * 0.5 * crate::render::viewing(shot).ppd * size[0] as f64
                 / shot.resolution[0] as f64) as f32;
-            let centres = task_centres(tracer, &shot.task.at_frame(0));
+            let centres = task_centres(tracer, &shot.task.at_frame(frame));
             if centres.is_empty() {
                 eprintln!(
                     "warning: no task object (importance above 1) is in view, so the SQ still has no high-quality circles: it is the LQ still"

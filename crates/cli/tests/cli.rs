@@ -902,6 +902,49 @@ fn options_that_would_be_ignored_are_refused() {
     }
 }
 
+/// The SQ circles are around the objects that are task objects at the still's time:
+/// the teapots matter at frame 0 and not from frame 10 on, the camera stays, so the SQ
+/// still at frame 11's time has no circles (and says so) while frame 0's has.
+#[test]
+fn sq_circles_follow_the_task_at_the_stills_time() {
+    let d = temp("sq-time");
+    let shot = d.join("shot.toml");
+    std::fs::write(
+        &shot,
+        "scene = \"builtin:office\"\nresolution = [80, 60]\n[frames]\nfps = 24\ncount = 12\n\
+         [camera]\nkeys = [{ time = 0.0, eye = [-1.3, 1.45, 2.6], target = [-0.6, 0.85, -1.6] }]\n\
+         [task.importance]\n\"teapot*\" = [{ frame = 0, value = 3 }, { frame = 10, value = 1 }]\n",
+    )
+    .unwrap();
+    let mut masks = Vec::new();
+    for (time, circles) in [("0", true), ("0.4583", false)] {
+        let out = d.join(format!("sq_{time}.png"));
+        let (ok, _, err) = attend(&[
+            "still",
+            shot.to_str().unwrap(),
+            "--quality",
+            "sq",
+            "--hq-spp",
+            "1",
+            "--lq-spp",
+            "1",
+            "--time",
+            time,
+            "--maps",
+            "--out",
+            out.to_str().unwrap(),
+        ]);
+        assert!(ok, "{err}");
+        assert_eq!(
+            !err.contains("no task object"),
+            circles,
+            "time {time}: {err}"
+        );
+        masks.push(std::fs::read(d.join(format!("sq_{time}_sq_mask.png"))).unwrap());
+    }
+    assert_ne!(masks[0], masks[1]);
+}
+
 /// `render --size` renders at that size; its help names every map; an SQ still with no
 /// task object in view says it is the LQ still.
 #[test]

@@ -106,6 +106,16 @@ impl Frames {
     pub fn interval(&self) -> f32 {
         1.0 / self.fps
     }
+
+    /// The frame nearest to scene time `t`, within the shot's frames.
+    pub fn nearest(&self, t: f32) -> u32 {
+        let f = ((t - self.start) * self.fps).round();
+        if f.is_finite() {
+            (f.max(0.0) as u32).min(self.count.saturating_sub(1))
+        } else {
+            0
+        }
+    }
 }
 
 /// Default noticeable difference of the error-conspicuity formula, in JNDs (SPEC §5).
