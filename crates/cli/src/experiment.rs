@@ -6,7 +6,7 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use anyhow::{Context, Result, bail};
-use attend_study::config::{Level, Study, Task, resolve_shot};
+use attend_study::config::{Level, Stimuli, Study, Task, resolve_shot};
 use attend_study::manifest::{
     self, DATABASE_FILE, IMAGES_DIR, MANIFEST_VERSION, Manifest, image_file_name,
 };
@@ -44,7 +44,11 @@ pub fn prepare(study_file: &Path, out: &Path) -> Result<String> {
     let needed = study.images_needed();
     let mut images = Vec::new();
     let mut answers = Vec::new();
-    let mut report = String::new();
+    let mut report = match study.stimuli {
+        Stimuli::Resolution => "stimuli: resolution (the paper's) — a level's rate is primary rays per pixel, every pixel the same light paths, so levels differ in spatial sampling, not noise\n",
+        Stimuli::Noise => "stimuli: noise — a level's rate is path samples per pixel, so lower levels are also noisier (not the paper's; `stimuli = \"resolution\"` is)\n",
+    }
+    .to_string();
     // Samples and seconds per level, over the scenes.
     let mut per_level: Vec<(String, u64, f64)> = Vec::new();
     for (scene, shot) in study.scenes.iter().zip(&shots) {
@@ -80,7 +84,11 @@ pub fn prepare(study_file: &Path, out: &Path) -> Result<String> {
             }
             let level: &Level = &study.levels[level_name];
             let start = Instant::now();
-            let rendered = stills::render_level(&tracer, shot, level, 0)?;
+            let kind = stills::Kind {
+                stimuli: study.stimuli,
+                paths: study.paths_per_pixel,
+            };
+            let rendered = stills::render_level(&tracer, shot, level, 0, kind)?;
             let seconds = start.elapsed().as_secs_f64();
             let file = image_file_name(&scene.name, level_name);
             output::write_png(

@@ -93,6 +93,14 @@ enum Command {
         /// Diameter of the SQ circles, degrees of visual angle (the fovea).
         #[arg(long, default_value_t = 2.0)]
         foveal_deg: f64,
+        /// What --quality's rates buy: resolution (the paper's: primary rays per pixel,
+        /// each one's shading converged) or noise (path samples per pixel).
+        #[arg(long, value_enum, default_value_t = StimuliArg::Resolution)]
+        stimuli: StimuliArg,
+        /// With --stimuli resolution: light paths per display pixel, shared among its
+        /// primary rays (the same for every level, so that they differ in resolution only).
+        #[arg(long, default_value_t = stills::PATHS_PER_PIXEL, value_parser = clap::value_parser!(u32).range(1..=stills::MAX_PATHS_PER_PIXEL as i64))]
+        paths_per_pixel: u32,
         /// With --quality sq: also write the SQ mask as OUT_sq_mask.png.
         #[arg(long)]
         maps: bool,
@@ -271,6 +279,24 @@ const MAX_SPP: u32 = 1 << 20;
 
 /// Average samples per pixel of `attend render`'s budget when none is given.
 const DEFAULT_RENDER_SPP: u64 = 4;
+
+/// `still --stimuli`.
+#[derive(Clone, Copy, clap::ValueEnum)]
+enum StimuliArg {
+    /// Primary rays per pixel, each one's shading converged (the paper's).
+    Resolution,
+    /// Path samples per pixel.
+    Noise,
+}
+
+impl From<StimuliArg> for attend_study::config::Stimuli {
+    fn from(s: StimuliArg) -> Self {
+        match s {
+            StimuliArg::Resolution => Self::Resolution,
+            StimuliArg::Noise => Self::Noise,
+        }
+    }
+}
 
 /// A sample budget as given: per pixel (`--spp`) or per frame.
 #[derive(Clone, Copy, Debug)]
@@ -720,6 +746,8 @@ fn run(cli: Cli) -> Result<()> {
             hq_spp,
             lq_spp,
             foveal_deg,
+            stimuli,
+            paths_per_pixel,
             maps,
             seed,
             out,
@@ -801,8 +829,16 @@ fn run(cli: Cli) -> Result<()> {
                     },
                     other => bail!("--quality {other}: expected hq, lq or sq"),
                 };
-                let rendered =
-                    stills::render_level(&tracer, &shot, &level, shot.frames.nearest(t))?;
+                let rendered = stills::render_level(
+                    &tracer,
+                    &shot,
+                    &level,
+                    shot.frames.nearest(t),
+                    stills::Kind {
+                        stimuli: stimuli.into(),
+                        paths: paths_per_pixel,
+                    },
+                )?;
                 if let (true, Some(mask)) = (maps, &rendered.mask) {
                     let stem = out.with_extension("");
                     stills::write_mask(
@@ -831,7 +867,11 @@ fn run(cli: Cli) -> Result<()> {
             let render_start = Instant::now();
             let img = if spp < 1.0 {
                 // Below a sample a pixel: the LQ still's coarser image, reconstructed.
-                stills::uniform(&tracer, spp)?
+                let noise = stills::Kind {
+                    stimuli: attend_study::config::Stimuli::Noise,
+                    paths: 1,
+                };
+                stills::uniform(&tracer, spp, noise)?
             } else {
                 tracer.render_rate(spp, &|n| bar.inc(n as u64))
             };

@@ -2,40 +2,165 @@
 //! selective quality (SQ: LQ everywhere but HQ within a foveal circle around each task
 //! object).
 //!
-//! A *sampling rate* is samples per display pixel: the paper's 3072² samples on a 1024²
-//! display is 9 spp; 768² is 0.5625. Rates of at least one take that many samples per
-//! pixel on average (an evenly spread share of the pixels one more where the rate is
-//! fractional); rates below one render one sample per pixel of a coarser image
-//! (side × √rate) and reconstruct the display image by bilinear interpolation.
+//! A *sampling rate* is per display pixel: the paper's 3072² on a 1024² display is 9;
+//! 768² is 0.5625. What a rate buys is the study's [`Stimuli`]:
+//!
+//! * [`Stimuli::Resolution`] (the paper's): rates of at least one are primary rays, n×n
+//!   stratified at the centres of a pixel's n×n cells (n = √rate, rounded), and every
+//!   pixel takes the same number of light paths (`paths`, default [`PATHS_PER_PIXEL`])
+//!   shared among its primary rays — so that levels differ in spatial sampling (aliasing,
+//!   lost detail) and not in noise, as the paper's converged Radiance renders did;
+//! * [`Stimuli::Noise`]: rates are path samples per pixel on average (an evenly spread
+//!   share of the pixels one more where the rate is fractional).
+//!
+//! Rates below one render a coarser image (side × √rate) at one primary ray (converged,
+//! or one sample) per coarse pixel and reconstruct the display image bilinearly.
 
 use anyhow::{Result, bail};
 use attend_framework::NO_OBJECT;
 use attend_scene::Shot;
-use attend_study::config::Level;
+use attend_study::config::{Level, Stimuli};
 use attend_trace::integrator::takes_extra_sample;
 use attend_trace::{PathTracer, RenderedImage};
 use glam::{Vec2, Vec3};
+use rayon::prelude::*;
 
 /// Width of the blend at the rim of an SQ circle, as a share of its radius.
 pub const SQ_RIM_SHARE: f32 = 0.1;
+/// Light paths per display pixel of a resolution-type still, shared among its primary
+/// rays (our choice: a sixteenth of a one-path image's noise, below what the paper's
+/// display shows at a glance; the paper's Radiance renders were converged).
+pub const PATHS_PER_PIXEL: u32 = 256;
+/// Most light paths per pixel (`--paths-per-pixel`, `paths_per_pixel`): each primary ray's
+/// paths take sample indices of their own below it.
+pub const MAX_PATHS_PER_PIXEL: u32 = 65536;
 
-/// Renders `tracer`'s full image at `rate` samples per display pixel.
-pub fn uniform(tracer: &PathTracer, rate: f64) -> Result<RenderedImage> {
+/// One display pixel rendered: its colour, samples (light paths) and rays.
+#[derive(Clone, Copy)]
+struct Pixel {
+    color: Vec3,
+    samples: u64,
+    rays: u64,
+    invalid: u64,
+}
+
+/// The mean of `paths` light paths along the primary ray through film position `pos` of
+/// pixel (`x`, `y`); `ray` numbers it among the pixel's primary rays (its paths use
+/// sample indices of their own).
+fn shaded_ray(tracer: &PathTracer, x: u32, y: u32, pos: Vec2, ray: u32, paths: u32) -> Pixel {
+    let (mut sum, mut rays, mut invalid) = (Vec3::ZERO, 0u64, 0u64);
+    for k in 0..paths {
+        let smp = tracer.sample_at(x, y, pos, ray * MAX_PATHS_PER_PIXEL + k);
+        sum += smp.radiance;
+        rays += smp.rays as u64;
+        invalid += smp.invalid as u64;
+    }
+    Pixel {
+        color: sum / paths as f32,
+        samples: paths as u64,
+        rays,
+        invalid,
+    }
+}
+
+/// Pixel (`x`, `y`) at `rate` (≥ 1) as `stimuli` spend it (`paths` per pixel for
+/// resolution stimuli).
+fn pixel(tracer: &PathTracer, x: u32, y: u32, rate: f64, kind: Kind) -> Pixel {
+    match kind.stimuli {
+        Stimuli::Resolution => {
+            let side = (rate.sqrt().round() as u32).max(1);
+            let rays = side * side;
+            // The pixel's paths dealt out among its rays (each at least one).
+            let per_ray = |r: u32| (kind.paths / rays + u32::from(r < kind.paths % rays)).max(1);
+            let mut out = Pixel {
+                color: Vec3::ZERO,
+                samples: 0,
+                rays: 0,
+                invalid: 0,
+            };
+            for j in 0..side {
+                for i in 0..side {
+                    let pos = Vec2::new(
+                        x as f32 + (i as f32 + 0.5) / side as f32,
+                        y as f32 + (j as f32 + 0.5) / side as f32,
+                    );
+                    let r = j * side + i;
+                    let p = shaded_ray(tracer, x, y, pos, r, per_ray(r));
+                    out.color += p.color * p.samples as f32;
+                    out.samples += p.samples;
+                    out.rays += p.rays;
+                    out.invalid += p.invalid;
+                }
+            }
+            // Each path weighs the same, whichever ray it follows.
+            out.color /= out.samples as f32;
+            out
+        }
+        Stimuli::Noise => {
+            let (whole, share) = (rate.floor() as u32, rate.fract());
+            let n = (whole + u32::from(takes_extra_sample(x, y, share))).max(1);
+            let (mut sum, mut rays, mut invalid) = (Vec3::ZERO, 0u64, 0u64);
+            for k in 0..n {
+                let smp = tracer.sample(x, y, k);
+                sum += smp.radiance;
+                rays += smp.rays as u64;
+                invalid += smp.invalid as u64;
+            }
+            Pixel {
+                color: sum / n as f32,
+                samples: n as u64,
+                rays,
+                invalid,
+            }
+        }
+    }
+}
+
+/// What a still's rates buy: the stimuli, and light paths per pixel for resolution ones.
+#[derive(Clone, Copy, Debug)]
+pub struct Kind {
+    /// Resolution or noise.
+    pub stimuli: Stimuli,
+    /// Light paths per display pixel (resolution stimuli).
+    pub paths: u32,
+}
+
+/// Every pixel of `tracer`'s image at `rate` (≥ 1), in parallel.
+fn full(tracer: &PathTracer, rate: f64, kind: Kind) -> RenderedImage {
+    let [w, h] = tracer.camera().size;
+    let pixels: Vec<Pixel> = (0..w as usize * h as usize)
+        .into_par_iter()
+        .map(|i| pixel(tracer, i as u32 % w, i as u32 / w, rate, kind))
+        .collect();
+    RenderedImage {
+        size: [w, h],
+        pixels: pixels.iter().map(|p| p.color).collect(),
+        samples: pixels.iter().map(|p| p.samples).sum(),
+        rays: pixels.iter().map(|p| p.rays).sum(),
+        invalid: pixels.iter().map(|p| p.invalid).sum(),
+    }
+}
+
+/// Renders `tracer`'s full image at `rate` per display pixel, as `kind` spends it.
+pub fn uniform(tracer: &PathTracer, rate: f64, kind: Kind) -> Result<RenderedImage> {
     if !(rate > 0.0 && rate.is_finite()) {
         bail!("sampling rate {rate}: expected a positive number of samples per pixel");
     }
     let [w, h] = tracer.camera().size;
     if rate >= 1.0 {
-        return Ok(tracer.render_rate(rate, &|_| {}));
+        return Ok(match kind.stimuli {
+            Stimuli::Noise => tracer.render_rate(rate, &|_| {}),
+            Stimuli::Resolution => full(tracer, rate, kind),
+        });
     }
-    // A coarser image, one sample per coarse pixel, upsampled bilinearly.
+    // A coarser image, one primary ray per coarse pixel, upsampled bilinearly.
     let s = rate.sqrt();
     let (cw, ch) = (
         ((w as f64 * s).round() as u32).max(1),
         ((h as f64 * s).round() as u32).max(1),
     );
     let coarse_camera = attend_trace::Camera::new(tracer.camera().view, [cw, ch]);
-    let coarse = tracer.with_camera(coarse_camera).render(1, &|_| {});
+    let coarse = full(&tracer.with_camera(coarse_camera), 1.0, kind);
     let at = |x: i64, y: i64| {
         coarse.pixels[(y.clamp(0, ch as i64 - 1) * cw as i64 + x.clamp(0, cw as i64 - 1)) as usize]
     };
@@ -102,57 +227,47 @@ pub fn sq_mask(size: [u32; 2], centres: &[Vec2], radius_px: f32) -> Vec<f32> {
         .collect()
 }
 
-/// SQ: the LQ image with HQ samples blended in where `mask` > 0.
+/// SQ: the LQ image with HQ pixels blended in where `mask` > 0.
 pub fn selective(
     tracer: &PathTracer,
     lq: &RenderedImage,
     hq_rate: f64,
     mask: &[f32],
+    kind: Kind,
 ) -> Result<RenderedImage> {
     if !(hq_rate >= 1.0 && hq_rate.is_finite()) {
         bail!("HQ rate {hq_rate}: SQ needs at least one sample per pixel inside the circles");
     }
-    let (whole, share) = (hq_rate.floor() as u32, hq_rate.fract());
     let [w, _] = tracer.camera().size;
-    use rayon::prelude::*;
-    // Each circle pixel's HQ mean with its samples and rays.
-    let hq: Vec<Option<(Vec3, u64, u64)>> = mask
+    let hq: Vec<Option<Pixel>> = mask
         .par_iter()
         .enumerate()
         .map(|(i, &m)| {
             (m > 0.0).then(|| {
                 let (x, y) = ((i % w as usize) as u32, (i / w as usize) as u32);
-                let n = whole + u32::from(takes_extra_sample(x, y, share));
-                let (mut sum, mut rays) = (Vec3::ZERO, 0u64);
-                for k in 0..n {
-                    let smp = tracer.sample(x, y, k);
-                    sum += smp.radiance;
-                    rays += smp.rays as u64;
-                }
-                (sum / n as f32, n as u64, rays)
+                pixel(tracer, x, y, hq_rate, kind)
             })
         })
         .collect();
-    let (extra, extra_rays) = hq
-        .iter()
-        .flatten()
-        .fold((0, 0), |(s, r), &(_, n, rays)| (s + n, r + rays));
+    let extra = hq.iter().flatten().fold((0, 0, 0), |(s, r, v), p| {
+        (s + p.samples, r + p.rays, v + p.invalid)
+    });
     let pixels = lq
         .pixels
         .iter()
         .zip(&hq)
         .zip(mask)
         .map(|((l, h), &m)| match h {
-            Some((h, _, _)) => l.lerp(*h, m),
+            Some(h) => l.lerp(h.color, m),
             None => *l,
         })
         .collect();
     Ok(RenderedImage {
         size: lq.size,
         pixels,
-        samples: lq.samples + extra,
-        rays: lq.rays + extra_rays,
-        invalid: lq.invalid,
+        samples: lq.samples + extra.0,
+        rays: lq.rays + extra.1,
+        invalid: lq.invalid + extra.2,
     })
 }
 
@@ -172,10 +287,11 @@ pub fn render_level(
     shot: &Shot,
     level: &Level,
     frame: u32,
+    kind: Kind,
 ) -> Result<LevelStill> {
     match *level {
         Level::Uniform { spp } => Ok(LevelStill {
-            still: uniform(tracer, spp)?,
+            still: uniform(tracer, spp, kind)?,
             mask: None,
         }),
         Level::Selective {
@@ -196,8 +312,8 @@ pub fn render_level(
                 );
             }
             let mask = sq_mask(size, &centres, radius);
-            let lq = uniform(tracer, spp)?;
-            let still = selective(tracer, &lq, foveal_spp, &mask)?;
+            let lq = uniform(tracer, spp, kind)?;
+            let still = selective(tracer, &lq, foveal_spp, &mask, kind)?;
             Ok(LevelStill {
                 still,
                 mask: Some(mask),

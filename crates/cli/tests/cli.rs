@@ -475,45 +475,61 @@ fn exr_ok(path: &std::path::Path) -> bool {
     .is_ok()
 }
 
+/// The experiment's stills of both kinds: noise (a rate is path samples per pixel) and
+/// resolution (a rate is primary rays per pixel, each pixel the same light paths).
 #[test]
 fn experiment_stills_hq_lq_sq() {
     let d = temp("stills");
-    let mut samples = Vec::new();
-    for q in ["hq", "lq", "sq"] {
-        let out = d.join(format!("{q}.exr"));
-        let mut args = vec![
-            "still",
-            "builtin:demo",
-            "--quality",
-            q,
-            "--size",
-            "64x48",
-            "--lq-spp",
-            "0.5625",
-            "--out",
-            out.to_str().unwrap(),
-        ];
-        if q == "sq" {
-            args.push("--maps");
+    for (stimuli, paths) in [("noise", 1u64), ("resolution", 18)] {
+        let mut samples = Vec::new();
+        for q in ["hq", "lq", "sq"] {
+            let out = d.join(format!("{q}.exr"));
+            let paths_arg = paths.to_string();
+            let mut args = vec![
+                "still",
+                "builtin:demo",
+                "--quality",
+                q,
+                "--size",
+                "64x48",
+                "--lq-spp",
+                "0.5625",
+                "--stimuli",
+                stimuli,
+                "--paths-per-pixel",
+                &paths_arg,
+                "--out",
+                out.to_str().unwrap(),
+            ];
+            if q == "sq" {
+                args.push("--maps");
+            }
+            let (ok, stdout, err) = attend(&args);
+            assert!(ok, "{err}");
+            // "… HQ still, 64×48, 27648 samples (9.000 per pixel), … s"
+            let words: Vec<&str> = stdout.split_whitespace().collect();
+            let k = words
+                .iter()
+                .position(|w| *w == "samples")
+                .expect("a sample count");
+            let n: u64 = words[k - 1].parse().unwrap();
+            samples.push(n);
         }
-        let (ok, stdout, err) = attend(&args);
-        assert!(ok, "{err}");
-        // "… HQ still, 64×48, 27648 samples (9.000 per pixel), … s"
-        let words: Vec<&str> = stdout.split_whitespace().collect();
-        let k = words
-            .iter()
-            .position(|w| *w == "samples")
-            .expect("a sample count");
-        let n: u64 = words[k - 1].parse().unwrap();
-        samples.push(n);
+        if stimuli == "noise" {
+            // HQ: 9 spp on 64×48; LQ: one sample per pixel of a 48×36 image (rate 0.5625).
+            assert_eq!(samples[0], 9 * 64 * 48);
+            assert_eq!(samples[1], 48 * 36);
+        } else {
+            // 18 paths a pixel whatever the level: HQ's 9 rays 2 each; LQ's coarse pixel
+            // one ray with 18.
+            assert_eq!(samples[0], 18 * 64 * 48);
+            assert_eq!(samples[1], 18 * 48 * 36);
+        }
+        assert!(
+            samples[2] > samples[1] && samples[2] < samples[0],
+            "{stimuli}: {samples:?}"
+        );
     }
-    // HQ: 9 spp on 64×48; LQ: one sample per pixel of a 48×36 image (rate 0.5625).
-    assert_eq!(samples[0], 9 * 64 * 48);
-    assert_eq!(samples[1], 48 * 36);
-    assert!(
-        samples[2] > samples[1] && samples[2] < samples[0],
-        "{samples:?}"
-    );
     assert!(d.join("sq_sq_mask.png").is_file());
     let (ok, _, err) = attend(&[
         "still",

@@ -34,7 +34,7 @@ fn prepare(dir: &Path) -> PathBuf {
     let study = dir.join("study.toml");
     std::fs::write(
         &study,
-        "title = \"Counting teapots\"\nsize = [96, 72]\nseed = 1\n\n[[scenes]]\nname = \"office\"\nshot = \"builtin:demo\"\n\n[levels]\nHQ = { spp = 4 }\nSQ = { spp = 1, foveal_spp = 4 }\n",
+        "title = \"Counting teapots\"\nsize = [96, 72]\nseed = 1\npaths_per_pixel = 8\n\n[[scenes]]\nname = \"office\"\nshot = \"builtin:demo\"\n\n[levels]\nHQ = { spp = 4 }\nSQ = { spp = 1, foveal_spp = 4 }\n",
     )
     .unwrap();
     let out = dir.join("study");
@@ -51,6 +51,7 @@ fn prepare(dir: &Path) -> PathBuf {
         String::from_utf8_lossy(&o.stderr)
     );
     let text = String::from_utf8_lossy(&o.stdout);
+    assert!(text.contains("stimuli: resolution (the paper's)"), "{text}");
     for level in ["HQ", "LQ", "SQ"] {
         assert!(
             text.contains(level),

@@ -7,6 +7,9 @@
 //! display_seconds = 2.0       # paper §3: each image shown for 2 s
 //! fixation_seconds = 1.0      # the blank screen with a fixation cross before each image
 //! size = [1024, 1024]         # display resolution of the stills (default: the shot's)
+//! stimuli = "resolution"      # the paper's: a rate is primary rays per pixel, every pixel
+//!                             # the same light paths; "noise": a rate is path samples
+//! paths_per_pixel = 256       # resolution stimuli: light paths per display pixel
 //!
 //! [[scenes]]                  # one or two: the first image shows the first scene,
 //! name = "office_a"           # the second image the second (paper: two arrangements
@@ -58,6 +61,28 @@ pub enum Task {
     Count,
     /// Free viewing; nothing is asked after each image.
     Free,
+}
+
+/// What a level's sampling rate buys (`stimuli` in the study file).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Stimuli {
+    /// The paper's: a rate is primary rays per display pixel (stratified, n×n for n²;
+    /// below one, a coarser image reconstructed), each primary hit's shading converged,
+    /// so that levels differ only in spatial sampling — aliasing and lost detail — as the
+    /// paper's Radiance renders at 3072² and 1024² did.
+    #[default]
+    Resolution,
+    /// A rate is path samples per pixel: the lower levels are also noisier, which the
+    /// paper's participants never saw.
+    Noise,
+}
+
+impl Stimuli {
+    /// What studies prepared before the choice existed used.
+    pub fn before_the_choice() -> Stimuli {
+        Stimuli::Noise
+    }
 }
 
 /// How one quality level is rendered.
@@ -147,6 +172,20 @@ pub struct Study {
     pub conditions: Vec<Condition>,
     /// The two levels shown side by side in the forced choice (high first).
     pub forced_choice: [String; 2],
+    /// What the levels' rates buy.
+    #[serde(default = "Stimuli::before_the_choice")]
+    pub stimuli: Stimuli,
+    /// Light paths per display pixel of resolution stimuli, shared among its primary
+    /// rays.
+    #[serde(default = "default_paths_per_pixel")]
+    pub paths_per_pixel: u32,
+}
+
+/// Light paths per display pixel of resolution stimuli when the study file gives none.
+pub const DEFAULT_PATHS_PER_PIXEL: u32 = 256;
+
+fn default_paths_per_pixel() -> u32 {
+    DEFAULT_PATHS_PER_PIXEL
 }
 
 #[derive(Deserialize)]
@@ -166,6 +205,8 @@ struct RawStudy {
     levels: BTreeMap<String, RawLevel>,
     conditions: Option<Vec<RawCondition>>,
     forced_choice: Option<[String; 2]>,
+    stimuli: Option<Stimuli>,
+    paths_per_pixel: Option<u32>,
 }
 
 #[derive(Deserialize)]
@@ -262,6 +303,13 @@ impl Study {
                     "{key} = {v}: expected seconds between {min} and {MAX_SCREEN_SECONDS}"
                 ));
             }
+        }
+        if let Some(p) = raw.paths_per_pixel
+            && !(1..=65536).contains(&p)
+        {
+            return Err(format!(
+                "paths_per_pixel = {p}: expected 1 to 65536 light paths per pixel"
+            ));
         }
         if let Some([w, h]) = raw.size
             && (!(1..=16384).contains(&w) || !(1..=16384).contains(&h))
@@ -440,6 +488,8 @@ impl Study {
             levels,
             conditions,
             forced_choice,
+            stimuli: raw.stimuli.unwrap_or_default(),
+            paths_per_pixel: raw.paths_per_pixel.unwrap_or(DEFAULT_PATHS_PER_PIXEL),
         })
     }
 

@@ -286,10 +286,22 @@ impl<'a> PathTracer<'a> {
 
     /// Sample `index` of pixel (x, y): jittered camera ray, full path.
     pub fn sample(&self, x: u32, y: u32, index: u32) -> PixelSample {
+        self.sample_through(x, y, None, index)
+    }
+
+    /// Sample `index` of pixel (x, y) along the camera ray through film position `pos`
+    /// (pixels from the top-left corner) instead of a jittered one: the light paths of a
+    /// fixed primary ray, as a renderer that converges shading per primary hit takes.
+    pub fn sample_at(&self, x: u32, y: u32, pos: Vec2, index: u32) -> PixelSample {
+        self.sample_through(x, y, Some(pos), index)
+    }
+
+    fn sample_through(&self, x: u32, y: u32, pos: Option<Vec2>, index: u32) -> PixelSample {
         let pixel = y * self.camera.size[0] + x;
         let mut s = self.key(pixel, index).stream();
         let (jx, jy) = s.next_2d();
-        let (o, d) = self.camera.ray(Vec2::new(x as f32 + jx, y as f32 + jy));
+        let pos = pos.unwrap_or(Vec2::new(x as f32 + jx, y as f32 + jy));
+        let (o, d) = self.camera.ray(pos);
         let mut out = self.trace(o, d, &mut s);
         if !out.radiance.is_finite() {
             out.radiance = Vec3::ZERO;
