@@ -173,7 +173,7 @@ pub fn serve(dir: &Path, bind: SocketAddr) -> Result<()> {
     );
     use std::io::Write;
     std::io::stdout().flush()?;
-    running.wait();
+    running.wait()?;
     Ok(())
 }
 

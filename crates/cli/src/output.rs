@@ -127,6 +127,21 @@ pub fn write_png(path: &Path, pixels: &[Vec3], [w, h]: [u32; 2], exposure_ev: f3
     write_atomic(path, &png)
 }
 
+/// A `width × height` scalar map as false-colour PNG bytes (the caller writes them,
+/// atomically); `scale` as [`attend_perception::colormap::false_colour_rgb`].
+pub fn false_colour_png(values: &[f32], w: u32, h: u32, scale: Option<f32>) -> Result<Vec<u8>> {
+    let rgb = attend_perception::colormap::false_colour_rgb(values, scale);
+    let mut png = Vec::new();
+    image::ImageEncoder::write_image(
+        image::codecs::png::PngEncoder::new(&mut png),
+        &rgb,
+        w,
+        h,
+        image::ExtendedColorType::Rgb8,
+    )?;
+    Ok(png)
+}
+
 /// How attend writes EXR: ZIP-compressed scan lines in increasing order, compressed on
 /// this thread — parallel compression would store the blocks in completion order and
 /// make the bytes of identical images differ between runs.

@@ -4,11 +4,11 @@ use std::fmt::Write as _;
 use std::path::Path;
 use std::time::Instant;
 
+use crate::output::false_colour_png;
 use anyhow::{Context, Result, bail};
 use attend_framework::{
     Frame, FrameSettings, Mode, Primary, Quality, Renderer, Shaded, render_frame_with_progress,
 };
-use attend_perception::colormap::false_colour_png;
 use attend_perception::{Accuracy, Viewing};
 use attend_scene::{Shot, ViewingSpec};
 use attend_trace::{Camera, MeshBvhs, PathTracer, TraceSettings};

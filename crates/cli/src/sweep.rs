@@ -510,15 +510,10 @@ pub fn sweep(job: &SweepJob, log: &mut dyn std::io::Write) -> Result<String> {
             if seed == 0 {
                 let stem = format!("{}_{}", mode_name(mode), budget_tag(budget, job.unit));
                 write_png(&images.join(format!("{stem}.png")), &test.pixels, size)?;
-                let flip = attend_perception::colormap::false_colour_png(
-                    &c.flip_ldr_map,
-                    size[0],
-                    size[1],
-                    Some(1.0),
-                )?;
+                let flip =
+                    crate::output::false_colour_png(&c.flip_ldr_map, size[0], size[1], Some(1.0))?;
                 output::write_atomic(&images.join(format!("{stem}_flip.png")), &flip)?;
-                let spp =
-                    attend_perception::colormap::false_colour_png(&worth, size[0], size[1], None)?;
+                let spp = crate::output::false_colour_png(&worth, size[0], size[1], None)?;
                 output::write_atomic(&images.join(format!("{stem}_spp.png")), &spp)?;
             }
         }

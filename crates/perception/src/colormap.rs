@@ -28,15 +28,10 @@ pub fn false_colour(v: f32, scale: f32) -> [u8; 3] {
     std::array::from_fn(|c| (a[c] as f32 + (b[c] as f32 - a[c] as f32) * f).round() as u8)
 }
 
-/// Encodes a `width × height` map as a false-colour PNG (bytes; the caller writes them,
-/// atomically). `scale` = the value shown at the top of the ramp; `None` uses the map's
-/// maximum.
-pub fn false_colour_png(
-    values: &[f32],
-    width: u32,
-    height: u32,
-    scale: Option<f32>,
-) -> Result<Vec<u8>, image::ImageError> {
+/// The RGB bytes (3 per value, row by row as `values`) of a map in false colour.
+/// `scale` = the value shown at the top of the ramp; `None` uses the map's largest
+/// finite value.
+pub fn false_colour_rgb(values: &[f32], scale: Option<f32>) -> Vec<u8> {
     let scale = scale.unwrap_or_else(|| {
         values
             .iter()
@@ -44,19 +39,10 @@ pub fn false_colour_png(
             .filter(|v| v.is_finite())
             .fold(0.0, f32::max)
     });
-    let rgb: Vec<u8> = values
+    values
         .iter()
         .flat_map(|&v| false_colour(v, scale))
-        .collect();
-    let mut png = Vec::new();
-    image::ImageEncoder::write_image(
-        image::codecs::png::PngEncoder::new(&mut png),
-        &rgb,
-        width,
-        height,
-        image::ExtendedColorType::Rgb8,
-    )?;
-    Ok(png)
+        .collect()
 }
 
 #[cfg(test)]
@@ -76,7 +62,11 @@ mod tests {
             assert!(l >= prev - 0.5, "brightness must not fall along the ramp");
             prev = l;
         }
-        let png = false_colour_png(&[0.0, 0.5, 1.0, 2.0], 2, 2, None).unwrap();
-        assert_eq!(&png[1..4], b"PNG");
+        // Without a scale the largest value is the top of the ramp.
+        let rgb = false_colour_rgb(&[0.0, 0.5, 1.0, 2.0], None);
+        assert_eq!(rgb.len(), 12);
+        assert_eq!(rgb[..3], RAMP[0]);
+        assert_eq!(rgb[9..], RAMP[4]);
+        assert_eq!(rgb[6..9], false_colour(0.5, 1.0));
     }
 }

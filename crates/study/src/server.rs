@@ -2,28 +2,45 @@
 //! HTTP/1.1, answers stored in the study's SQLite database.
 //!
 //! Safety: it binds loopback unless told otherwise; it serves only its built-in pages and
-//! the images the manifest lists, addressed by number (so no path from a request ever
-//! reaches the file system, and image URLs do not reveal their quality level); request
-//! bodies are limited to [`MAX_BODY_BYTES`], parsed strictly and range-checked.
+//! the images the manifest lists, addressed per participant and stage (so no path from a
+//! request ever reaches the file system, and image URLs do not reveal their quality
+//! level); request bodies are limited to [`MAX_BODY_BYTES`], parsed strictly and
+//! range-checked. The transport is hyper on tokio, made for hostile networks: headers
+//! are capped at [`MAX_HEADER_BYTES`] and [`MAX_HEADERS`] and must arrive within
+//! [`HEADER_TIMEOUT_S`], a body within [`BODY_TIMEOUT_S`]; a connection that moves no
+//! byte for [`IDLE_TIMEOUT_S`] or lives past [`MAX_CONNECTION_S`] is closed; at most
+//! [`MAX_CONNECTIONS`] are open at once, [`MAX_CONNECTIONS_PER_ADDRESS`] from one
+//! address; a declared body length is never allocated, and an unread body closes the
+//! connection instead of being drained.
 //!
 //! API (all JSON):
 //! * `GET /api/study`: the texts and timings of the study.
 //! * `POST /api/participants` `{"consent": true, "screen": {...}}` → `{"id": ...}`.
 //! * `GET /api/participants/ID`: where the participant is, with the URLs they need.
+//! * `GET /api/participants/ID/images/SLOT`: an image the current stage shows.
 //! * `POST /api/participants/ID/exposures/P`: image P is going up.
 //! * `POST /api/participants/ID/trials/P` `{"count", "display_ms", "frames", "decode_ms"}`.
 //! * `POST /api/participants/ID/questionnaire` `{...}`.
 //! * `POST /api/participants/ID/forced/P` `{"side": "left" | "right"}`.
 
-use std::io::Read;
-use std::net::SocketAddr;
+use std::collections::HashMap;
+use std::convert::Infallible;
+use std::net::{IpAddr, SocketAddr};
 use std::path::{Path, PathBuf};
+use std::pin::Pin;
+use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
+use std::task::{Context, Poll};
 use std::thread::JoinHandle;
+use std::time::{Duration, Instant};
 
+use http_body_util::{BodyExt, Full, Limited};
+use hyper::body::{Bytes, Incoming};
+use hyper::header::{CONTENT_LENGTH, CONTENT_TYPE, HeaderMap, HeaderValue, USER_AGENT};
+use hyper::{Method, Request, Response, StatusCode};
 use serde::Deserialize;
 use serde_json::{Value, json};
-use tiny_http::{Header, Method, Request, Response};
+use tokio::io::{AsyncRead, AsyncWrite, ReadBuf};
 
 use crate::Error;
 use crate::config::Task;
@@ -37,8 +54,34 @@ pub const MAX_BODY_BYTES: usize = 16 * 1024;
 pub const MAX_REMARKS_CHARS: usize = 2000;
 /// Longest user-agent string stored, in characters.
 pub const MAX_USER_AGENT_CHARS: usize = 512;
-/// Threads answering requests.
+/// Threads answering requests (the runtime's workers; database work runs beside them on
+/// at most [`BLOCKING_THREADS`]).
 pub const WORKERS: usize = 4;
+/// Threads for the database and file work of requests.
+pub const BLOCKING_THREADS: usize = 8;
+/// Largest request head (request line and headers), bytes; past it, 431. The pages send
+/// well under 2 KiB.
+pub const MAX_HEADER_BYTES: usize = 16 * 1024;
+/// Most header fields in a request; past it, 431.
+pub const MAX_HEADERS: usize = 64;
+/// Seconds a client has to send a request's head, from when the connection is ready for
+/// it.
+pub const HEADER_TIMEOUT_S: u64 = 10;
+/// Seconds a client has to send a request's body once its head has arrived; past it, 408.
+pub const BODY_TIMEOUT_S: u64 = 10;
+/// A connection that moves no byte either way for this many seconds is closed (a client
+/// that stops reading its responses, or stops sending).
+pub const IDLE_TIMEOUT_S: u64 = 30;
+/// The longest a connection may stay open, seconds, busy or not (a client trickling
+/// bytes to stay under the idle timeout).
+pub const MAX_CONNECTION_S: u64 = 300;
+/// Most connections open at once; one past it is closed on arrival.
+pub const MAX_CONNECTIONS: usize = 1024;
+/// Most connections open at once from one address (a browser opens up to 6 per host; a
+/// lab of machines behind one NAT address shares it).
+pub const MAX_CONNECTIONS_PER_ADDRESS: usize = 64;
+/// Seconds open connections get to finish their requests when the server shuts down.
+pub const SHUTDOWN_GRACE_S: u64 = 5;
 /// Most participants one network address may create within [`JOIN_WINDOW_S`] (our
 /// choice: a lab's machines start a participant every few minutes each; a script
 /// flooding the database with participants, or fishing for a condition, is stopped).
@@ -70,14 +113,16 @@ struct State {
     /// The byte length every image is served at (see [`padded_png`]).
     image_bytes: usize,
     /// When each address created its recent participants.
-    joins: Mutex<std::collections::HashMap<std::net::IpAddr, Vec<std::time::Instant>>>,
+    joins: Mutex<HashMap<IpAddr, Vec<Instant>>>,
+    /// Open connections per address.
+    connections: Mutex<HashMap<IpAddr, usize>>,
 }
 
 /// A running server.
 pub struct Running {
-    server: Arc<tiny_http::Server>,
     addr: SocketAddr,
-    workers: Vec<JoinHandle<()>>,
+    stop: tokio::sync::watch::Sender<bool>,
+    thread: Option<JoinHandle<Result<(), Error>>>,
 }
 
 impl Running {
@@ -86,37 +131,53 @@ impl Running {
         self.addr
     }
 
-    /// Blocks until the server stops.
-    pub fn wait(mut self) {
-        for w in self.workers.drain(..) {
-            let _ = w.join();
-        }
+    /// Blocks until the server stops; an error if it stopped because it failed.
+    pub fn wait(mut self) -> Result<(), Error> {
+        self.join()
     }
 
-    /// Stops accepting requests and waits for the workers.
-    pub fn shutdown(mut self) {
-        for _ in 0..self.workers.len() {
-            self.server.unblock();
+    /// Stops accepting connections, lets open ones finish their requests (at most
+    /// [`SHUTDOWN_GRACE_S`]) and waits for the server to stop.
+    pub fn shutdown(mut self) -> Result<(), Error> {
+        let _ = self.stop.send(true);
+        self.join()
+    }
+
+    fn join(&mut self) -> Result<(), Error> {
+        match self.thread.take().map(JoinHandle::join) {
+            Some(Ok(result)) => result,
+            Some(Err(_)) => Err(Error::Serve {
+                addr: self.addr.to_string(),
+                message: "the server's thread panicked".into(),
+            }),
+            None => Ok(()),
         }
-        for w in self.workers.drain(..) {
-            let _ = w.join();
-        }
+    }
+}
+
+impl Drop for Running {
+    fn drop(&mut self) {
+        let _ = self.stop.send(true);
+        let _ = self.join();
     }
 }
 
 /// Starts serving the study folder `dir` on `bind`.
 pub fn serve(dir: &Path, bind: SocketAddr) -> Result<Running, Error> {
+    let serve_error = |message: String| Error::Serve {
+        addr: bind.to_string(),
+        message,
+    };
     let manifest = Manifest::load(dir)?;
     let db = Responses::open(&dir.join(DATABASE_FILE))?;
-    let server = tiny_http::Server::http(bind).map_err(|e| Error::Serve {
-        addr: bind.to_string(),
-        message: e.to_string(),
-    })?;
-    let addr = server.server_addr().to_ip().ok_or_else(|| Error::Serve {
-        addr: bind.to_string(),
-        message: "not an IP socket".into(),
-    })?;
-    let server = Arc::new(server);
+    // Bound here, so that a port in use is an error of this call.
+    let listener = std::net::TcpListener::bind(bind).map_err(|e| serve_error(e.to_string()))?;
+    listener
+        .set_nonblocking(true)
+        .map_err(|e| serve_error(e.to_string()))?;
+    let addr = listener
+        .local_addr()
+        .map_err(|e| serve_error(e.to_string()))?;
     // Every image is served padded to one length: the longest file plus a padding
     // chunk's 12 bytes of framing, so that each has room for one.
     let mut longest = 0;
@@ -130,27 +191,237 @@ pub fn serve(dir: &Path, bind: SocketAddr) -> Result<Running, Error> {
     }
     let state = Arc::new(State {
         image_bytes: longest + PNG_CHUNK_FRAMING,
-        joins: Mutex::new(std::collections::HashMap::new()),
+        joins: Mutex::new(HashMap::new()),
+        connections: Mutex::new(HashMap::new()),
         manifest,
         dir: dir.to_path_buf(),
         db: Mutex::new(db),
     });
-    let workers = (0..WORKERS)
-        .map(|_| {
-            let server = Arc::clone(&server);
-            let state = Arc::clone(&state);
-            std::thread::spawn(move || {
-                while let Ok(request) = server.recv() {
-                    handle(&state, request);
-                }
-            })
-        })
-        .collect();
+    let runtime = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(WORKERS)
+        .max_blocking_threads(BLOCKING_THREADS)
+        .thread_name("attend-study")
+        .enable_all()
+        .build()
+        .map_err(|e| serve_error(format!("cannot start the server's threads: {e}")))?;
+    let (stop, stopped) = tokio::sync::watch::channel(false);
+    let thread = std::thread::Builder::new()
+        .name("attend-study-accept".into())
+        .spawn(move || runtime.block_on(accept(listener, state, stopped)))
+        .map_err(|e| serve_error(format!("cannot start the server's thread: {e}")))?;
     Ok(Running {
-        server,
         addr,
-        workers,
+        stop,
+        thread: Some(thread),
     })
+}
+
+/// Whether an error from `accept` concerns only the connection being accepted or a
+/// momentary shortage (descriptors, buffers), after which accepting can go on.
+fn accept_error_is_transient(e: &std::io::Error) -> bool {
+    use std::io::ErrorKind::*;
+    matches!(
+        e.kind(),
+        ConnectionAborted
+            | ConnectionReset
+            | ConnectionRefused
+            | Interrupted
+            | WouldBlock
+            | TimedOut
+    ) || matches!(
+        e.raw_os_error(),
+        // EMFILE, ENFILE, ENOBUFS, ENOMEM (Linux numbering; elsewhere never matched).
+        Some(24 | 23 | 105 | 12)
+    )
+}
+
+/// Accepts connections until told to stop, then gives open ones [`SHUTDOWN_GRACE_S`] to
+/// finish.
+async fn accept(
+    listener: std::net::TcpListener,
+    state: Arc<State>,
+    mut stopped: tokio::sync::watch::Receiver<bool>,
+) -> Result<(), Error> {
+    let addr = listener
+        .local_addr()
+        .map(|a| a.to_string())
+        .unwrap_or_default();
+    let listener = tokio::net::TcpListener::from_std(listener).map_err(|e| Error::Serve {
+        addr: addr.clone(),
+        message: e.to_string(),
+    })?;
+    let open = Arc::new(tokio::sync::Semaphore::new(MAX_CONNECTIONS));
+    let mut connections = tokio::task::JoinSet::new();
+    loop {
+        tokio::select! {
+            _ = stopped.changed() => break,
+            // Reap finished connections as they end, so the set stays small.
+            Some(_) = connections.join_next(), if !connections.is_empty() => {}
+            accepted = listener.accept() => {
+                let (stream, peer) = match accepted {
+                    Ok(a) => a,
+                    Err(e) if accept_error_is_transient(&e) => {
+                        tokio::time::sleep(Duration::from_millis(50)).await;
+                        continue;
+                    }
+                    Err(e) => {
+                        return Err(Error::Serve { addr, message: format!("accepting connections failed: {e}") });
+                    }
+                };
+                let Ok(permit) = Arc::clone(&open).try_acquire_owned() else {
+                    continue; // over the cap: dropped, so closed at once
+                };
+                let Some(slot) = AddressSlot::take(&state, peer.ip()) else {
+                    continue;
+                };
+                connections.spawn(connection(stream, peer, Arc::clone(&state), stopped.clone(), (permit, slot)));
+            }
+        }
+    }
+    let grace = Duration::from_secs(SHUTDOWN_GRACE_S);
+    let _ = tokio::time::timeout(grace + Duration::from_secs(1), async {
+        while connections.join_next().await.is_some() {}
+    })
+    .await;
+    connections.abort_all();
+    Ok(())
+}
+
+/// One connection's place in the per-address count, given back when it closes.
+struct AddressSlot {
+    state: Arc<State>,
+    ip: IpAddr,
+}
+
+impl AddressSlot {
+    fn take(state: &Arc<State>, ip: IpAddr) -> Option<AddressSlot> {
+        let mut open = state.connections.lock().unwrap_or_else(|p| p.into_inner());
+        let n = open.entry(ip).or_default();
+        if *n >= MAX_CONNECTIONS_PER_ADDRESS {
+            return None;
+        }
+        *n += 1;
+        Some(AddressSlot {
+            state: Arc::clone(state),
+            ip,
+        })
+    }
+}
+
+impl Drop for AddressSlot {
+    fn drop(&mut self) {
+        let mut open = self
+            .state
+            .connections
+            .lock()
+            .unwrap_or_else(|p| p.into_inner());
+        if let Some(n) = open.get_mut(&self.ip) {
+            *n -= 1;
+            if *n == 0 {
+                open.remove(&self.ip);
+            }
+        }
+    }
+}
+
+/// A stream that notes when it last moved a byte, for the idle timeout.
+struct Watched<T> {
+    inner: T,
+    start: Instant,
+    /// Milliseconds from `start` to the last byte read or written.
+    last: Arc<AtomicU64>,
+}
+
+impl<T> Watched<T> {
+    fn touch(&self) {
+        self.last
+            .store(self.start.elapsed().as_millis() as u64, Ordering::Relaxed);
+    }
+}
+
+impl<T: AsyncRead + Unpin> AsyncRead for Watched<T> {
+    fn poll_read(
+        mut self: Pin<&mut Self>,
+        cx: &mut Context<'_>,
+        buf: &mut ReadBuf<'_>,
+    ) -> Poll<std::io::Result<()>> {
+        let before = buf.filled().len();
+        let r = Pin::new(&mut self.inner).poll_read(cx, buf);
+        if matches!(r, Poll::Ready(Ok(()))) && buf.filled().len() > before {
+            self.touch();
+        }
+        r
+    }
+}
+
+impl<T: AsyncWrite + Unpin> AsyncWrite for Watched<T> {
+    fn poll_write(
+        mut self: Pin<&mut Self>,
+        cx: &mut Context<'_>,
+        buf: &[u8],
+    ) -> Poll<std::io::Result<usize>> {
+        let r = Pin::new(&mut self.inner).poll_write(cx, buf);
+        if matches!(r, Poll::Ready(Ok(n)) if n > 0) {
+            self.touch();
+        }
+        r
+    }
+
+    fn poll_flush(mut self: Pin<&mut Self>, cx: &mut Context<'_>) -> Poll<std::io::Result<()>> {
+        Pin::new(&mut self.inner).poll_flush(cx)
+    }
+
+    fn poll_shutdown(mut self: Pin<&mut Self>, cx: &mut Context<'_>) -> Poll<std::io::Result<()>> {
+        Pin::new(&mut self.inner).poll_shutdown(cx)
+    }
+}
+
+/// Serves one connection until it ends, idles past [`IDLE_TIMEOUT_S`], outlives
+/// [`MAX_CONNECTION_S`], or the server stops (then it finishes what it is answering).
+async fn connection<G>(
+    stream: tokio::net::TcpStream,
+    peer: SocketAddr,
+    state: Arc<State>,
+    mut stopped: tokio::sync::watch::Receiver<bool>,
+    _held: G,
+) {
+    let last = Arc::new(AtomicU64::new(0));
+    let start = Instant::now();
+    let io = hyper_util::rt::TokioIo::new(Watched {
+        inner: stream,
+        start,
+        last: Arc::clone(&last),
+    });
+    let service = hyper::service::service_fn(move |request| {
+        let state = Arc::clone(&state);
+        async move { Ok::<_, Infallible>(handle(state, peer, request).await) }
+    });
+    let conn = hyper::server::conn::http1::Builder::new()
+        .timer(hyper_util::rt::TokioTimer::new())
+        .header_read_timeout(Duration::from_secs(HEADER_TIMEOUT_S))
+        .max_header_size(MAX_HEADER_BYTES)
+        .max_headers(MAX_HEADERS)
+        .serve_connection(io, service);
+    let mut conn = std::pin::pin!(conn);
+    let mut tick = tokio::time::interval(Duration::from_secs(1));
+    let idle = Duration::from_secs(IDLE_TIMEOUT_S);
+    let lifetime = Duration::from_secs(MAX_CONNECTION_S);
+    loop {
+        tokio::select! {
+            _ = conn.as_mut() => return,
+            _ = tick.tick() => {
+                let quiet = start.elapsed().saturating_sub(Duration::from_millis(last.load(Ordering::Relaxed)));
+                if quiet > idle || start.elapsed() > lifetime {
+                    return; // dropping the connection closes it
+                }
+            }
+            _ = stopped.changed() => {
+                conn.as_mut().graceful_shutdown();
+                let _ = tokio::time::timeout(Duration::from_secs(SHUTDOWN_GRACE_S), conn.as_mut()).await;
+                return;
+            }
+        }
+    }
 }
 
 struct Reply {
@@ -182,57 +453,116 @@ fn not_allowed(allow: &'static str) -> Reply {
     }
 }
 
-fn handle(state: &State, mut request: Request) {
-    let reply = route(state, &mut request);
-    let mut response = Response::from_data(reply.body).with_status_code(reply.status);
-    for (k, v) in [
-        ("Content-Type", reply.content_type),
-        ("Cache-Control", "no-store"),
-        ("X-Content-Type-Options", "nosniff"),
-        ("Referrer-Policy", "no-referrer"),
-        ("X-Frame-Options", "DENY"),
-        // Instead of the HTTP library's banner (its name and language).
-        ("Server", "attend"),
-        (
-            "Content-Security-Policy",
-            "default-src 'self'; img-src 'self'; style-src 'self'; script-src 'self'; base-uri 'none'; form-action 'self'; frame-ancestors 'none'",
-        ),
-    ]
-    .into_iter()
-    .chain(reply.allow.map(|a| ("Allow", a)))
-    {
-        response.add_header(
-            Header::from_bytes(k.as_bytes(), v.as_bytes()).expect("static headers are valid"),
-        );
-    }
-    let _ = request.respond(response);
+/// The security headers every reply carries.
+const REPLY_HEADERS: [(&str, &str); 6] = [
+    ("Cache-Control", "no-store"),
+    ("X-Content-Type-Options", "nosniff"),
+    ("Referrer-Policy", "no-referrer"),
+    ("X-Frame-Options", "DENY"),
+    ("Server", "attend"),
+    (
+        "Content-Security-Policy",
+        "default-src 'self'; img-src 'self'; style-src 'self'; script-src 'self'; base-uri 'none'; form-action 'self'; frame-ancestors 'none'",
+    ),
+];
+
+/// What a request is, once its head is read: what `route` needs, without the stream.
+struct Asked {
+    method: Method,
+    path: String,
+    peer: SocketAddr,
+    user_agent: String,
 }
 
-fn read_body(request: &mut Request) -> Result<Value, Reply> {
+async fn handle(
+    state: Arc<State>,
+    peer: SocketAddr,
+    request: Request<Incoming>,
+) -> Response<Full<Bytes>> {
+    let (parts, body) = request.into_parts();
+    let asked = Asked {
+        path: parts.uri.path().to_string(),
+        method: parts.method,
+        peer,
+        user_agent: parts
+            .headers
+            .get(USER_AGENT)
+            .map(|v| {
+                String::from_utf8_lossy(v.as_bytes())
+                    .chars()
+                    .take(MAX_USER_AGENT_CHARS)
+                    .collect()
+            })
+            .unwrap_or_default(),
+    };
+    // Only a route that takes a body reads one; any other body is left unread, and the
+    // connection is closed after the reply instead of draining it.
+    let body = if asked.method == Method::POST && takes_body(&asked.path) {
+        Some(read_body(&parts.headers, body).await)
+    } else {
+        None
+    };
+    let reply = tokio::task::spawn_blocking(move || route(&state, &asked, body))
+        .await
+        .unwrap_or_else(|_| error(500, "internal error"));
+    let mut response = Response::new(Full::new(Bytes::from(reply.body)));
+    *response.status_mut() =
+        StatusCode::from_u16(reply.status).unwrap_or(StatusCode::INTERNAL_SERVER_ERROR);
+    let headers = response.headers_mut();
+    headers.insert(CONTENT_TYPE, HeaderValue::from_static(reply.content_type));
+    for (k, v) in REPLY_HEADERS {
+        headers.insert(k, HeaderValue::from_static(v));
+    }
+    if let Some(allow) = reply.allow {
+        headers.insert("Allow", HeaderValue::from_static(allow));
+    }
+    response
+}
+
+/// Whether a POST to `path` is one the API answers (and so reads its body).
+fn takes_body(path: &str) -> bool {
+    let segments: Vec<&str> = path.split('/').skip(1).collect();
+    matches!(segments.as_slice(), ["api", "participants", ..])
+}
+
+async fn read_body(headers: &HeaderMap, body: Incoming) -> Result<Value, Reply> {
     // The media type exactly (parameters such as charset aside).
-    let json = request.headers().iter().any(|h| {
-        h.field.equiv("Content-Type")
-            && h.value
-                .as_str()
-                .split(';')
-                .next()
-                .is_some_and(|t| t.trim().eq_ignore_ascii_case("application/json"))
+    let json = headers.get(CONTENT_TYPE).is_some_and(|v| {
+        v.to_str()
+            .ok()
+            .and_then(|t| t.split(';').next())
+            .is_some_and(|t| t.trim().eq_ignore_ascii_case("application/json"))
     });
     if !json {
         return Err(error(415, "expected Content-Type: application/json"));
     }
-    if request.body_length().is_some_and(|n| n > MAX_BODY_BYTES) {
+    let declared = headers
+        .get(CONTENT_LENGTH)
+        .and_then(|v| v.to_str().ok()?.parse::<u64>().ok());
+    if declared.is_some_and(|n| n > MAX_BODY_BYTES as u64) {
         return Err(error(413, format!("body over {MAX_BODY_BYTES} bytes")));
     }
-    let mut body = Vec::new();
-    request
-        .as_reader()
-        .take(MAX_BODY_BYTES as u64 + 1)
-        .read_to_end(&mut body)
-        .map_err(|e| error(400, e))?;
-    if body.len() > MAX_BODY_BYTES {
-        return Err(error(413, format!("body over {MAX_BODY_BYTES} bytes")));
-    }
+    let collected = tokio::time::timeout(
+        Duration::from_secs(BODY_TIMEOUT_S),
+        Limited::new(body, MAX_BODY_BYTES).collect(),
+    )
+    .await;
+    let body = match collected {
+        Err(_) => {
+            return Err(error(
+                408,
+                format!("the body did not arrive within {BODY_TIMEOUT_S} s"),
+            ));
+        }
+        Ok(Err(e))
+            if e.downcast_ref::<http_body_util::LengthLimitError>()
+                .is_some() =>
+        {
+            return Err(error(413, format!("body over {MAX_BODY_BYTES} bytes")));
+        }
+        Ok(Err(e)) => return Err(error(400, format!("cannot read the body: {e}"))),
+        Ok(Ok(b)) => b.to_bytes(),
+    };
     let StrictJson(v) =
         serde_json::from_slice(&body).map_err(|e| error(400, format!("malformed JSON: {e}")))?;
     if !v.is_object() {
@@ -310,13 +640,11 @@ fn parse<T: for<'de> Deserialize<'de>>(v: Value) -> Result<T, Reply> {
     serde_json::from_value(v).map_err(|e| error(400, e))
 }
 
-fn route(state: &State, request: &mut Request) -> Reply {
-    let url = request.url().to_string();
-    let path = url.split(['?', '#']).next().unwrap_or("");
-    let segments: Vec<&str> = path.split('/').skip(1).collect();
-    let method = request.method().clone();
-    let get = method == Method::Get || method == Method::Head;
-    let post = method == Method::Post;
+fn route(state: &State, asked: &Asked, body: Option<Result<Value, Reply>>) -> Reply {
+    let segments: Vec<&str> = asked.path.split('/').skip(1).collect();
+    let get = asked.method == Method::GET || asked.method == Method::HEAD;
+    let post = asked.method == Method::POST;
+    let body = || body.unwrap_or_else(|| Err(error(400, "expected a body")));
     let page = |content_type, body: &str| Reply {
         status: 200,
         content_type,
@@ -328,8 +656,8 @@ fn route(state: &State, request: &mut Request) -> Reply {
         ["app.js"] if get => page("text/javascript; charset=utf-8", APP_JS),
         ["style.css"] if get => page("text/css; charset=utf-8", STYLE_CSS),
         ["api", "study"] if get => study_info(state),
-        ["api", "participants"] if post => match read_body(request) {
-            Ok(body) => create(state, request, body),
+        ["api", "participants"] if post => match body() {
+            Ok(body) => create(state, asked, body),
             Err(r) => r,
         },
         ["api", "participants", id] if get => participant(state, id),
@@ -338,7 +666,7 @@ fn route(state: &State, request: &mut Request) -> Reply {
             if !design::is_participant_id(id) {
                 return error(404, "no such participant");
             }
-            let body = match read_body(request) {
+            let body = match body() {
                 Ok(b) => b,
                 Err(r) => return r,
             };
@@ -471,7 +799,7 @@ struct NewParticipant {
     screen: Option<Screen>,
 }
 
-fn create(state: &State, request: &Request, body: Value) -> Reply {
+fn create(state: &State, asked: &Asked, body: Value) -> Reply {
     let new: NewParticipant = match parse(body) {
         Ok(n) => n,
         Err(r) => return r,
@@ -479,15 +807,15 @@ fn create(state: &State, request: &Request, body: Value) -> Reply {
     if !new.consent {
         return error(400, "consent is required to take part");
     }
-    if let Some(addr) = request.remote_addr() {
-        let window = std::time::Duration::from_secs(JOIN_WINDOW_S);
-        let now = std::time::Instant::now();
+    {
+        let window = Duration::from_secs(JOIN_WINDOW_S);
+        let now = Instant::now();
         let mut joins = state.joins.lock().unwrap_or_else(|p| p.into_inner());
         joins.retain(|_, times| {
             times.retain(|t| now.duration_since(*t) < window);
             !times.is_empty()
         });
-        let times = joins.entry(addr.ip()).or_default();
+        let times = joins.entry(asked.peer.ip()).or_default();
         if times.len() >= MAX_JOINS_PER_ADDRESS {
             return error(
                 429,
@@ -504,18 +832,7 @@ fn create(state: &State, request: &Request, body: Value) -> Reply {
     }
     screen.width = screen.width.min(100_000);
     screen.height = screen.height.min(100_000);
-    let agent: String = request
-        .headers()
-        .iter()
-        .find(|h| h.field.equiv("User-Agent"))
-        .map(|h| {
-            h.value
-                .as_str()
-                .chars()
-                .take(MAX_USER_AGENT_CHARS)
-                .collect()
-        })
-        .unwrap_or_default();
+    let agent = asked.user_agent.clone();
     let id = design::new_participant_id();
     let mut db = state.db.lock().unwrap_or_else(|p| p.into_inner());
     match db.create_participant(

@@ -189,7 +189,7 @@ fn a_participant_goes_through_in_order_and_answers_are_final() {
         json!({ "side": "right" }),
     );
     assert_eq!(state["stage"], json!("done"));
-    running.shutdown();
+    running.shutdown().unwrap();
 
     let db = attend_study::db::Responses::open(&dir.join("responses.sqlite")).unwrap();
     let r = db.record(&id).unwrap().unwrap();
@@ -278,7 +278,7 @@ fn the_condition_does_not_leak() {
     // The old fixed positions are gone.
     let (status, _) = fetch("/images/0.png");
     assert_eq!(status, 404);
-    running.shutdown();
+    running.shutdown().unwrap();
 }
 
 /// One address may create at most MAX_JOINS_PER_ADDRESS participants a minute; past
@@ -296,7 +296,7 @@ fn creating_participants_is_rate_limited_per_address() {
     assert!(v.to_string().contains("try again later"), "{v}");
     let (s, _) = c.get(&format!("/api/participants/{}", ids[0]));
     assert_eq!(s, 200);
-    running.shutdown();
+    running.shutdown().unwrap();
 }
 
 #[test]
@@ -452,7 +452,7 @@ fn bad_input_is_refused_with_a_reason() {
             "{out}"
         );
     }
-    running.shutdown();
+    running.shutdown().unwrap();
 }
 
 #[test]
@@ -494,7 +494,7 @@ fn no_file_outside_the_served_set_can_be_read() {
         let req = format!("GET {path} HTTP/1.1\r\nHost: x\r\nConnection: close\r\n\r\n");
         assert!(raw(addr, req.as_bytes()).0.contains(" 200 "), "{path}");
     }
-    running.shutdown();
+    running.shutdown().unwrap();
 }
 
 #[test]
@@ -511,7 +511,7 @@ fn a_participant_resumes_after_a_server_restart() {
     );
     // Image 2 went up, then the tab was closed and the server stopped.
     c.post(&format!("/api/participants/{id}/exposures/2"), json!({}));
-    running.shutdown();
+    running.shutdown().unwrap();
 
     let running = start(&dir);
     let c = Client::new(running.addr());
@@ -533,7 +533,7 @@ fn a_participant_resumes_after_a_server_restart() {
             .0,
         200
     );
-    running.shutdown();
+    running.shutdown().unwrap();
     let db = attend_study::db::Responses::open(&dir.join("responses.sqlite")).unwrap();
     let r = db.record(&id).unwrap().unwrap();
     assert_eq!(r.trials.len(), 2);
@@ -549,7 +549,7 @@ fn conditions_are_balanced_across_participants() {
     for _ in 0..12 {
         c.participant();
     }
-    running.shutdown();
+    running.shutdown().unwrap();
     let db = attend_study::db::Responses::open(&dir.join("responses.sqlite")).unwrap();
     let mut counts = std::collections::BTreeMap::new();
     for r in db.records().unwrap() {
@@ -560,4 +560,240 @@ fn conditions_are_balanced_across_participants() {
     for c in ["HQ/LQ", "LQ/HQ", "HQ/SQ", "SQ/HQ"] {
         assert_eq!(counts[c], 2, "{counts:?}");
     }
+}
+
+/// A raw connection whose reads give up after `secs` (so a test cannot hang).
+fn connect(addr: SocketAddr, secs: u64) -> TcpStream {
+    let s = TcpStream::connect(addr).unwrap();
+    s.set_read_timeout(Some(std::time::Duration::from_secs(secs)))
+        .unwrap();
+    s
+}
+
+/// Reads until the server closes the connection (or the read times out) and returns
+/// what came.
+fn read_all(s: &mut TcpStream) -> String {
+    let mut out = Vec::new();
+    let mut buf = [0u8; 4096];
+    loop {
+        match s.read(&mut buf) {
+            Ok(0) | Err(_) => break,
+            Ok(n) => out.extend_from_slice(&buf[..n]),
+        }
+    }
+    String::from_utf8_lossy(&out).into_owned()
+}
+
+/// A participant created and taken through their first trial over fresh connections,
+/// each read bounded by a timeout: the proof that the server still serves others.
+fn second_participant_is_served(addr: SocketAddr) {
+    let body = r#"{"consent":true}"#;
+    let mut s = connect(addr, 5);
+    write!(
+        s,
+        "POST /api/participants HTTP/1.1\r\nHost: x\r\nContent-Type: application/json\r\nContent-Length: {}\r\nConnection: close\r\n\r\n{body}",
+        body.len()
+    )
+    .unwrap();
+    let reply = read_all(&mut s);
+    assert!(reply.starts_with("HTTP/1.1 201 "), "{reply}");
+    let id = reply
+        .split("\"id\":\"")
+        .nth(1)
+        .and_then(|r| r.split('"').next())
+        .unwrap()
+        .to_string();
+    let mut s = connect(addr, 5);
+    write!(
+        s,
+        "GET /api/participants/{id}/images/1 HTTP/1.1\r\nHost: x\r\nConnection: close\r\n\r\n"
+    )
+    .unwrap();
+    let reply = read_all(&mut s);
+    assert!(
+        reply.starts_with("HTTP/1.1 200 "),
+        "{}",
+        &reply[..80.min(reply.len())]
+    );
+}
+
+/// Issue 19.1: a declared body length is never allocated, on any route; a length past
+/// u64 is a clean 400; many of them in a row leave every worker alive.
+#[test]
+fn huge_declared_lengths_neither_allocate_nor_kill() {
+    let dir = fixture("lengths");
+    let running = start(&dir);
+    let addr = running.addr();
+    for _ in 0..3 * server::WORKERS {
+        for (request, wanted) in [
+            (
+                "GET /style.css HTTP/1.1\r\nHost: x\r\nContent-Length: 1000000000000\r\n\r\n",
+                "HTTP/1.1 200 ",
+            ),
+            (
+                "POST /api/participants HTTP/1.1\r\nHost: x\r\nContent-Type: application/json\r\nContent-Length: 1000000000000\r\n\r\n{",
+                "HTTP/1.1 413 ",
+            ),
+            (
+                "GET / HTTP/1.1\r\nHost: x\r\nContent-Length: 18446744073709551615\r\n\r\n",
+                "HTTP/1.1 ",
+            ),
+            (
+                "GET / HTTP/1.1\r\nHost: x\r\nContent-Length: 99999999999999999999999\r\n\r\n",
+                "HTTP/1.1 400 ",
+            ),
+        ] {
+            let mut s = connect(addr, 5);
+            s.write_all(request.as_bytes()).unwrap();
+            let reply = read_all(&mut s);
+            assert!(reply.starts_with(wanted), "{request:?}: {reply:?}");
+        }
+    }
+    second_participant_is_served(addr);
+    running.shutdown().unwrap();
+}
+
+/// Issue 19.2: stalled connections of every kind — a body that stops, a chunked body
+/// that stops, `Expect: 100-continue` with a length past the limit, ten pipelined GETs
+/// never read, a head that never ends — do not hold up anyone else, and each is closed
+/// (or answered 408) within its timeout.
+#[test]
+fn stalled_connections_do_not_freeze_others() {
+    let dir = fixture("stalled");
+    let running = start(&dir);
+    let addr = running.addr();
+    let wait = server::BODY_TIMEOUT_S.max(server::HEADER_TIMEOUT_S) + 5;
+    let json = "Content-Type: application/json";
+    let stalls = [
+        format!(
+            "POST /api/participants HTTP/1.1\r\nHost: x\r\n{json}\r\nContent-Length: 16000\r\n\r\n{{"
+        ),
+        format!(
+            "POST /api/participants HTTP/1.1\r\nHost: x\r\n{json}\r\nTransfer-Encoding: chunked\r\n\r\n5\r\n{{\"con"
+        ),
+        format!(
+            "POST /api/participants HTTP/1.1\r\nHost: x\r\n{json}\r\nExpect: 100-continue\r\nContent-Length: 10000000\r\n\r\n"
+        ),
+        "GET /api/study HTTP/1.1\r\nHost: x\r\n\r\n".repeat(10),
+        "GET /api/study HTTP/1.1\r\nHost: x\r\nX-Slow: ".to_string(),
+    ];
+    // More stalled connections of each kind than the server has workers.
+    let mut held = Vec::new();
+    for request in &stalls {
+        for _ in 0..2 * server::WORKERS {
+            let mut s = connect(addr, wait);
+            s.write_all(request.as_bytes()).unwrap();
+            held.push((request.clone(), s));
+        }
+    }
+    let start = std::time::Instant::now();
+    second_participant_is_served(addr);
+    // Each stalled connection ends within its timeout: the stopped bodies with 408, the
+    // oversized Expect with 413 (and no 100 Continue), the never-read pipeline with the
+    // answers it asked for, the endless head by the connection closing.
+    for (request, mut s) in held {
+        let reply = read_all(&mut s);
+        let wanted = if request.starts_with("GET /api/study HTTP/1.1\r\nHost: x\r\n\r\n") {
+            "HTTP/1.1 200 "
+        } else if request.contains("Expect") {
+            "HTTP/1.1 413 "
+        } else if request.contains("X-Slow") {
+            ""
+        } else {
+            "HTTP/1.1 408 "
+        };
+        assert!(reply.starts_with(wanted), "{request:?}: {reply:?}");
+        assert!(!reply.contains("100 Continue"), "{request:?}: {reply:?}");
+    }
+    assert!(start.elapsed().as_secs() < wait, "{:?}", start.elapsed());
+    second_participant_is_served(addr);
+    running.shutdown().unwrap();
+}
+
+/// Issue 19.4: a head past the size or field limit is refused with 431; connections
+/// from one address past their cap are closed on arrival, and served again once others
+/// close; many idle connections add no threads.
+#[test]
+fn header_and_connection_limits_hold() {
+    let dir = fixture("limits");
+    let running = start(&dir);
+    let addr = running.addr();
+    let long = format!(
+        "GET / HTTP/1.1\r\nHost: x\r\nX-Long: {}\r\n\r\n",
+        "a".repeat(server::MAX_HEADER_BYTES + 1)
+    );
+    let many = format!(
+        "GET / HTTP/1.1\r\nHost: x\r\n{}\r\n",
+        (0..=server::MAX_HEADERS)
+            .map(|i| format!("X-{i}: 1\r\n"))
+            .collect::<String>()
+    );
+    for request in [long, many] {
+        let mut s = connect(addr, 5);
+        let _ = s.write_all(request.as_bytes());
+        let reply = read_all(&mut s);
+        assert!(reply.starts_with("HTTP/1.1 431 "), "{reply:?}");
+    }
+    let threads = || {
+        std::fs::read_dir("/proc/self/task")
+            .map(|d| d.count())
+            .unwrap_or(0)
+    };
+    let before = threads();
+    let idle: Vec<TcpStream> = (0..server::MAX_CONNECTIONS_PER_ADDRESS)
+        .map(|_| connect(addr, 5))
+        .collect();
+    // Past the cap the connection is closed at once, unanswered.
+    std::thread::sleep(std::time::Duration::from_millis(200));
+    let mut over = connect(addr, 5);
+    let _ = over.write_all(b"GET /api/study HTTP/1.1\r\nHost: x\r\nConnection: close\r\n\r\n");
+    assert_eq!(read_all(&mut over), "");
+    // Idle connections cost no threads (Linux: /proc lists them).
+    if before > 0 {
+        assert!(threads() <= before + 2, "{before} → {}", threads());
+    }
+    drop(idle);
+    std::thread::sleep(std::time::Duration::from_millis(200));
+    second_participant_is_served(addr);
+    running.shutdown().unwrap();
+}
+
+/// Issue 19.5: a user agent that is not UTF-8 is stored lossily, not a dropped
+/// connection; `Expect: 100-continue` within the limit gets its 100 and then its answer.
+#[test]
+fn odd_but_valid_requests_are_answered() {
+    let dir = fixture("odd");
+    let running = start(&dir);
+    let addr = running.addr();
+    let body = r#"{"consent":true}"#;
+    let mut s = connect(addr, 5);
+    s.write_all(
+        &[
+            b"POST /api/participants HTTP/1.1\r\nHost: x\r\nUser-Agent: caf\xe9 \xff\r\n".as_slice(),
+            format!(
+                "Content-Type: application/json\r\nContent-Length: {}\r\nConnection: close\r\n\r\n{body}",
+                body.len()
+            )
+            .as_bytes(),
+        ]
+        .concat(),
+    )
+    .unwrap();
+    let reply = read_all(&mut s);
+    assert!(reply.starts_with("HTTP/1.1 201 "), "{reply}");
+    let mut s = connect(addr, 5);
+    write!(
+        s,
+        "POST /api/participants HTTP/1.1\r\nHost: x\r\nContent-Type: application/json\r\nExpect: 100-continue\r\nContent-Length: {}\r\nConnection: close\r\n\r\n",
+        body.len()
+    )
+    .unwrap();
+    let mut buf = [0u8; 256];
+    let n = s.read(&mut buf).unwrap();
+    let first = String::from_utf8_lossy(&buf[..n]).to_string();
+    assert!(first.starts_with("HTTP/1.1 100 Continue"), "{first}");
+    s.write_all(body.as_bytes()).unwrap();
+    let reply = first + &read_all(&mut s);
+    assert!(reply.contains("HTTP/1.1 201 "), "{reply}");
+    running.shutdown().unwrap();
 }
