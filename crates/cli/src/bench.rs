@@ -1,7 +1,7 @@
 //! `attend bench speedup`: what the task buys, against the simplest thing a user would do
 //! instead — render every pixel with the same number of samples.
 //!
-//! For each budget (average samples per pixel) it renders one frame of the shot in each
+//! For each budget (average samples per pixel) it renders a frame of the shot in each
 //! mode (`uniform`, `adaptive`, `task`) with several seeds and compares each with a
 //! converged reference (rendered here, or any renderer's EXR): relMSE over the task
 //! objects dilated by one degree (the paper's region of interest), over the rest of the
@@ -10,6 +10,10 @@
 //! is followed up to where its task-region error falls below the task mode's; the
 //! matching budget, interpolated log-linearly, is confirmed by a uniform render at it.
 //! The saving is that budget over the task mode's.
+//!
+//! Over a sequence of frames (`--frames`) each mode renders them in order with reuse
+//! from frame to frame, plain rendering renders each on its own, and the scores are
+//! means over the frames.
 //!
 //! relMSE: Σ (x − r)² / (r² + ε) averaged over the colour channels of the region's
 //! pixels, ε = [`attend_eval::metrics::RELMSE_EPSILON`].
@@ -48,8 +52,8 @@ pub enum Reference {
 pub struct SpeedupJob<'a> {
     /// The shot (its task defines the task objects).
     pub shot: &'a Shot,
-    /// Frame to measure.
-    pub frame: u32,
+    /// Frames to measure (one, or a sequence rendered with reuse from frame to frame).
+    pub frames: std::ops::Range<u32>,
     /// Budgets, average samples per pixel.
     pub budgets: Vec<f64>,
     /// The reference.
@@ -250,64 +254,192 @@ pub fn reference_image(
     })
 }
 
+/// One frame the benchmark judges: its task, regions, maps and converged reference.
+struct Judged {
+    frame: u32,
+    importance: Vec<f32>,
+    maps: attend_framework::Maps,
+    regions: Regions,
+    reference: Vec<[f32; 3]>,
+}
+
+impl Scores {
+    /// The mean of each score over `xs` (a sequence's frames).
+    fn mean(xs: &[Scores]) -> Scores {
+        let n = xs.len().max(1) as f64;
+        let sum = |pick: fn(&Scores) -> f64| xs.iter().map(pick).sum::<f64>() / n;
+        Scores {
+            task: sum(|s| s.task),
+            outside: sum(|s| s.outside),
+            whole: sum(|s| s.whole),
+            means: std::array::from_fn(|c| xs.iter().map(|s| s.means[c]).sum::<f64>() / n),
+            spp: [sum(|s| s.spp[0]), sum(|s| s.spp[1])],
+        }
+    }
+}
+
+/// What one mode's renders of the frames gave, over the seeds.
+struct Run {
+    /// Per seed, the scores averaged over the frames.
+    scores: Vec<Scores>,
+    /// Seconds per frame, the scene update included.
+    seconds: f64,
+    /// Share of the pixels reused from the previous frame, averaged over the frames.
+    reused: f64,
+}
+
+/// The converged reference of each of `frames`: one reference image for a single frame,
+/// a folder of `frame_NNNN.exr` for several (read or saved alike).
+fn reference_frames(
+    job: &SpeedupJob,
+    meshes: &MeshBvhs,
+    report: &mut dyn std::io::Write,
+) -> Result<Vec<Vec<[f32; 3]>>> {
+    let several = job.frames.len() > 1;
+    let per_frame = |dir: &std::path::Path, f: u32| dir.join(format!("frame_{f:04}.exr"));
+    if let Some(save) = &job.save_reference {
+        if several {
+            std::fs::create_dir_all(save)
+                .map_err(|e| anyhow::anyhow!("--save-reference {}: {e}", save.display()))?;
+        }
+    }
+    job.frames
+        .clone()
+        .map(|f| {
+            let reference = match &job.reference {
+                Reference::File(path) if path.is_dir() => Reference::File(per_frame(path, f)),
+                Reference::File(path) if several => bail!(
+                    "--reference {}: several frames need a folder of frame_NNNN.exr, one per frame",
+                    path.display()
+                ),
+                Reference::File(path) => Reference::File(path.clone()),
+                Reference::Spp(spp) => Reference::Spp(*spp),
+            };
+            let save = job
+                .save_reference
+                .as_ref()
+                .map(|p| if several { per_frame(p, f) } else { p.clone() });
+            reference_image(job.shot, meshes, f, &reference, save.as_deref(), report)
+        })
+        .collect()
+}
+
 /// Runs the benchmark, writing its report to `report` line by line as each measurement
 /// completes (a run at several budgets takes minutes).
+///
+/// Over several frames each mode renders them in order as `attend render` does, each
+/// frame handed the previous one for image-based reuse (key frames start afresh), and
+/// every score is the mean over the frames; the equal-spp baseline renders each frame on
+/// its own, as plain rendering does. A task mode without reuse is measured beside, so
+/// that what reuse buys is visible apart from what the task buys.
 pub fn speedup(job: &SpeedupJob, report: &mut dyn std::io::Write) -> Result<()> {
     let shot = job.shot;
-    let importance = task_importance(shot, job.frame)?;
+    if job.frames.is_empty() || job.frames.end > shot.frames.count {
+        bail!(
+            "--frames {}..{}: the shot has frames 0..{}",
+            job.frames.start,
+            job.frames.end,
+            shot.frames.count
+        );
+    }
     if job.seeds == 0 || job.budgets.is_empty() {
         bail!("--seeds and --spp need at least one value");
     }
+    let importances = job
+        .frames
+        .clone()
+        .map(|f| task_importance(shot, f))
+        .collect::<Result<Vec<_>>>()?;
     let meshes = MeshBvhs::build(&shot.scene);
     let size = shot.resolution;
     let n = (size[0] * size[1]) as usize;
-    let reference = reference_image(
-        shot,
-        &meshes,
-        job.frame,
-        &job.reference,
-        job.save_reference.as_deref(),
-        report,
-    )?;
+    let shutter = job.settings.ec.shutter as f32;
+    let mut references = reference_frames(job, &meshes, report)?;
     let ppd = viewing(shot).ppd;
-    let maps =
-        attend_framework::Maps::build(&traced_frame(shot, &meshes, job.frame, 0)?, &importance);
-    let regions = Regions::new(&maps.task, size, ppd)?;
-    let task_px = regions.task.iter().filter(|&&t| t).count();
+    let mut judged = Vec::new();
+    for (f, importance) in job.frames.clone().zip(importances) {
+        let maps = attend_framework::Maps::build(&traced_frame(shot, &meshes, f, 0)?, &importance);
+        let regions = Regions::new(&maps.task, size, ppd)?;
+        let mut reference = std::mem::take(&mut references[judged.len()]);
+        if matches!(job.reference, Reference::Spp(_)) {
+            reference = attend_framework::blur::motion_blur(&reference, &maps, shutter);
+        }
+        judged.push(Judged {
+            frame: f,
+            importance,
+            maps,
+            regions,
+            reference,
+        });
+    }
+    let task_px = judged
+        .iter()
+        .map(|j| j.regions.task.iter().filter(|&&t| t).count())
+        .sum::<usize>() as f64
+        / judged.len() as f64;
+    let frames_text = if job.frames.len() == 1 {
+        format!("frame {}", job.frames.start)
+    } else {
+        format!(
+            "frames {}..{} (each mode with reuse from frame to frame, as `attend render`; scores are means over the frames)",
+            job.frames.start, job.frames.end
+        )
+    };
     let _ = writeln!(
         report,
-        "shot {}, frame {}, {}×{}: task region {task_px} px ({:.1} % of the frame: task objects dilated by 1° = {:.1} px); {} seeds, mean ± sd",
+        "shot {}, {frames_text}, {}×{}: task region {task_px:.0} px ({:.1} % of the frame: task objects dilated by 1° = {:.1} px); {} seeds, mean ± sd",
         shot.path.display(),
-        job.frame,
         size[0],
         size[1],
-        100.0 * task_px as f64 / n as f64,
+        100.0 * task_px / n as f64,
         ppd,
         job.seeds
     );
+    if shutter > attend_framework::blur::MIN_SHUTTER {
+        let _ = writeln!(
+            report,
+            "motion blur: shutter {shutter}, applied to every mode's frames and to the equal-spp curve{}",
+            if matches!(job.reference, Reference::Spp(_)) {
+                " and the reference rendered here"
+            } else {
+                "; the reference is taken as it is"
+            }
+        );
+    }
     let seeds: Vec<u64> = (0..job.seeds as u64).collect();
-    let tracers = |()| -> Result<Vec<TracedFrame>> {
-        seeds
-            .iter()
-            .map(|&s| traced_frame(shot, &meshes, job.frame, s))
-            .collect()
-    };
-    let tracers_run = tracers(())?;
-    let run = |mode: Mode, samples: u64| -> (Vec<Scores>, f64) {
+    let run = |mode: Mode, samples: u64, reuse: bool| -> Result<Run> {
         let settings = FrameSettings {
             samples,
             mode,
             ..job.settings
         };
         let t = Instant::now();
-        let scores = tracers_run
-            .iter()
-            .map(|r| {
-                let f = render_frame(r, &importance, &settings, None);
-                regions.score(&f.pixels, &reference, |i| f.samples.worth(i) as f64)
-            })
-            .collect();
-        (scores, t.elapsed().as_secs_f64() / seeds.len() as f64)
+        let mut scores = Vec::new();
+        let mut reused = 0.0;
+        for &seed in &seeds {
+            let mut previous = None;
+            let mut frames = Vec::new();
+            for j in &judged {
+                if !reuse || shot.budget.is_keyframe(j.frame) {
+                    previous = None;
+                }
+                let r = traced_frame(shot, &meshes, j.frame, seed)?;
+                let f = render_frame(&r, &j.importance, &settings, previous.as_ref());
+                reused += f.stats.reused_share;
+                frames.push(
+                    j.regions
+                        .score(&f.pixels, &j.reference, |i| f.samples.worth(i) as f64),
+                );
+                previous = Some(f.into_previous());
+            }
+            scores.push(Scores::mean(&frames));
+        }
+        let renders = (seeds.len() * judged.len()) as f64;
+        Ok(Run {
+            scores,
+            seconds: t.elapsed().as_secs_f64() / renders,
+            reused: reused / renders,
+        })
     };
     let summary =
         |xs: &[Scores], pick: fn(&Scores) -> f64| mean_sd(&xs.iter().map(pick).collect::<Vec<_>>());
@@ -315,45 +447,61 @@ pub fn speedup(job: &SpeedupJob, report: &mut dyn std::io::Write) -> Result<()> 
         let (m, sd) = summary(xs, pick);
         format!("{m:.5} ± {sd:.5}")
     };
+    let mut modes = vec![
+        ("uniform", Mode::Uniform, false),
+        ("adaptive", Mode::Adaptive, true),
+    ];
+    if judged.len() > 1 {
+        modes.push(("task, no reuse", Mode::Task, false));
+    }
+    modes.push(("task", Mode::Task, true));
     for &spp in &job.budgets {
-        let mut curve = EqualSpp::new(tracers(())?);
+        // Equal spp per (frame, seed), frame-major.
+        let mut curve = EqualSpp::new(
+            judged
+                .iter()
+                .flat_map(|j| seeds.iter().map(move |&s| (j.frame, s)))
+                .map(|(f, s)| traced_frame(shot, &meshes, f, s))
+                .collect::<Result<Vec<_>>>()?,
+        );
         let budget = (spp * n as f64).round() as u64;
         let _ = writeln!(report, "\nbudget {spp} spp ({budget} samples a frame):");
         let _ = writeln!(
             report,
-            "  {:<9} {:>20} {:>20} {:>20} {:>13} {:>9} {:>24}",
+            "  {:<14} {:>20} {:>20} {:>20} {:>13} {:>9} {:>7} {:>24}",
             "mode",
             "task relMSE",
             "outside relMSE",
             "whole relMSE",
             "spp in/out",
             "s/frame",
+            "reused",
             "R, G, B mean / uniform"
         );
         let mut uniform_means = [1.0f64; 3];
-        let mut task_scores = Vec::new();
-        let mut task_seconds = 0.0;
-        for mode in [Mode::Uniform, Mode::Adaptive, Mode::Task] {
-            let (scores, secs) = run(mode, budget);
+        let mut task = None;
+        for &(name, mode, reuse) in &modes {
+            let r = run(mode, budget, reuse)?;
             let means: [f64; 3] = std::array::from_fn(|c| {
-                scores.iter().map(|s| s.means[c]).sum::<f64>() / scores.len() as f64
+                r.scores.iter().map(|s| s.means[c]).sum::<f64>() / r.scores.len() as f64
             });
             if mode == Mode::Uniform {
                 uniform_means = means;
             }
             let _ = writeln!(
                 report,
-                "  {:<9} {:>20} {:>20} {:>20} {:>13} {:>9.2} {:>24}",
-                format!("{mode:?}").to_lowercase(),
-                cell(&scores, |s| s.task),
-                cell(&scores, |s| s.outside),
-                cell(&scores, |s| s.whole),
+                "  {:<14} {:>20} {:>20} {:>20} {:>13} {:>9.2} {:>6.1}% {:>24}",
+                name,
+                cell(&r.scores, |s| s.task),
+                cell(&r.scores, |s| s.outside),
+                cell(&r.scores, |s| s.whole),
                 format!(
                     "{:.1} / {:.1}",
-                    summary(&scores, |s| s.spp[0]).0,
-                    summary(&scores, |s| s.spp[1]).0
+                    summary(&r.scores, |s| s.spp[0]).0,
+                    summary(&r.scores, |s| s.spp[1]).0
                 ),
-                secs,
+                r.seconds,
+                100.0 * r.reused,
                 format!(
                     "{:.4}, {:.4}, {:.4}",
                     means[0] / uniform_means[0],
@@ -362,13 +510,13 @@ pub fn speedup(job: &SpeedupJob, report: &mut dyn std::io::Write) -> Result<()> 
                 )
             );
             if mode == Mode::Task {
-                task_scores = scores;
-                task_seconds = secs;
+                task = Some(r);
             }
         }
+        let task = task.expect("the task mode is always measured");
         // The equal-spp curve, by √2 steps from an eighth of the budget (the task mode
         // may be worse than plain sampling) until its task error is the task mode's.
-        let target = summary(&task_scores, |s| s.task).0;
+        let target = summary(&task.scores, |s| s.task).0;
         let mut points: Vec<(f64, f64)> = Vec::new();
         let mut k = -6;
         let matched = loop {
@@ -382,7 +530,21 @@ pub fn speedup(job: &SpeedupJob, report: &mut dyn std::io::Write) -> Result<()> 
             }
             curve.extend_to(s as u32);
             let errs: Vec<f64> = (0..seeds.len())
-                .map(|i| relmse(&curve.image(i), &reference, Some(&regions.task)))
+                .map(|i| {
+                    judged
+                        .iter()
+                        .enumerate()
+                        .map(|(jf, j)| {
+                            let img = attend_framework::blur::motion_blur(
+                                &curve.image(jf * seeds.len() + i),
+                                &j.maps,
+                                shutter,
+                            );
+                            relmse(&img, &j.reference, Some(&j.regions.task))
+                        })
+                        .sum::<f64>()
+                        / judged.len() as f64
+                })
                 .collect();
             let e = mean_sd(&errs).0;
             points.push((s, e));
@@ -404,19 +566,20 @@ pub fn speedup(job: &SpeedupJob, report: &mut dyn std::io::Write) -> Result<()> 
         let _ = writeln!(report, "  equal spp, task relMSE: {}", listed.join(", "));
         match matched {
             Some(s) => {
-                let (confirm, secs) = run(Mode::Uniform, (s * n as f64).round() as u64);
+                let confirm = run(Mode::Uniform, (s * n as f64).round() as u64, false)?;
                 let _ = writeln!(
                     report,
-                    "  uniform matches the task mode's task relMSE {target:.5} at {s:.2} spp (interpolated); a uniform render there: task {}, outside {}, whole {}, {secs:.2} s/frame",
-                    cell(&confirm, |s| s.task),
-                    cell(&confirm, |s| s.outside),
-                    cell(&confirm, |s| s.whole)
+                    "  uniform matches the task mode's task relMSE {target:.5} at {s:.2} spp (interpolated); a uniform render there: task {}, outside {}, whole {}, {:.2} s/frame",
+                    cell(&confirm.scores, |s| s.task),
+                    cell(&confirm.scores, |s| s.outside),
+                    cell(&confirm.scores, |s| s.whole),
+                    confirm.seconds
                 );
                 let _ = writeln!(
                     report,
                     "  saving at equal task quality: {:.2}× in samples, {:.2}× in seconds",
                     s / spp,
-                    secs / task_seconds.max(1e-9)
+                    confirm.seconds / task.seconds.max(1e-9)
                 );
             }
             None => {
@@ -426,8 +589,8 @@ pub fn speedup(job: &SpeedupJob, report: &mut dyn std::io::Write) -> Result<()> 
                 );
             }
         }
+        report.flush()?;
     }
-    report.flush()?;
     Ok(())
 }
 

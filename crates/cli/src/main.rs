@@ -210,7 +210,7 @@ enum Command {
         #[arg(long)]
         shot: Option<String>,
         /// Frame to measure (default: the middle one).
-        #[arg(long)]
+        #[arg(long, conflicts_with = "frames")]
         frame: Option<u32>,
         /// Budgets, average samples per pixel, comma-separated.
         #[arg(long, value_delimiter = ',', default_value = "4,16")]
@@ -234,7 +234,9 @@ enum Command {
         /// frame-time: the time budget per frame [default: 1].
         #[arg(long)]
         seconds_per_frame: Option<f64>,
-        /// frame-time: frames A..B (default 0..12).
+        /// speedup: a sequence A..B instead of one --frame, rendered with reuse from
+        /// frame to frame (--reference and --save-reference are then folders of
+        /// frame_NNNN.exr). frame-time: frames A..B (default 0..12).
         #[arg(long, value_parser = parse_range)]
         frames: Option<std::ops::Range<u32>>,
     },
@@ -1214,9 +1216,9 @@ fn run(cli: Cli) -> Result<()> {
             if which != "speedup" {
                 bail!("unknown benchmark \"{which}\" (expected: speedup or frame-time)");
             }
-            if seconds_per_frame.is_some() || frames.is_some() {
+            if seconds_per_frame.is_some() {
                 bail!(
-                    "--seconds-per-frame and --frames are frame-time's: speedup compares one frame (--frame) at sample budgets (--spp)"
+                    "--seconds-per-frame is frame-time's: speedup compares frames at sample budgets (--spp)"
                 );
             }
             for &s in spp.iter() {
@@ -1232,11 +1234,15 @@ fn run(cli: Cli) -> Result<()> {
             if let Some(size) = size {
                 shot.resolution = size;
             }
-            let frame = frame.unwrap_or(shot.frames.count / 2);
+            let frames = match (frame, frames) {
+                (_, Some(frames)) => frames,
+                (Some(f), None) => f..f.saturating_add(1),
+                (None, None) => shot.frames.count / 2..shot.frames.count / 2 + 1,
+            };
             let settings = render::frame_settings(&shot, shot.frames.shutter, shot.budget.jnd);
             let job = bench::SpeedupJob {
                 shot: &shot,
-                frame,
+                frames,
                 budgets: spp,
                 reference: match reference {
                     Some(path) => bench::Reference::File(path),

@@ -621,6 +621,74 @@ fn speedup_bench_measures_every_mode_against_plain_rendering() {
     }
 }
 
+/// `bench speedup --frames`: a sequence, each mode rendering it with reuse from frame to
+/// frame and a task mode without reuse beside; the reference is a folder of frames, saved
+/// and read back to the same errors; a single reference image for several frames, or a
+/// range past the shot, is refused.
+#[test]
+fn speedup_bench_over_a_sequence_measures_reuse_apart() {
+    let d = temp("speedup_frames");
+    let folder = d.join("reference");
+    let r = folder.to_str().unwrap();
+    let base = [
+        "bench", "speedup", "--size", "48x36", "--spp", "2", "--seeds", "1", "--frames", "3..6",
+    ];
+    let mut args = base.to_vec();
+    args.extend(["--reference-spp", "16", "--save-reference", r]);
+    let (ok, out, err) = attend(&args);
+    assert!(ok, "{err}");
+    assert!(out.contains("frames 3..6 (each mode with reuse"), "{out}");
+    let row = |s: &str, name: &str| {
+        s.lines()
+            .find(|l| l.trim_start().starts_with(name))
+            .unwrap_or_else(|| panic!("no {name:?} row in\n{s}"))
+            .to_owned()
+    };
+    // The reused share is the column before the channel means: none without reuse, some
+    // with it (frames 4 and 5 see much of what frame 3 and 4 saw).
+    let reused = |line: &str| -> f64 {
+        let cell = line.split_whitespace().find(|c| c.ends_with('%')).unwrap();
+        cell.trim_end_matches('%').parse().unwrap()
+    };
+    assert_eq!(reused(&row(&out, "uniform")), 0.0, "{out}");
+    assert_eq!(reused(&row(&out, "task, no reuse")), 0.0, "{out}");
+    assert!(reused(&row(&out, "task  ")) > 10.0, "{out}");
+    assert!(out.contains("saving at equal task quality:"), "{out}");
+    for f in 3..6 {
+        assert!(folder.join(format!("frame_{f:04}.exr")).is_file());
+    }
+    let mut again = base.to_vec();
+    again.extend(["--reference", r]);
+    let (ok, out2, err) = attend(&again);
+    assert!(ok, "{err}");
+    assert_eq!(row(&out, "equal spp"), row(&out2, "equal spp"));
+    let one = folder.join("frame_0003.exr");
+    for (bad, needle) in [
+        (
+            vec![
+                "bench",
+                "speedup",
+                "--frames",
+                "3..5",
+                "--reference",
+                one.to_str().unwrap(),
+            ],
+            "a folder of frame_NNNN.exr",
+        ),
+        (
+            vec!["bench", "speedup", "--frames", "40..60"],
+            "--frames 40..60",
+        ),
+        (
+            vec!["bench", "speedup", "--frames", "1..3", "--frame", "2"],
+            "cannot be used with",
+        ),
+    ] {
+        let (ok, _, err) = attend(&bad);
+        assert!(!ok && err.contains(needle), "{bad:?}: {err}");
+    }
+}
+
 /// Issue #18 items 1, 3 and 5: a per-pixel `--spp`, budgets too small for the first-order
 /// pass refused before anything is written, a command-line budget replacing the shot's,
 /// and negative numbers reaching the range checks.
@@ -904,7 +972,7 @@ fn options_that_would_be_ignored_are_refused() {
         ),
         (
             vec!["bench", "speedup", "--seconds-per-frame", "2"],
-            "are frame-time's",
+            "is frame-time's",
         ),
         // A misspelt --out gets a suggestion (--output is its alias), not a tip about --.
         (
