@@ -1159,3 +1159,30 @@ fn eval_compare_scores_regions_of_frames_and_refuses_mismatches() {
     let (ok, _, err) = attend(&["eval", "compare", &f0, &f0]);
     assert!(!ok && err.contains("pixels per degree"), "{err}");
 }
+
+/// Issue 15.6: a glTF that trips the `gltf` crate's own indexing (a panic inside it) is
+/// one clear error line, with no panic message or backtrace printed before it.
+#[test]
+fn a_parser_panic_prints_only_the_error() {
+    let d = temp("parser_panic");
+    let path = d.join("bad.gltf");
+    std::fs::write(
+        &path,
+        r#"{"asset":{"version":"2.0"},"meshes":[{"primitives":[{"attributes":{"POSITION":7}}]}]}"#,
+    )
+    .unwrap();
+    let (ok, _, err) = attend_env(
+        &["info", path.to_str().unwrap()],
+        &[("RUST_BACKTRACE", "1")],
+    );
+    assert!(!ok);
+    assert!(
+        err.contains("bad.gltf") && err.contains("malformed input"),
+        "{err}"
+    );
+    assert!(
+        !err.contains("panicked") && !err.contains("backtrace"),
+        "{err}"
+    );
+    assert_eq!(err.trim().lines().count(), 1, "{err}");
+}
