@@ -163,3 +163,33 @@ pub fn describe(shot: &Shot) -> String {
     }
     o
 }
+
+/// The short form of [`describe`]: its headline lines without the per-object and
+/// per-material listings, and which objects the task marks (what `demo` prints; the full
+/// summary goes to a file).
+pub fn brief(shot: &Shot) -> String {
+    let mut o: String = describe(shot)
+        .lines()
+        .filter(|l| !l.starts_with(' '))
+        .map(|l| format!("{l}\n"))
+        .collect();
+    let importance = shot.task.at_frame(0);
+    let marked: Vec<String> = shot
+        .scene
+        .objects
+        .iter()
+        .zip(&importance)
+        .filter(|(_, i)| **i != 1.0)
+        .map(|(ob, i)| format!("{} ({i})", ob.name))
+        .collect();
+    let _ = writeln!(
+        o,
+        "task objects at frame 0: {}",
+        if marked.is_empty() {
+            "none".to_string()
+        } else {
+            marked.join(", ")
+        }
+    );
+    o
+}

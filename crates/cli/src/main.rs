@@ -1268,7 +1268,7 @@ fn run(cli: Cli) -> Result<()> {
                 .with_context(|| format!("cannot create output folder {}", out.display()))?;
             let summary = info::describe(&shot);
             output::write_atomic(&out.join("scene.txt"), summary.as_bytes())?;
-            print!("{summary}");
+            print!("{}", info::brief(&shot));
             render_preview(
                 &shot,
                 shot.frames.start,

@@ -103,6 +103,15 @@ fn preview_and_demo_write_pngs() {
         out.contains("frames:") && out.contains("time per stage"),
         "{out}"
     );
+    // A short summary on the terminal (the task's objects named), the full one in
+    // scene.txt.
+    assert!(
+        out.contains("task objects at frame 0: teapot_1 (3)"),
+        "{out}"
+    );
+    assert!(!out.contains("book_7") && out.lines().count() < 25, "{out}");
+    let full = std::fs::read_to_string(demo.join("scene.txt")).unwrap();
+    assert!(full.contains("book_7"), "{full}");
     for f in [
         "scene.txt",
         "preview.png",
