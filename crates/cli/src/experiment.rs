@@ -178,26 +178,15 @@ pub fn serve(dir: &Path, bind: SocketAddr) -> Result<()> {
 }
 
 /// The report's formats.
-#[derive(Clone, Copy)]
+#[derive(Clone, Copy, clap::ValueEnum)]
 pub enum Format {
     /// A Markdown table.
+    #[value(name = "md", alias = "markdown")]
     Markdown,
     /// Comma-separated values.
     Csv,
     /// JSON.
     Json,
-}
-
-impl std::str::FromStr for Format {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Format, String> {
-        match s {
-            "md" | "markdown" => Ok(Format::Markdown),
-            "csv" => Ok(Format::Csv),
-            "json" => Ok(Format::Json),
-            other => Err(format!("{other}: expected md, csv or json")),
-        }
-    }
 }
 
 /// The responses database of a study folder, which must exist.

@@ -203,9 +203,9 @@ enum Command {
     /// match the task objects' error the task mode reaches, with the uniform, adaptive
     /// and task modes' errors on the task region, the rest and the whole frame.
     Bench {
-        /// Which benchmark: speedup, or frame-time (spread of frame times under
-        /// --seconds-per-frame over --frames).
-        which: String,
+        /// Which benchmark.
+        #[arg(value_enum)]
+        which: BenchArg,
         /// A shot .toml with a `[task]` section (default: the built-in demo).
         #[arg(long)]
         shot: Option<String>,
@@ -391,6 +391,16 @@ impl RenderBudget {
         };
         Ok((samples, rays, seconds))
     }
+}
+
+/// `bench WHICH`.
+#[derive(Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+enum BenchArg {
+    /// The samples and seconds plain rendering needs to match the task mode's task
+    /// objects.
+    Speedup,
+    /// The spread of frame times under --seconds-per-frame over --frames.
+    FrameTime,
 }
 
 /// `--mode`.
@@ -651,8 +661,8 @@ enum ExperimentAction {
     Analyze {
         /// The study folder.
         dir: PathBuf,
-        /// md, csv or json.
-        #[arg(long, default_value = "md")]
+        /// The report's format.
+        #[arg(long, value_enum, default_value = "md")]
         format: experiment::Format,
         /// Where to write the bar chart (default DIR/results.png).
         #[arg(long)]
@@ -1200,7 +1210,7 @@ fn run(cli: Cli) -> Result<()> {
             seconds_per_frame,
             frames,
         } => {
-            if which == "frame-time" {
+            if which == BenchArg::FrameTime {
                 let shot = match shot {
                     Some(f) => open(&f)?,
                     None => demo_shot(),
@@ -1212,9 +1222,6 @@ fn run(cli: Cli) -> Result<()> {
                 };
                 print!("{}", bench::frame_time(&job)?);
                 return Ok(());
-            }
-            if which != "speedup" {
-                bail!("unknown benchmark \"{which}\" (expected: speedup or frame-time)");
             }
             if seconds_per_frame.is_some() {
                 bail!(

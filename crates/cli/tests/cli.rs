@@ -577,7 +577,10 @@ fn frame_time_bench_reports_the_spread_around_the_budget() {
     let (ok, _, err) = attend(&["bench", "frame-time", "--seconds-per-frame", "0"]);
     assert!(!ok && err.contains("--seconds-per-frame"), "{err}");
     let (ok, _, err) = attend(&["bench", "sideways"]);
-    assert!(!ok && err.contains("speedup or frame-time"), "{err}");
+    assert!(
+        !ok && err.contains("[possible values: speedup, frame-time]"),
+        "{err}"
+    );
 }
 
 /// `bench speedup` on a tiny frame of the demo: every mode's errors by region, the
