@@ -32,7 +32,7 @@ AMBIENT_LUX = 250
 
 
 def load(path):
-    with OpenEXR.File(path) as f:
+    with OpenEXR.File(str(path)) as f:
         return np.array(f.channels()["RGB"].pixels, dtype=np.float32)
 
 
