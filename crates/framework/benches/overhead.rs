@@ -19,7 +19,7 @@ use attend_framework::{
     render_frame,
 };
 
-#[path = "../tests/support/mod.rs"]
+#[path = "../tests/all/support/mod.rs"]
 mod support;
 use support::hash;
 

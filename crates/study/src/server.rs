@@ -200,7 +200,9 @@ pub fn serve(dir: &Path, bind: SocketAddr) -> Result<Running, Error> {
     let runtime = tokio::runtime::Builder::new_multi_thread()
         .worker_threads(WORKERS)
         .max_blocking_threads(BLOCKING_THREADS)
-        .thread_name("attend-study")
+        // Named by port (Linux keeps 15 bytes of a name), so that each server's threads
+        // can be told apart.
+        .thread_name(format!("study-{}", addr.port()))
         .enable_all()
         .build()
         .map_err(|e| serve_error(format!("cannot start the server's threads: {e}")))?;

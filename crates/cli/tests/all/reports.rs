@@ -9,7 +9,7 @@ use std::process::Command;
 
 use serde_json::json;
 
-mod common;
+use crate::common;
 use common::{Driver, browser};
 
 const ATTEND: &str = env!("CARGO_BIN_EXE_attend");

@@ -734,24 +734,47 @@ fn header_and_connection_limits_hold() {
         let reply = read_all(&mut s);
         assert!(reply.starts_with("HTTP/1.1 431 "), "{reply:?}");
     }
+    // This server's threads (named by its port; Linux lists them in /proc, elsewhere
+    // the count is 0 and the check is skipped).
+    let name = format!("study-{}", addr.port());
     let threads = || {
         std::fs::read_dir("/proc/self/task")
-            .map(|d| d.count())
+            .map(|d| {
+                d.filter_map(|t| t.ok())
+                    .filter(|t| {
+                        std::fs::read_to_string(t.path().join("comm"))
+                            .is_ok_and(|c| c.trim() == name)
+                    })
+                    .count()
+            })
             .unwrap_or(0)
     };
-    let before = threads();
+    // Connections held open after one answered request each (keep-alive), so that the
+    // server has certainly accepted every one of them before the next arrives.
     let idle: Vec<TcpStream> = (0..server::MAX_CONNECTIONS_PER_ADDRESS)
-        .map(|_| connect(addr, 5))
+        .map(|_| {
+            let mut s = connect(addr, 5);
+            s.write_all(b"GET /style.css HTTP/1.1\r\nHost: x\r\n\r\n")
+                .unwrap();
+            let mut head = [0u8; 12];
+            s.read_exact(&mut head).unwrap();
+            assert_eq!(&head, b"HTTP/1.1 200");
+            s
+        })
         .collect();
     // Past the cap the connection is closed at once, unanswered.
-    std::thread::sleep(std::time::Duration::from_millis(200));
     let mut over = connect(addr, 5);
     let _ = over.write_all(b"GET /api/study HTTP/1.1\r\nHost: x\r\nConnection: close\r\n\r\n");
-    assert_eq!(read_all(&mut over), "");
-    // Idle connections cost no threads (Linux: /proc lists them).
-    if before > 0 {
-        assert!(threads() <= before + 2, "{before} → {}", threads());
-    }
+    let reply = read_all(&mut over);
+    assert_eq!(reply, "", "a connection past the cap was answered");
+    // Open connections cost no threads: the server's stay within its pools (Linux;
+    // elsewhere the count is 0).
+    let held = threads();
+    assert!(
+        held <= server::WORKERS + server::BLOCKING_THREADS,
+        "{held} threads for {} connections",
+        idle.len()
+    );
     drop(idle);
     std::thread::sleep(std::time::Duration::from_millis(200));
     second_participant_is_served(addr);

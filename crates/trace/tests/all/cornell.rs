@@ -4,7 +4,7 @@
 //! stay within the references' own disagreement (0.21 % mean) plus our own Monte Carlo
 //! noise, which is measured from two independent renders.
 
-mod common;
+use crate::common;
 
 use common::{blocks, mean, read_exr, reference_dir};
 

@@ -15,7 +15,7 @@ use std::process::{Child, Command, Stdio};
 
 use serde_json::{Value, json};
 
-mod common;
+use crate::common;
 use common::{Driver, browser};
 
 const ATTEND: &str = env!("CARGO_BIN_EXE_attend");

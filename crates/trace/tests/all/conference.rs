@@ -8,7 +8,7 @@
 //! the panels at grazing elevations from coordinates of magnitude 6, and came out 5–18 %
 //! too dark near the camera (means 1.2 % low, block error 0.021).
 
-mod common;
+use crate::common;
 
 use attend_scene::load_shot;
 use attend_trace::{Camera, MeshBvhs, PathTracer, TraceSettings};

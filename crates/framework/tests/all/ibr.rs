@@ -3,7 +3,7 @@
 
 use attend_framework::{FrameSettings, Primary, Quality, Renderer, Shaded, render_frame};
 
-mod support;
+use crate::support;
 use support::hash;
 
 /// Two objects split at column `split`; constant depth and colour per object, uniform

@@ -1,7 +1,7 @@
 //! Loading real and synthetic files: every shared scene loads, animation matches
 //! hand-checked values, malformed input gives errors, never panics.
 
-mod common;
+use crate::common;
 
 use std::path::{Path, PathBuf};
 

@@ -4,7 +4,7 @@ use attend_framework::{
     Frame, FrameSettings, Mode, NO_OBJECT, Primary, Quality, Renderer, Shaded, Stop, render_frame,
 };
 
-mod support;
+use crate::support;
 use support::hash;
 
 /// Three vertical bands: object 0, object 1, background. Each object has a known mean

@@ -1,6 +1,6 @@
 //! Shot files: composition, cameras, lights, frames, task — and clear errors for bad input.
 
-mod common;
+use crate::common;
 
 use std::path::{Path, PathBuf};
 

@@ -1,0 +1,6 @@
+//! The integration tests of this crate, as one test binary (one build and link instead
+//! of one per file); each file is a module, `cargo test -p CRATE --test all MODULE` runs
+//! one of them.
+
+mod ec_map;
+mod ec_reference;
