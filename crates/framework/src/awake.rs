@@ -3,10 +3,9 @@
 //!
 //! A refinement round alternates parallel passes with short sequential steps (choosing
 //! the k-th key, finding a batch's bands). Rayon's idle threads go to sleep after a few
-//! microseconds without work, and waking them takes far longer than that: on the 2-core
-//! virtual machines of BENCHMARKS.md a pass of 2 × 50 µs that follows a sequential step
-//! of 20 µs or more takes 120–141 µs, and 52–59 µs when the step ran inside [`awake`]
-//! (`cargo bench -p attend-framework --bench wake`). [`awake`] keeps the other threads
+//! microseconds without work, and waking them takes longer than a short pass itself
+//! (measured by `cargo bench -p attend-framework --bench wake`; figures in
+//! BENCHMARKS.md). [`awake`] keeps the other threads
 //! spinning (on cores that would idle anyway) while its step runs, so that the next pass
 //! starts at once.
 

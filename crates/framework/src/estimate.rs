@@ -15,7 +15,7 @@ pub const NEIGHBOUR_RADIUS: i32 = 3;
 
 /// How many samples ahead [`Samples::add_batch`] asks for a pixel's sums to be fetched
 /// into the cache: the renderer has evicted them since the last round, and waiting for
-/// each in turn cost a fifth of the adding (4 to 64 tried on the overhead bench).
+/// each in turn is a large share of the adding (the overhead bench; BENCHMARKS.md).
 const PREFETCH_AHEAD: usize = 16;
 
 /// Rows per parallel task when adding a batch of samples.
@@ -382,8 +382,8 @@ pub fn mark_changed(s: &Samples, maps: &Maps, changed: &[usize]) -> Changes {
 ///
 /// Dilated rather than scattered pixel by pixel: the changed pixels' row spans of the 7×7
 /// window are taken 64 pixels to a word, then a parallel pass over the rows ORs the spans
-/// of the rows within reach and keeps the pixels whose estimate pools neighbours — where
-/// checking each changed pixel's 49 neighbours cost 3 ms a round at 640×480.
+/// of the rows within reach and keeps the pixels whose estimate pools neighbours, instead
+/// of visiting each changed pixel's 49 neighbours one by one.
 #[derive(Clone, Debug)]
 pub struct Changes {
     /// The pixels whose samples or estimate changed since the last [`Changes::clear`].
