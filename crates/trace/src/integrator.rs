@@ -371,9 +371,14 @@ impl<'a> PathTracer<'a> {
             if vertex + 2 > max {
                 break;
             }
-            let bsdf = self.bsdf(mat, surf.uv);
             let frame = Frame::new(surf.ns);
-            let wo = frame.to_local(-d);
+            let at = Vertex {
+                bsdf: self.bsdf(mat, surf.uv),
+                frame,
+                wo: frame.to_local(-d),
+                surf: &surf,
+            };
+            let (bsdf, wo) = (at.bsdf, at.wo);
             let p = surf.p;
             // Next-event estimation: one area light, every punctual light, the environment.
             let u = s.next_1d();
@@ -382,20 +387,17 @@ impl<'a> PathTracer<'a> {
                 .lights
                 .sample_area(p, surf.ng, u, u1, u2, |l, uv| self.area_emission(l, uv))
             {
-                out.radiance +=
-                    self.direct(&bsdf, &frame, wo, &surf, ls, true, &mut out.rays) * beta;
+                out.radiance += self.direct(&at, ls, true, &mut out.rays) * beta;
             }
             for l in &self.lights.punctual {
                 if let Some(ls) = Lights::punctual_at(l, p) {
-                    out.radiance +=
-                        self.direct(&bsdf, &frame, wo, &surf, ls, false, &mut out.rays) * beta;
+                    out.radiance += self.direct(&at, ls, false, &mut out.rays) * beta;
                 }
             }
             let (e1, e2) = s.next_2d();
             if self.lights.env.is_some() {
                 if let Some(ls) = self.lights.env.sample(surf.ns, e1, e2) {
-                    out.radiance +=
-                        self.direct(&bsdf, &frame, wo, &surf, ls, true, &mut out.rays) * beta;
+                    out.radiance += self.direct(&at, ls, true, &mut out.rays) * beta;
                 }
             }
             // Continue the path by sampling the BSDF.
@@ -455,17 +457,19 @@ impl<'a> PathTracer<'a> {
 
     /// Contribution of one light sample (shadow ray included), MIS-weighted against BSDF
     /// sampling when `mis` (area and environment lights).
-    #[allow(clippy::too_many_arguments)]
     fn direct(
         &self,
-        bsdf: &Bsdf,
-        frame: &Frame,
-        wo: Vec3,
-        surf: &Surface,
+        at: &Vertex,
         ls: crate::lights::LightSample,
         mis: bool,
         rays: &mut u32,
     ) -> Vec3 {
+        let Vertex {
+            bsdf,
+            frame,
+            wo,
+            surf,
+        } = *at;
         if ls.value.max_element() <= 0.0 || ls.wi.dot(surf.ng) <= 0.0 {
             return Vec3::ZERO;
         }
@@ -486,6 +490,16 @@ impl<'a> PathTracer<'a> {
             f * ls.value * cos
         }
     }
+}
+
+/// What next-event estimation needs of a path vertex: its BSDF, its shading frame, the
+/// outgoing direction in that frame and the surface (for the shadow ray's origin).
+#[derive(Clone, Copy)]
+struct Vertex<'a> {
+    bsdf: Bsdf,
+    frame: Frame,
+    wo: Vec3,
+    surf: &'a Surface,
 }
 
 /// A rendered image with its statistics.
