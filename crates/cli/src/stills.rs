@@ -20,7 +20,8 @@ use anyhow::{Result, bail};
 use attend_framework::NO_OBJECT;
 use attend_scene::Shot;
 use attend_study::config::{Level, Stimuli};
-use attend_trace::integrator::takes_extra_sample;
+use attend_trace::PixelSample;
+use attend_trace::integrator::samples_at_rate;
 use attend_trace::{PathTracer, RenderedImage};
 use glam::{Vec2, Vec3};
 use rayon::prelude::*;
@@ -36,7 +37,7 @@ pub const PATHS_PER_PIXEL: u32 = 256;
 pub const MAX_PATHS_PER_PIXEL: u32 = 65536;
 
 /// One display pixel rendered: its colour, samples (light paths) and rays.
-#[derive(Clone, Copy)]
+#[derive(Clone, Copy, Default)]
 struct Pixel {
     color: Vec3,
     samples: u64,
@@ -44,22 +45,19 @@ struct Pixel {
     invalid: u64,
 }
 
-/// The mean of `paths` light paths along the primary ray through film position `pos` of
-/// pixel (`x`, `y`); `ray` numbers it among the pixel's primary rays (its paths use
-/// sample indices of their own).
-fn shaded_ray(tracer: &PathTracer, x: u32, y: u32, pos: Vec2, ray: u32, paths: u32) -> Pixel {
-    let (mut sum, mut rays, mut invalid) = (Vec3::ZERO, 0u64, 0u64);
-    for k in 0..paths {
-        let smp = tracer.sample_at(x, y, pos, ray * MAX_PATHS_PER_PIXEL + k);
-        sum += smp.radiance;
-        rays += smp.rays as u64;
-        invalid += smp.invalid as u64;
-    }
-    Pixel {
-        color: sum / paths as f32,
-        samples: paths as u64,
-        rays,
-        invalid,
+impl Pixel {
+    /// The mean of `n` samples, the k-th drawn by `sample(k)`.
+    fn mean_of(n: u32, sample: impl Fn(u32) -> PixelSample) -> Pixel {
+        let mut p = Pixel::default();
+        for k in 0..n {
+            let smp = sample(k);
+            p.color += smp.radiance;
+            p.rays += smp.rays as u64;
+            p.invalid += smp.invalid as u64;
+        }
+        p.samples = n as u64;
+        p.color /= n as f32;
+        p
     }
 }
 
@@ -72,20 +70,19 @@ fn pixel(tracer: &PathTracer, x: u32, y: u32, rate: f64, kind: Kind) -> Pixel {
             let rays = side * side;
             // The pixel's paths dealt out among its rays (each at least one).
             let per_ray = |r: u32| (kind.paths / rays + u32::from(r < kind.paths % rays)).max(1);
-            let mut out = Pixel {
-                color: Vec3::ZERO,
-                samples: 0,
-                rays: 0,
-                invalid: 0,
-            };
+            let mut out = Pixel::default();
             for j in 0..side {
                 for i in 0..side {
                     let pos = Vec2::new(
                         x as f32 + (i as f32 + 0.5) / side as f32,
                         y as f32 + (j as f32 + 0.5) / side as f32,
                     );
+                    // The ray's paths, along the primary ray through `pos`, take sample
+                    // indices of their own.
                     let r = j * side + i;
-                    let p = shaded_ray(tracer, x, y, pos, r, per_ray(r));
+                    let p = Pixel::mean_of(per_ray(r), |k| {
+                        tracer.sample_at(x, y, pos, r * MAX_PATHS_PER_PIXEL + k)
+                    });
                     out.color += p.color * p.samples as f32;
                     out.samples += p.samples;
                     out.rays += p.rays;
@@ -96,23 +93,7 @@ fn pixel(tracer: &PathTracer, x: u32, y: u32, rate: f64, kind: Kind) -> Pixel {
             out.color /= out.samples as f32;
             out
         }
-        Stimuli::Noise => {
-            let (whole, share) = (rate.floor() as u32, rate.fract());
-            let n = (whole + u32::from(takes_extra_sample(x, y, share))).max(1);
-            let (mut sum, mut rays, mut invalid) = (Vec3::ZERO, 0u64, 0u64);
-            for k in 0..n {
-                let smp = tracer.sample(x, y, k);
-                sum += smp.radiance;
-                rays += smp.rays as u64;
-                invalid += smp.invalid as u64;
-            }
-            Pixel {
-                color: sum / n as f32,
-                samples: n as u64,
-                rays,
-                invalid,
-            }
-        }
+        Stimuli::Noise => Pixel::mean_of(samples_at_rate(x, y, rate), |k| tracer.sample(x, y, k)),
     }
 }
 

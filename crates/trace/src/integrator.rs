@@ -529,6 +529,14 @@ pub fn takes_extra_sample(x: u32, y: u32, share: f64) -> bool {
     t < share
 }
 
+/// Samples pixel (`x`, `y`) takes at an average rate of `spp` per pixel (at least 1; a
+/// non-finite rate counts as 1): the whole part, and one more where
+/// [`takes_extra_sample`] picks the pixel for the fraction.
+pub fn samples_at_rate(x: u32, y: u32, spp: f64) -> u32 {
+    let spp = if spp.is_finite() { spp.max(1.0) } else { 1.0 };
+    spp.floor() as u32 + u32::from(takes_extra_sample(x, y, spp.fract()))
+}
+
 impl PathTracer<'_> {
     /// Renders every pixel with `spp` samples (rows in parallel; the result does not
     /// depend on the thread count). `progress` is called with each finished row count.
@@ -541,12 +549,7 @@ impl PathTracer<'_> {
     /// [`takes_extra_sample`]). Rates below 1 are rendered at 1: an image with pixels
     /// left unsampled needs a reconstruction this renderer does not make.
     pub fn render_rate(&self, spp: f64, progress: &(dyn Fn(u32) + Sync)) -> RenderedImage {
-        let spp = if spp.is_finite() { spp.max(1.0) } else { 1.0 };
-        let (whole, share) = (spp.floor() as u32, spp.fract());
-        self.render_counts(
-            &|x, y| whole + u32::from(takes_extra_sample(x, y, share)),
-            progress,
-        )
+        self.render_counts(&|x, y| samples_at_rate(x, y, spp), progress)
     }
 
     /// Renders pixel (x, y) with `count(x, y)` samples (at least one is taken).

@@ -3,31 +3,14 @@
 use std::path::PathBuf;
 use std::process::Command;
 
+use crate::common::{Temp, attend_env};
+
 fn attend(args: &[&str]) -> (bool, String, String) {
     attend_env(args, &[])
 }
 
-/// A fresh folder for one test, removed when the test ends (passed or failed).
-struct Temp(PathBuf);
-
-impl std::ops::Deref for Temp {
-    type Target = std::path::Path;
-    fn deref(&self) -> &std::path::Path {
-        &self.0
-    }
-}
-
-impl Drop for Temp {
-    fn drop(&mut self) {
-        let _ = std::fs::remove_dir_all(&self.0);
-    }
-}
-
 fn temp(tag: &str) -> Temp {
-    let d = std::env::temp_dir().join(format!("attend-cli-{tag}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    Temp(d)
+    crate::common::temp_in("cli", tag)
 }
 
 #[test]
@@ -180,19 +163,6 @@ fn bad_input_gives_clear_errors() {
         err.contains("no camera") && err.contains("[camera]"),
         "{err}"
     );
-}
-
-fn attend_env(args: &[&str], env: &[(&str, &str)]) -> (bool, String, String) {
-    let out = Command::new(env!("CARGO_BIN_EXE_attend"))
-        .args(args)
-        .envs(env.iter().copied())
-        .output()
-        .expect("the binary runs");
-    (
-        out.status.success(),
-        String::from_utf8_lossy(&out.stdout).into_owned(),
-        String::from_utf8_lossy(&out.stderr).into_owned(),
-    )
 }
 
 #[test]

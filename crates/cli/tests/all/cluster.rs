@@ -6,18 +6,7 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::time::{Duration, Instant};
 
-fn attend(args: &[&str], env: &[(&str, &str)]) -> (bool, String, String) {
-    let out = Command::new(env!("CARGO_BIN_EXE_attend"))
-        .args(args)
-        .envs(env.iter().copied())
-        .output()
-        .expect("the binary runs");
-    (
-        out.status.success(),
-        String::from_utf8_lossy(&out.stdout).into_owned(),
-        String::from_utf8_lossy(&out.stderr).into_owned(),
-    )
-}
+use crate::common::{Temp, attend_env as attend};
 
 fn ok(args: &[&str], env: &[(&str, &str)]) -> String {
     let (ok, out, err) = attend(args, env);
@@ -25,20 +14,8 @@ fn ok(args: &[&str], env: &[(&str, &str)]) -> String {
     out
 }
 
-/// A fresh folder for one test, removed when it ends.
-struct Temp(PathBuf);
-
-impl Drop for Temp {
-    fn drop(&mut self) {
-        let _ = std::fs::remove_dir_all(&self.0);
-    }
-}
-
 fn temp(tag: &str) -> Temp {
-    let d = std::env::temp_dir().join(format!("attend-cluster-{tag}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    Temp(d)
+    crate::common::temp_in("cluster", tag)
 }
 
 /// A small moving shot on the built-in office: a camera move (so IBR reuses pixels),

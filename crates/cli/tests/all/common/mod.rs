@@ -1,4 +1,5 @@
-//! What the command-line tests share: a minimal WebDriver client for headless Chromium.
+//! What the command-line tests share: running the binary, a temporary folder per test,
+//! and a minimal WebDriver client for headless Chromium.
 //!
 //! Chromium and chromedriver come from Debian's `chromium` and `chromium-driver`
 //! (`.ci/run` installs them). Without them a browser test prints why and skips, unless
@@ -6,11 +7,50 @@
 
 #![allow(dead_code)]
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
 use serde_json::{Value, json};
+
+/// Runs the `attend` binary with `args` and extra environment `env`: whether it
+/// succeeded, its stdout and its stderr.
+pub fn attend_env(args: &[&str], env: &[(&str, &str)]) -> (bool, String, String) {
+    let out = Command::new(env!("CARGO_BIN_EXE_attend"))
+        .args(args)
+        .envs(env.iter().copied())
+        .output()
+        .expect("the binary runs");
+    (
+        out.status.success(),
+        String::from_utf8_lossy(&out.stdout).into_owned(),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
+}
+
+/// A fresh folder for one test, removed when the test ends (passed or failed).
+pub struct Temp(pub PathBuf);
+
+impl std::ops::Deref for Temp {
+    type Target = Path;
+    fn deref(&self) -> &Path {
+        &self.0
+    }
+}
+
+impl Drop for Temp {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_dir_all(&self.0);
+    }
+}
+
+/// An empty folder `attend-PREFIX-TAG-PID` in the system's temporary folder.
+pub fn temp_in(prefix: &str, tag: &str) -> Temp {
+    let d = std::env::temp_dir().join(format!("attend-{prefix}-{tag}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    Temp(d)
+}
 
 /// A minimal W3C WebDriver client for chromedriver.
 pub struct Driver {
