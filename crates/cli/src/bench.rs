@@ -462,7 +462,7 @@ pub fn speedup(job: &SpeedupJob, report: &mut dyn std::io::Write) -> Result<()> 
                 .iter()
                 .flat_map(|j| seeds.iter().map(move |&s| (j.frame, s)))
                 .map(|(f, s)| traced_frame(shot, &meshes, f, s))
-                .collect::<Result<Vec<_>>>()?,
+                .collect::<attend_scene::Result<Vec<_>>>()?,
         );
         let budget = (spp * n as f64).round() as u64;
         let _ = writeln!(report, "\nbudget {spp} spp ({budget} samples a frame):");

@@ -199,7 +199,7 @@ pub fn compare(job: &CompareJob) -> Result<String> {
         std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
         for (name, map) in [("flip.png", &c.flip_ldr_map), ("jod.png", &c.jod_map)] {
             if map.len() == w * h {
-                let png = crate::output::false_colour_png(map, w as u32, h as u32, Some(1.0))?;
+                let png = crate::output::false_colour_png(map, [w as u32, h as u32], Some(1.0))?;
                 output::write_atomic(&dir.join(name), &png)?;
             }
         }

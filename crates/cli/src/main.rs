@@ -198,6 +198,15 @@ enum Command {
         /// samples, reused share and EC.
         #[arg(long)]
         report: bool,
+        /// Importance per pixel from outside the task file: a folder of
+        /// `frame_NNNN.exr` maps (a layer or channel `importance` or `Y`, one channel, or
+        /// RGB), or a `.csv` gaze trace of `time,x,y` (seconds, pixels from the top left)
+        /// turned into a Gaussian of the fovea's angle around each gaze sample.
+        #[arg(long, value_name = "DIR|CSV")]
+        importance: Option<PathBuf>,
+        /// How --importance combines with the task map: multiply it, or replace it.
+        #[arg(long, value_enum, default_value = "multiply", requires = "importance")]
+        importance_combine: CombineArg,
     },
     /// Benchmarks. `speedup`: the samples and seconds plain equal-spp rendering needs to
     /// match the task objects' error the task mode reaches, with the uniform, adaptive
@@ -296,6 +305,24 @@ impl From<StimuliArg> for attend_study::config::Stimuli {
         match s {
             StimuliArg::Resolution => Self::Resolution,
             StimuliArg::Noise => Self::Noise,
+        }
+    }
+}
+
+/// `render --importance-combine`.
+#[derive(Clone, Copy, clap::ValueEnum)]
+enum CombineArg {
+    /// Task map × importance: the task still decides.
+    Multiply,
+    /// Importance alone: the task file's ranking is ignored.
+    Replace,
+}
+
+impl From<CombineArg> for attend_framework::Combine {
+    fn from(c: CombineArg) -> Self {
+        match c {
+            CombineArg::Multiply => Self::Multiply,
+            CombineArg::Replace => Self::Replace,
         }
     }
 }
@@ -929,7 +956,16 @@ fn run(cli: Cli) -> Result<()> {
             restart,
             chunk,
             report,
+            importance,
+            importance_combine,
         } => {
+            let importance = match importance {
+                Some(path) => Some((
+                    attend_pipeline::ImportanceSource::open(&path)?,
+                    importance_combine.into(),
+                )),
+                None => None,
+            };
             let mut shot = match (file, demo) {
                 (Some(f), false) => open(&f)?,
                 (None, true) => demo_shot(),
@@ -995,6 +1031,7 @@ fn run(cli: Cli) -> Result<()> {
                 restart,
                 chunk,
                 report,
+                importance,
             };
             print!("{}", render::render(&job)?);
         }
@@ -1300,6 +1337,7 @@ fn run(cli: Cli) -> Result<()> {
                 restart,
                 chunk: false,
                 report: true,
+                importance: None,
             };
             print!("\n{}", render::render(&job)?);
             println!(

@@ -4,100 +4,17 @@ use std::fmt::Write as _;
 use std::path::Path;
 use std::time::Instant;
 
-use crate::output::false_colour_png;
 use anyhow::{Context, Result, bail};
-use attend_framework::{
-    Frame, FrameSettings, Mode, Primary, Quality, Renderer, Shaded, render_frame_with_progress,
-};
-use attend_perception::{Accuracy, Viewing};
-use attend_scene::{Shot, ViewingSpec};
-use attend_trace::{Camera, MeshBvhs, PathTracer, TraceSettings};
-use glam::{Mat4, Vec2, Vec3};
+use attend_framework::{Combine, FrameSettings, Mode};
+use attend_pipeline::ImportanceSource;
+pub use attend_pipeline::{TracedFrame, frame_settings, traced_frame, viewing};
+use attend_scene::Shot;
 
 use crate::checkpoint::{self, Carry};
 use crate::output;
 
 /// Least time between two refreshes of the per-frame progress message, milliseconds.
 const PROGRESS_INTERVAL_MS: u64 = 200;
-
-/// The path tracer seen through the framework's renderer seam for one frame, with the
-/// previous frame's camera and instance transforms for motion vectors.
-pub struct TracedFrame<'a> {
-    tracer: PathTracer<'a>,
-    /// Previous camera and each instance's object → previous-world transform composed
-    /// with its current world → object transform, `None` on the first frame.
-    previous: Option<(Camera, Vec<Mat4>)>,
-}
-
-impl Renderer for TracedFrame<'_> {
-    fn size(&self) -> [u32; 2] {
-        self.tracer.camera().size
-    }
-
-    fn primary(&self, x: u32, y: u32) -> Primary {
-        let pos = Vec2::new(x as f32 + 0.5, y as f32 + 0.5);
-        let Some(h) = self.tracer.primary(pos) else {
-            return Primary::BACKGROUND;
-        };
-        let before = self.previous.as_ref().and_then(|(cam, to_prev)| {
-            let before: Vec3 = to_prev[h.instance as usize].transform_point3(h.position);
-            let q = cam.project(before)?;
-            let [w, hh] = cam.size;
-            (q.x >= 0.0 && q.y >= 0.0 && q.x < w as f32 && q.y < hh as f32)
-                .then(|| ([q.x - pos.x, q.y - pos.y], cam.depth_of(before)))
-        });
-        Primary {
-            object: h.object,
-            depth: h.depth,
-            motion: before.map(|b| b.0),
-            previous_depth: before.and_then(|b| b.1),
-        }
-    }
-
-    fn shade(&self, x: u32, y: u32, index: u32, _q: Quality) -> Shaded {
-        let s = self.tracer.sample(x, y, index);
-        Shaded {
-            color: s.radiance.to_array(),
-            rays: s.rays,
-        }
-    }
-}
-
-/// The path tracer for frame `f` of `shot`, with motion vectors from frame f − 1.
-pub fn traced_frame<'a>(
-    shot: &'a Shot,
-    meshes: &'a MeshBvhs,
-    f: u32,
-    seed: u64,
-) -> Result<TracedFrame<'a>> {
-    let dt = shot.frames.interval();
-    let t = shot.frames.time(f);
-    let at = shot.scene.at(t, if f > 0 { dt } else { 0.0 });
-    let camera = Camera::new(shot.camera_at(t)?, shot.resolution);
-    let previous = if f > 0 {
-        let cam = Camera::new(shot.camera_at(t - dt)?, shot.resolution);
-        let to_prev = at
-            .instances
-            .iter()
-            .map(|i| i.prev_transform * i.transform.inverse())
-            .collect();
-        Some((cam, to_prev))
-    } else {
-        None
-    };
-    let tracer = PathTracer::new(
-        &shot.scene,
-        meshes,
-        at,
-        camera,
-        TraceSettings {
-            seed,
-            ..TraceSettings::default()
-        },
-        f,
-    );
-    Ok(TracedFrame { tracer, previous })
-}
 
 /// What `attend render` was asked to do.
 pub struct RenderJob<'a> {
@@ -135,6 +52,9 @@ pub struct RenderJob<'a> {
     pub chunk: bool,
     /// Write `report.html`: the frames as a flipbook, the maps, per-frame plots.
     pub report: bool,
+    /// Importance per pixel from outside the task file, and how it combines with the
+    /// task map.
+    pub importance: Option<(ImportanceSource, Combine)>,
 }
 
 /// Most budget carried over, in frames' worth of the per-frame budget: enough to absorb
@@ -172,192 +92,6 @@ fn next_carry(
     }
 }
 
-/// The frame settings a shot asks for, budgets aside: viewing conditions, frame rate,
-/// shutter, noticeable difference and the `[model]` section.
-pub fn frame_settings(shot: &Shot, shutter: f32, jnd: f64) -> FrameSettings {
-    use attend_framework::{Estimator, FirstOrderDensity, Ranking};
-    use attend_perception::{CsfVariant, Eccentricity, Neighbourhood, Pursuit};
-    use attend_scene::shot::{
-        CsfSpec, EccentricitySpec, EstimatorSpec, FirstOrderSpec, ModelPreset, PursuitSpec,
-        RankingSpec, ReuseCheckSpec, SaliencySpec,
-    };
-    let m = shot.model;
-    let mut s = match m.preset {
-        ModelPreset::Attend => FrameSettings::default(),
-        ModelPreset::Paper => FrameSettings::paper(),
-    };
-    s.viewing = viewing(shot);
-    s.ec.fps = shot.frames.fps as f64;
-    s.ec.shutter = shutter as f64;
-    s.ec.nd = jnd;
-    if let Some(e) = m.estimator {
-        s.estimator = match e {
-            EstimatorSpec::Pilot => Estimator::Pilot,
-            EstimatorSpec::Paper => Estimator::Paper,
-        };
-        if e == EstimatorSpec::Pilot {
-            s.pilot_samples = s.pilot_samples.max(attend_framework::PILOT_SAMPLES);
-        }
-    }
-    if let Some(r) = m.ranking {
-        s.ranking = match r {
-            RankingSpec::Gain => Ranking::Gain,
-            RankingSpec::Level => Ranking::Level,
-        };
-    }
-    s.pooling = m.pooling.unwrap_or(s.pooling);
-    s.equal_share = m.equal_share.unwrap_or(s.equal_share);
-    use attend_perception::eccentricity as ecc;
-    s.ec.eccentricity = match m.eccentricity {
-        None => s.ec.eccentricity,
-        Some(EccentricitySpec::None) => Eccentricity::None,
-        Some(EccentricitySpec::GeislerPerry) => Eccentricity::GeislerPerry {
-            alpha: ecc::GEISLER_PERRY_ALPHA,
-            e2_deg: ecc::GEISLER_PERRY_E2_DEG,
-        },
-        Some(EccentricitySpec::Magnification) => Eccentricity::magnification(),
-    };
-    s.ec.eccentricity = match s.ec.eccentricity {
-        Eccentricity::GeislerPerry { alpha, e2_deg } => Eccentricity::GeislerPerry {
-            alpha: m.eccentricity_alpha.unwrap_or(alpha),
-            e2_deg: m.eccentricity_e2_deg.unwrap_or(e2_deg),
-        },
-        Eccentricity::Magnification { c, q } => Eccentricity::Magnification {
-            c: m.eccentricity_c.unwrap_or(c),
-            q: m.eccentricity_q.unwrap_or(q),
-        },
-        Eccentricity::None => Eccentricity::None,
-    };
-    if let Some(p) = m.pursuit {
-        s.ec.tracking.pursuit = match p {
-            PursuitSpec::TaskObject => Pursuit::TaskObject,
-            PursuitSpec::Saliency => Pursuit::Saliency,
-        };
-    }
-    s.ec.tracking.drift_floor = m.drift_floor.unwrap_or(s.ec.tracking.drift_floor);
-    if let Some(c) = m.csf {
-        s.ec.csf.variant = match c {
-            CsfSpec::Paper => CsfVariant::Paper,
-            CsfSpec::Ranimove => CsfVariant::Ranimove,
-        };
-    }
-    s.ec.cell_deg = m.cell_deg.unwrap_or(s.ec.cell_deg);
-    if let Some(n) = m.saliency {
-        s.ec.saliency = match n {
-            SaliencySpec::Disc => Neighbourhood::Disc,
-            SaliencySpec::Cross => Neighbourhood::Cross,
-        };
-    }
-    if let Some(f) = m.first_order {
-        s.first_order = match f {
-            FirstOrderSpec::OneInEight => FirstOrderDensity::OneInEight,
-            FirstOrderSpec::OneInSixteen => FirstOrderDensity::OneInSixteen,
-        };
-    }
-    s.pilot_samples = m.pilot_samples.unwrap_or(s.pilot_samples);
-    if let Some(r) = m.reuse_check {
-        s.reuse_check = match r {
-            ReuseCheckSpec::Pooled => attend_framework::ibr::ReuseCheck::Pooled,
-            ReuseCheckSpec::Paper => attend_framework::ibr::ReuseCheck::Paper,
-        };
-    }
-    s
-}
-
-/// Pixels per degree of the shot's viewing conditions.
-pub fn viewing(shot: &Shot) -> Viewing {
-    match shot.viewing {
-        ViewingSpec::Screen {
-            width_m,
-            distance_m,
-        } => Viewing::from_screen(shot.resolution[0], width_m, distance_m),
-        ViewingSpec::PixelsPerDegree(p) => Viewing::from_ppd(p),
-    }
-}
-
-fn write_maps(dir: &Path, f: u32, frame: &Frame, size: [u32; 2]) -> Result<()> {
-    let m = &frame.maps;
-    let n = m.width * m.height;
-    let depth: Vec<f32> = m
-        .depth
-        .iter()
-        .map(|&d| if d.is_finite() { d } else { 0.0 })
-        .collect();
-    let objects: Vec<f32> = m
-        .object
-        .iter()
-        .map(|&o| {
-            if o == attend_framework::NO_OBJECT {
-                0.0
-            } else {
-                1.0 + (o.wrapping_mul(2_654_435_761) % 97) as f32
-            }
-        })
-        .collect();
-    let motion: Vec<f32> = m.motion.iter().map(|v| v[0].hypot(v[1])).collect();
-    let error: Vec<f32> = frame
-        .accuracy
-        .iter()
-        .map(|a| match a {
-            Accuracy::Unknown => f32::INFINITY,
-            Accuracy::Estimated(e) => *e,
-            Accuracy::Exact => 0.0,
-        })
-        .collect();
-    let spp: Vec<f32> = frame.samples.count.iter().map(|&c| c as f32).collect();
-    let ibr: Vec<f32> = frame.reused.iter().map(|&r| r as u8 as f32).collect();
-    let layers: [(&str, &[f32], Option<f32>); 8] = [
-        ("task", &m.task, Some(3.0)),
-        ("objects", &objects, Some(98.0)),
-        ("depth", &depth, None),
-        ("motion", &motion, None),
-        ("error", &error, Some(1.0)),
-        ("ec", &frame.ec.ec, None),
-        ("spp", &spp, None),
-        ("ibr", &ibr, Some(1.0)),
-    ];
-    // Unknown errors are stored as −1 in the EXR (∞ would break viewers' auto-exposure).
-    let error_exr: Vec<f32> = error
-        .iter()
-        .map(|&e| if e.is_finite() { e } else { -1.0 })
-        .collect();
-    let raw_objects: Vec<f32> = m
-        .object
-        .iter()
-        .map(|&o| {
-            if o == attend_framework::NO_OBJECT {
-                -1.0
-            } else {
-                o as f32
-            }
-        })
-        .collect();
-    let motion_x: Vec<f32> = m.motion.iter().map(|v| v[0]).collect();
-    let motion_y: Vec<f32> = m.motion.iter().map(|v| v[1]).collect();
-    output::write_exr_layers(
-        &dir.join(format!("frame_{f:04}.exr")),
-        size,
-        &[
-            ("task", &m.task),
-            ("object", &raw_objects),
-            ("depth", &depth),
-            ("motion.x", &motion_x),
-            ("motion.y", &motion_y),
-            ("error", &error_exr),
-            ("ec", &frame.ec.ec),
-            ("spp", &spp),
-            ("ibr", &ibr),
-        ],
-    )?;
-    for (name, values, scale) in layers {
-        debug_assert_eq!(values.len(), n);
-        let png = false_colour_png(values, size[0], size[1], scale)
-            .with_context(|| format!("encoding the {name} map"))?;
-        output::write_atomic(&dir.join(format!("frame_{f:04}_{name}.png")), &png)?;
-    }
-    Ok(())
-}
-
 /// Refuses a frame range the shot does not have.
 pub fn check_frames(frames: &std::ops::Range<u32>, shot: &Shot) -> Result<()> {
     if frames.start >= frames.end || frames.end > shot.frames.count {
@@ -382,27 +116,36 @@ fn run_key(job: &RenderJob) -> checkpoint::RunKey {
     for (name, fingerprint) in shot.fingerprints() {
         key = key.digest(name, fingerprint);
     }
-    key.value(
-        "resolution",
-        format!("{}x{}", shot.resolution[0], shot.resolution[1]),
-    )
-    .value("first frame", job.frames.start)
-    .value("samples per frame", job.samples)
-    .value("rays per frame", optional(job.rays.map(|r| r.to_string())))
-    .value(
-        "seconds per frame",
-        optional(job.seconds.map(|s| s.to_string())),
-    )
-    .value("mode", format!("{:?}", job.mode).to_lowercase())
-    .value("seed", job.seed)
-    .value("shutter", job.shutter)
-    .value("jnd", job.jnd)
-    .value("until invisible", job.until_invisible)
-    .value("carry over", job.carry_over)
-    .value(
+    let key = key
+        .value(
+            "resolution",
+            format!("{}x{}", shot.resolution[0], shot.resolution[1]),
+        )
+        .value("first frame", job.frames.start)
+        .value("samples per frame", job.samples)
+        .value("rays per frame", optional(job.rays.map(|r| r.to_string())))
+        .value(
+            "seconds per frame",
+            optional(job.seconds.map(|s| s.to_string())),
+        )
+        .value("mode", format!("{:?}", job.mode).to_lowercase())
+        .value("seed", job.seed)
+        .value("shutter", job.shutter)
+        .value("jnd", job.jnd)
+        .value("until invisible", job.until_invisible)
+        .value("carry over", job.carry_over);
+    let key = key.value(
         "key frame every",
         optional(shot.budget.keyframe_every.map(|n| n.to_string())),
-    )
+    );
+    match &job.importance {
+        // Only when given, so that the checkpoints of runs without one stay valid.
+        Some((source, combine)) => key.digest("importance", source.fingerprint()).value(
+            "importance combined by",
+            format!("{combine:?}").to_lowercase(),
+        ),
+        None => key,
+    }
 }
 
 /// Folder of the checkpoint and statistics of the chunk `frames` of a render into
@@ -449,7 +192,7 @@ pub fn render(job: &RenderJob) -> Result<String> {
         std::fs::create_dir_all(&maps_dir)
             .with_context(|| format!("cannot create {}", maps_dir.display()))?;
     }
-    let meshes = MeshBvhs::build(&shot.scene);
+    let mut sequence = attend_pipeline::Sequence::new(shot, job.seed);
     let settings = FrameSettings {
         samples: job.samples,
         rays: job.rays,
@@ -461,7 +204,6 @@ pub fn render(job: &RenderJob) -> Result<String> {
     // Continue an interrupted run of the same job: the checkpoint holds the state after
     // its last finished frame.
     let key = run_key(job);
-    let mut previous_frame = None;
     let mut carry = Carry::default();
     let mut first = job.frames.start;
     let resumed = if job.restart {
@@ -480,7 +222,7 @@ pub fn render(job: &RenderJob) -> Result<String> {
         }
         if last >= job.frames.start {
             first = last + 1;
-            previous_frame = Some(state);
+            sequence.resume(last, state);
             carry = carried;
         }
     }
@@ -505,15 +247,25 @@ pub fn render(job: &RenderJob) -> Result<String> {
     let start = Instant::now();
     for f in first..job.frames.end {
         if shot.budget.is_keyframe(f) {
-            // A key frame starts afresh, as the first frame of a chunk starting here does.
-            previous_frame = None;
+            // A key frame starts afresh (the sequence drops the previous frame), as the
+            // first frame of a chunk starting here does.
             carry = Carry::default();
         }
         let t = shot.frames.time(f);
         let frame_start = Instant::now();
-        let importance = shot.task.at_frame(f);
-        // The scene at the frame's time: animation, the instance BVH, the cameras.
-        let renderer = traced_frame(shot, &meshes, f, job.seed)?;
+        let outside = match &job.importance {
+            Some((source, combine)) => {
+                let map = source.map(
+                    f,
+                    t as f64,
+                    shot.frames.interval() as f64,
+                    shot.resolution,
+                    settings.viewing,
+                )?;
+                Some((map, *combine))
+            }
+            None => None,
+        };
         let scene_s = frame_start.elapsed().as_secs_f64();
         let pixels = shot.resolution[0] as u64 * shot.resolution[1] as u64;
         let (samples_budget, rays_budget, seconds_budget) =
@@ -528,11 +280,16 @@ pub fn render(job: &RenderJob) -> Result<String> {
         // The message is refreshed at most every PROGRESS_INTERVAL_MS: its EC maximum is
         // a pass over the map, which would otherwise run after every round.
         let shown = std::sync::atomic::AtomicU64::new(0);
-        let frame = render_frame_with_progress(
-            &renderer,
-            &importance,
+        let outside_map = outside
+            .as_ref()
+            .map(|(map, _)| move |_: &attend_framework::Maps| map.clone());
+        let (frame, scene_update_s) = sequence.render(
+            f,
             &frame_settings,
-            previous_frame.as_ref(),
+            outside_map
+                .as_ref()
+                .zip(outside.as_ref())
+                .map(|(m, (_, c))| (m as &dyn attend_framework::PixelImportance, *c)),
             &|p| {
                 let now = frame_start.elapsed().as_millis() as u64;
                 let last = shown.load(std::sync::atomic::Ordering::Relaxed);
@@ -548,7 +305,8 @@ pub fn render(job: &RenderJob) -> Result<String> {
                     p.ec_max()
                 ))
             },
-        );
+        )?;
+        let scene_s = scene_s + scene_update_s;
         if job.carry_over {
             carry = next_carry(
                 job,
@@ -557,21 +315,10 @@ pub fn render(job: &RenderJob) -> Result<String> {
                 frame_start.elapsed().as_secs_f64(),
             );
         }
-        let pixels: Vec<Vec3> = frame.pixels.iter().map(|&c| Vec3::from(c)).collect();
         let out_t = Instant::now();
-        output::write_exr(
-            &job.out.join(format!("frame_{f:04}.exr")),
-            &pixels,
-            shot.resolution,
-        )?;
-        output::write_png(
-            &job.out.join(format!("frame_{f:04}.png")),
-            &pixels,
-            shot.resolution,
-            0.0,
-        )?;
+        attend_pipeline::output::write_frame(job.out, f, &frame, shot.resolution)?;
         if job.maps {
-            write_maps(&maps_dir, f, &frame, shot.resolution)?;
+            attend_pipeline::output::write_maps(&maps_dir, f, &frame, shot.resolution)?;
         }
         let output_s = out_t.elapsed().as_secs_f64();
         let s = frame.stats.clone();
@@ -598,10 +345,11 @@ pub fn render(job: &RenderJob) -> Result<String> {
         ));
         let lines: String = stats.iter().map(|r| r.line() + "\n").collect();
         output::write_atomic(&stats_path, lines.as_bytes())?;
-        let state = frame.into_previous();
+        sequence.keep(f, frame);
+        let (_, state) = sequence.previous().expect("the frame was just kept");
         output::write_atomic(
             &state_dir.join(checkpoint::FILE),
-            &checkpoint::encode(&key, f, carry, &state),
+            &checkpoint::encode(&key, f, carry, state),
         )?;
         bar.set_message(format!(
             "frame {f}: {} samples, stopped on {}",
@@ -609,7 +357,6 @@ pub fn render(job: &RenderJob) -> Result<String> {
             s.stop.name()
         ));
         bar.inc(1);
-        previous_frame = Some(state);
     }
     bar.finish_and_clear();
     let wall = start.elapsed().as_secs_f64();
@@ -687,6 +434,7 @@ mod tests {
             restart: false,
             chunk: false,
             report: false,
+            importance: None,
         };
         // A frame that stopped early, at 300 samples, 1200 rays and 0.5 s of its budget.
         let c = next_carry(&job, (1000, Some(5000), Some(2.0)), (300, 1200), 0.5);

@@ -305,6 +305,6 @@ pub fn render_level(
 
 /// Writes an SQ mask (the paper's Figure 4 circles) as a false-colour PNG, atomically.
 pub fn write_mask(path: &std::path::Path, mask: &[f32], [w, h]: [u32; 2]) -> Result<()> {
-    let png = crate::output::false_colour_png(mask, w, h, Some(1.0))?;
+    let png = crate::output::false_colour_png(mask, [w, h], Some(1.0))?;
     crate::output::write_atomic(path, &png)
 }

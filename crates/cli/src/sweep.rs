@@ -452,7 +452,7 @@ pub fn sweep(job: &SweepJob, log: &mut dyn std::io::Write) -> Result<String> {
     }
     let tracers: Vec<_> = (0..job.seeds as u64)
         .map(|s| traced_frame(shot, &meshes, job.frame, s))
-        .collect::<Result<_>>()?;
+        .collect::<attend_scene::Result<_>>()?;
     let mut records = Vec::new();
     let (mut render_total, mut judge_total) = (0.0, 0.0);
     for (k, &(mode, budget)) in runs.iter().enumerate() {
@@ -510,10 +510,9 @@ pub fn sweep(job: &SweepJob, log: &mut dyn std::io::Write) -> Result<String> {
             if seed == 0 {
                 let stem = format!("{}_{}", mode_name(mode), budget_tag(budget, job.unit));
                 write_png(&images.join(format!("{stem}.png")), &test.pixels, size)?;
-                let flip =
-                    crate::output::false_colour_png(&c.flip_ldr_map, size[0], size[1], Some(1.0))?;
+                let flip = crate::output::false_colour_png(&c.flip_ldr_map, size, Some(1.0))?;
                 output::write_atomic(&images.join(format!("{stem}_flip.png")), &flip)?;
-                let spp = crate::output::false_colour_png(&worth, size[0], size[1], None)?;
+                let spp = crate::output::false_colour_png(&worth, size, None)?;
                 output::write_atomic(&images.join(format!("{stem}_spp.png")), &spp)?;
             }
         }

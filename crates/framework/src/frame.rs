@@ -13,8 +13,8 @@ use crate::paper::Paper;
 use crate::pilot::Pilot;
 use crate::renderer::{Quality, Renderer};
 use crate::{
-    Estimator, Frame, FrameSettings, FrameStats, MAX_SAMPLES_PER_PIXEL, Mode, Progress,
-    REFINE_FRACTION, STAGES, Stop, blur, fill, ibr, schedule,
+    Attention, Estimator, Frame, FrameSettings, FrameStats, MAX_SAMPLES_PER_PIXEL, Mode, Progress,
+    REFINE_FRACTION, STAGES, Stop, attention, blur, fill, ibr, schedule,
 };
 
 /// The stages a frame's time is booked to, in the order of [`STAGES`].
@@ -374,20 +374,21 @@ pub(crate) struct FrameState<'a> {
 }
 
 impl FrameState<'_> {
-    /// Entity ranking → object, depth and motion maps → task map. Task-blind modes see
-    /// importance 1 everywhere.
+    /// Entity ranking → object, depth and motion maps → task map, with importance from
+    /// outside the task file applied. Task-blind modes see importance 1 everywhere.
     pub fn maps<'a>(
         renderer: &'a dyn Renderer,
-        importance: &[f32],
+        attention: &Attention<'_>,
         settings: &'a FrameSettings,
     ) -> Mapped<'a> {
         let mut clock = Clock::new();
-        let ranking = if settings.mode == Mode::Task {
-            importance
-        } else {
-            &[]
-        };
-        let maps = Maps::build(renderer, ranking);
+        let task = settings.mode == Mode::Task;
+        let ranking = if task { attention.objects } else { &[] };
+        let mut maps = Maps::build(renderer, ranking);
+        if let (true, Some(outside)) = (task, attention.pixels) {
+            let map = outside.importance(&maps);
+            attention::apply(&mut maps.task, &map, attention.combine);
+        }
         clock.lap(Stage::Maps);
         Mapped {
             renderer,
@@ -441,6 +442,29 @@ impl<'a> Mapped<'a> {
 }
 
 impl<'a> FirstOrder<'a> {
+    /// Bottom-up saliency of the first-order image blended into the task map (task mode,
+    /// [`FrameSettings::saliency_weight`] above 0), booked to the maps' stage.
+    pub fn with_saliency(mut self) -> Self {
+        let s = self.mapped.settings;
+        if s.mode != Mode::Task || s.saliency_weight <= 0.0 {
+            return self;
+        }
+        let maps = &mut self.mapped.maps;
+        let samples = &self.samples;
+        let luminance: Vec<f32> = (0..samples.count.len())
+            .map(|i| match samples.count[i] {
+                0 => 0.0,
+                c => attend_perception::ec::luminance(samples.sum[i]) as f32 / c as f32,
+            })
+            .collect();
+        let known: Vec<bool> = samples.count.iter().map(|&c| c > 0).collect();
+        let saliency =
+            attend_perception::spectral::saliency_map(&luminance, &known, maps.width, maps.height);
+        attention::blend_saliency(&mut maps.task, &saliency, s.saliency_weight);
+        self.mapped.clock.lap(Stage::Maps);
+        self
+    }
+
     /// The error estimate: the pilot's noise model and the EC curves (the paper's
     /// estimator estimates when it first ranks).
     pub fn estimate(self) -> FrameState<'a> {

@@ -36,6 +36,7 @@
 //! ```
 #![deny(missing_docs)]
 
+pub mod attention;
 pub mod awake;
 pub mod blur;
 pub mod estimate;
@@ -51,6 +52,7 @@ pub mod schedule;
 
 use attend_perception::{Accuracy, EcMap, EcParams, Viewing};
 
+pub use attention::{Attention, Combine, ImportanceError, PixelImportance};
 pub use estimate::{Prior, Samples};
 pub use ibr::Previous;
 pub use maps::Maps;
@@ -174,6 +176,9 @@ pub struct FrameSettings {
     pub ec: EcParams,
     /// How image-based reuse judges an old estimate.
     pub reuse_check: ibr::ReuseCheck,
+    /// Weight of bottom-up saliency (the spectral residual of the first-order image) in
+    /// task mode's importance map, 0..1 ([`attention`]); 0 leaves the task map as it is.
+    pub saliency_weight: f32,
 }
 
 impl Default for FrameSettings {
@@ -193,6 +198,7 @@ impl Default for FrameSettings {
             viewing: Viewing::paper(640),
             ec: EcParams::default(),
             reuse_check: ibr::ReuseCheck::Pooled,
+            saliency_weight: 0.0,
         }
     }
 }
@@ -345,14 +351,21 @@ pub fn render_frame(
     settings: &FrameSettings,
     previous: Option<&ibr::Previous>,
 ) -> Frame {
-    render_frame_with_progress(renderer, importance, settings, previous, &|_| {})
+    render_frame_with_progress(
+        renderer,
+        &Attention::objects(importance),
+        settings,
+        previous,
+        &|_| {},
+    )
 }
 
-/// [`render_frame`], calling `progress` before every refinement round and once the frame
-/// is ready.
+/// [`render_frame`] attending to `attention` (the entity ranking, and importance per
+/// pixel from outside the task file), calling `progress` before every refinement round
+/// and once the frame is ready.
 pub fn render_frame_with_progress(
     renderer: &dyn Renderer,
-    importance: &[f32],
+    attention: &Attention<'_>,
     settings: &FrameSettings,
     previous: Option<&ibr::Previous>,
     progress: &(dyn Fn(Progress<'_>) + Sync),
@@ -361,9 +374,10 @@ pub fn render_frame_with_progress(
     // the other workers directly, not sent from outside the pool and waited for.
     rayon::scope(|_| {
         // Entity ranking → object, depth and motion maps → task map.
-        let mapped = frame::FrameState::maps(renderer, importance, settings);
+        let mapped = frame::FrameState::maps(renderer, attention, settings);
         // Sparse first-order render → error estimate.
-        let mut f = mapped.first_order().estimate();
+        // Bottom-up saliency of the first-order image into the task map, if asked.
+        let mut f = mapped.first_order().with_saliency().estimate();
         // Image-based reuse of the previous frame's better pixels.
         if let Some(previous) = previous {
             f.reuse(previous);

@@ -35,6 +35,7 @@ pub mod csf;
 pub mod ec;
 pub mod eccentricity;
 pub mod mask;
+pub mod spectral;
 pub mod tracking;
 pub mod viewing;
 pub mod visibility;

@@ -325,6 +325,9 @@ pub struct ModelSpec {
     pub pilot_samples: Option<u32>,
     /// How image-based reuse judges an old estimate.
     pub reuse_check: Option<ReuseCheckSpec>,
+    /// Weight of bottom-up saliency (the spectral residual of the first-order image) in
+    /// the importance map, in [0, 1]; 0 (the default) leaves the task map as it is.
+    pub bottom_up: Option<f32>,
 }
 
 impl ModelSpec {
@@ -349,6 +352,11 @@ impl ModelSpec {
             && !(0.0..1.0).contains(&e)
         {
             return Err(format!("equal_share = {e}: expected a share in [0, 1)"));
+        }
+        if let Some(w) = self.bottom_up
+            && !(0.0..=1.0).contains(&w)
+        {
+            return Err(format!("bottom_up = {w}: expected a weight in [0, 1]"));
         }
         if let Some(k) = self.pilot_samples
             && !(1..=16).contains(&k)
