@@ -394,9 +394,14 @@ impl PixelImportance for FromPython<'_> {
             })?;
             if array.shape() != [maps.height, maps.width] {
                 return Err(PyValueError::new_err(format!(
-                    "importance({}, maps) returned a {:?} array: expected H×W = ({}, {})",
+                    "importance({}, maps) returned a ({}) array: expected H×W = ({}, {})",
                     self.frame,
-                    array.shape(),
+                    array
+                        .shape()
+                        .iter()
+                        .map(|n| n.to_string())
+                        .collect::<Vec<_>>()
+                        .join(", "),
                     maps.height,
                     maps.width
                 )));

@@ -3,5 +3,6 @@
 //! one of them.
 
 mod analytic;
+mod attention;
 mod ibr;
 mod support;
