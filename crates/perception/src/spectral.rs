@@ -143,23 +143,26 @@ pub fn downsample(
 /// The small image `small` (`sw`×`sh`) brought to `width`×`height` by bilinear
 /// interpolation between pixel centres.
 pub fn upsample(small: &[f32], sw: usize, sh: usize, width: usize, height: usize) -> Vec<f32> {
+    use rayon::prelude::*;
     let coordinate = |p: usize, big: usize, little: usize| {
         let c =
             ((p as f64 + 0.5) * little as f64 / big as f64 - 0.5).clamp(0.0, little as f64 - 1.0);
         let lo = c.floor() as usize;
         (lo, (lo + 1).min(little - 1), c - lo as f64)
     };
-    let mut out = Vec::with_capacity(width * height);
-    for y in 0..height {
-        let (y0, y1, fy) = coordinate(y, height, sh);
-        for x in 0..width {
-            let (x0, x1, fx) = coordinate(x, width, sw);
-            let at = |xx: usize, yy: usize| small[yy * sw + xx] as f64;
-            let top = at(x0, y0) * (1.0 - fx) + at(x1, y0) * fx;
-            let bottom = at(x0, y1) * (1.0 - fx) + at(x1, y1) * fx;
-            out.push((top * (1.0 - fy) + bottom * fy) as f32);
-        }
-    }
+    let columns: Vec<(usize, usize, f64)> = (0..width).map(|x| coordinate(x, width, sw)).collect();
+    let mut out = vec![0.0f32; width * height];
+    out.par_chunks_mut(width.max(1))
+        .enumerate()
+        .for_each(|(y, row)| {
+            let (y0, y1, fy) = coordinate(y, height, sh);
+            let (top, bottom) = (&small[y0 * sw..][..sw], &small[y1 * sw..][..sw]);
+            for (o, &(x0, x1, fx)) in row.iter_mut().zip(&columns) {
+                let t = top[x0] as f64 * (1.0 - fx) + top[x1] as f64 * fx;
+                let b = bottom[x0] as f64 * (1.0 - fx) + bottom[x1] as f64 * fx;
+                *o = (t * (1.0 - fy) + b * fy) as f32;
+            }
+        });
     out
 }
 
