@@ -678,6 +678,152 @@ fn spectral_saliency<'py>(
     array2(py, s, [w, h])
 }
 
+/// An H×W×C float32 array as a flat vector and its (H, W), C checked.
+fn image_of(
+    py: Python<'_>,
+    what: &str,
+    value: &Bound<'_, PyAny>,
+    channels: Option<usize>,
+) -> PyResult<(Vec<f32>, [usize; 2])> {
+    let numpy = py.import("numpy")?;
+    let array = numpy.call_method1("ascontiguousarray", (value, "float32"))?;
+    let shape: Vec<usize> = array.getattr("shape")?.extract()?;
+    let ok = match channels {
+        None => shape.len() == 2,
+        Some(c) => shape.len() == 3 && shape[2] == c,
+    };
+    if !ok || shape[0] == 0 || shape[1] == 0 {
+        let want = match channels {
+            None => "H×W".to_string(),
+            Some(c) => format!("H×W×{c}"),
+        };
+        return Err(PyValueError::new_err(format!(
+            "{what}: a {shape:?} array, expected a non-empty {want} one"
+        )));
+    }
+    let values: Vec<f32> = array.call_method0("ravel")?.extract()?;
+    Ok((values, [shape[1], shape[0]]))
+}
+
+/// The error-conspicuity map (SPEC §5) of a frame given per pixel as `mean` (H×W×3,
+/// linear RGB), per-sample `variance` (H×W×3) over `count` samples (H×W), task
+/// `importance` (H×W) and `motion` (H×W×2, pixels per frame; default still), seen at
+/// `ppd` pixels per degree and `fps`: H×W, 0 where no error is visible. `error` is each
+/// pixel's relative error (H×W; default: the largest channel's standard error over the
+/// mean luminance; 0 is exact, ∞ unknown); `jnd` the noticeable difference ND.
+#[pyfunction]
+#[pyo3(signature = (mean, variance, count, importance, *, motion=None, error=None, ppd, fps=24.0, jnd=None))]
+#[allow(clippy::too_many_arguments)]
+fn ec_map<'py>(
+    py: Python<'py>,
+    mean: &Bound<'py, PyAny>,
+    variance: &Bound<'py, PyAny>,
+    count: &Bound<'py, PyAny>,
+    importance: &Bound<'py, PyAny>,
+    motion: Option<&Bound<'py, PyAny>>,
+    error: Option<&Bound<'py, PyAny>>,
+    ppd: f64,
+    fps: f64,
+    jnd: Option<f64>,
+) -> PyResult<Bound<'py, PyAny>> {
+    use attend_perception::ec::{LUMINANCE_FLOOR, luminance};
+    use attend_perception::{Accuracy, EcParams, FrameBuffers, Viewing};
+    let (mean, size) = image_of(py, "mean", mean, Some(3))?;
+    let [w, h] = size;
+    let same = |what: &str, got: [usize; 2]| -> PyResult<()> {
+        if got != size {
+            return Err(PyValueError::new_err(format!(
+                "{what}: {}×{} pixels, expected the mean's {w}×{h}",
+                got[0], got[1]
+            )));
+        }
+        Ok(())
+    };
+    let (variance, s) = image_of(py, "variance", variance, Some(3))?;
+    same("variance", s)?;
+    let (count, s) = image_of(py, "count", count, None)?;
+    same("count", s)?;
+    let (importance, s) = image_of(py, "importance", importance, None)?;
+    same("importance", s)?;
+    let motion = match motion {
+        Some(m) => {
+            let (m, s) = image_of(py, "motion", m, Some(2))?;
+            same("motion", s)?;
+            m
+        }
+        None => vec![0.0; 2 * w * h],
+    };
+    let error = match error {
+        Some(e) => {
+            let (e, s) = image_of(py, "error", e, None)?;
+            same("error", s)?;
+            Some(e)
+        }
+        None => None,
+    };
+    if !(ppd > 0.0 && ppd.is_finite() && fps > 0.0 && fps.is_finite()) {
+        return Err(PyValueError::new_err(
+            "ppd and fps must be positive numbers",
+        ));
+    }
+    let n = w * h;
+    let count: Vec<u32> = count.iter().map(|&c| c.max(0.0).round() as u32).collect();
+    let triple = |v: &[f32], i: usize| [v[3 * i], v[3 * i + 1], v[3 * i + 2]];
+    let sum: Vec<[f32; 3]> = (0..n)
+        .map(|i| triple(&mean, i).map(|m| m * count[i] as f32))
+        .collect();
+    // Σc² from the sample variance s² = (Σc² − n·μ²)/(n − 1).
+    let sum_sq: Vec<[f32; 3]> = (0..n)
+        .map(|i| {
+            let (m, v, k) = (triple(&mean, i), triple(&variance, i), count[i] as f32);
+            std::array::from_fn(|c| v[c] * (k - 1.0).max(0.0) + k * m[c] * m[c])
+        })
+        .collect();
+    let accuracy: Vec<Accuracy> = (0..n)
+        .map(|i| {
+            let e = match &error {
+                Some(e) => e[i],
+                None => {
+                    let sem = triple(&variance, i)
+                        .iter()
+                        .map(|&v| (v.max(0.0) / count[i].max(1) as f32).sqrt())
+                        .fold(0.0, f32::max);
+                    sem / (luminance(triple(&mean, i)).max(LUMINANCE_FLOOR) as f32)
+                }
+            };
+            if e == 0.0 {
+                Accuracy::Exact
+            } else if e.is_finite() {
+                Accuracy::Estimated(e)
+            } else {
+                Accuracy::Unknown
+            }
+        })
+        .collect();
+    let motion: Vec<[f32; 2]> = (0..n).map(|i| [motion[2 * i], motion[2 * i + 1]]).collect();
+    let mut params = EcParams {
+        fps,
+        ..EcParams::default()
+    };
+    if let Some(nd) = jnd {
+        params.nd = nd;
+    }
+    let buffers = FrameBuffers {
+        width: w,
+        height: h,
+        sum: &sum,
+        sum_sq: &sum_sq,
+        count: &count,
+        accuracy: &accuracy,
+        motion: &motion,
+        importance: &importance,
+    };
+    let map = py
+        .detach(|| attend_perception::ec_map(&buffers, Viewing::from_ppd(ppd), &params))
+        .map_err(|e| PyValueError::new_err(e.to_string()))?;
+    array2(py, map.ec, size)
+}
+
 /// attend: selective rendering driven by what a viewer doing a task will look at.
 #[pymodule]
 fn attend(m: &Bound<'_, PyModule>) -> PyResult<()> {
@@ -691,5 +837,6 @@ fn attend(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(csf, m)?)?;
     m.add_function(wrap_pyfunction!(retinal_velocity, m)?)?;
     m.add_function(wrap_pyfunction!(spectral_saliency, m)?)?;
+    m.add_function(wrap_pyfunction!(ec_map, m)?)?;
     Ok(())
 }

@@ -195,3 +195,25 @@ def test_progress_reports_each_round(shot):
     next(iter(shot.render([0], spp=4, progress=seen.append)))
     assert seen and all(p["frame"] == 0 for p in seen)
     assert seen[-1]["samples"] <= seen[-1]["budget"] == SIZE[0] * SIZE[1] * 4
+
+
+def test_the_ec_map_sees_error_where_it_matters_and_not_where_there_is_none():
+    # At 4 px per degree the task region's 1° surround is 4 px wide.
+    h, w, ppd = 64, 128, 4
+    mean = np.full((h, w, 3), 0.5, np.float32)
+    variance = np.full((h, w, 3), 0.09, np.float32)
+    count = np.full((h, w), 2)
+    importance = np.ones((h, w), np.float32)
+    importance[:, :32] = 3.0
+    ec = attend.ec_map(mean, variance, count, importance, ppd=ppd)
+    assert ec.shape == (h, w) and ec.dtype == np.float32 and (ec >= 0).all()
+    # EC = S · max(E · CSF / ND − 1, 0): the same error, three times as conspicuous
+    # where the task is.
+    assert ec[:, :24].mean() == pytest.approx(3 * ec[:, 80:].mean(), rel=1e-3)
+    # More samples, less error to see; exact pixels, none.
+    many = attend.ec_map(mean, variance, np.full((h, w), 256), importance, ppd=ppd)
+    assert many.mean() < ec.mean()
+    exact = attend.ec_map(mean, variance, count, importance, error=np.zeros((h, w)), ppd=ppd)
+    assert (exact == 0).all()
+    with pytest.raises(ValueError, match="variance: 10×10 pixels, expected the mean's 128×64"):
+        attend.ec_map(mean, np.zeros((10, 10, 3)), count, importance, ppd=ppd)
