@@ -11,7 +11,7 @@ use crate::estimate::{Run, Samples};
 use crate::maps::Maps;
 use crate::paper::Paper;
 use crate::pilot::Pilot;
-use crate::renderer::{Quality, Renderer};
+use crate::renderer::{Quality, Renderer, Request, Shaded};
 use crate::{
     Attention, Estimator, Frame, FrameSettings, FrameStats, MAX_SAMPLES_PER_PIXEL, Mode, Progress,
     REFINE_FRACTION, STAGES, Stop, attention, blur, fill, ibr, schedule,
@@ -136,6 +136,9 @@ impl Budget {
 struct Pending {
     batch: Vec<(usize, [f32; 3])>,
     rays: Vec<u32>,
+    /// The batch as the renderer is asked for it, and what it answered.
+    requests: Vec<Request>,
+    shaded: Vec<Shaded>,
 }
 
 /// Shades one sample for each pixel of `pixels` (each at most once) the budget allows, at
@@ -152,13 +155,27 @@ fn shade(
     use rayon::prelude::*;
     let w = r.size()[0] as usize;
     let take = pixels.len().min(budget.left() as usize);
-    let Pending { batch, rays } = out;
+    let Pending {
+        batch,
+        rays,
+        requests,
+        shaded,
+    } = out;
     pixels[..take]
         .par_iter()
-        .map(|&i| {
-            let sh = r.shade((i % w) as u32, (i / w) as u32, s.count[i], q);
-            ((i, sh.color), sh.rays)
+        .map(|&i| Request {
+            x: (i % w) as u32,
+            y: (i / w) as u32,
+            index: s.count[i],
         })
+        .collect_into_vec(requests);
+    shaded.clear();
+    shaded.resize(take, Shaded::default());
+    r.shade_batch(requests, q, shaded);
+    pixels[..take]
+        .par_iter()
+        .zip(shaded.par_iter())
+        .map(|(&i, sh)| ((i, sh.color), sh.rays))
         .unzip_into_vecs(batch, rays);
     let mut kept = batch.len();
     let spent: u64 = match budget.ray_limit {
@@ -199,35 +216,47 @@ fn shade_runs(
 ) -> Vec<Run> {
     use rayon::prelude::*;
     let w = r.size()[0] as usize;
-    let shaded: Vec<(Run, u64)> = list
+    // One list for the renderer: run k's samples at starts[k]..starts[k + 1].
+    let mut starts = Vec::with_capacity(list.len() + 1);
+    starts.push(0usize);
+    for &k in runs {
+        starts.push(starts[starts.len() - 1] + k as usize);
+    }
+    let requests: Vec<Request> = list
         .par_iter()
         .zip(runs)
-        .map(|(&i, &k)| {
+        .flat_map_iter(|(&i, &k)| {
+            let (x, y, first) = ((i % w) as u32, (i / w) as u32, s.count[i]);
+            (0..k).map(move |j| Request {
+                x,
+                y,
+                index: first + j,
+            })
+        })
+        .collect();
+    let mut shaded = vec![Shaded::default(); requests.len()];
+    r.shade_batch(&requests, Quality::Full, &mut shaded);
+    let done: Vec<Run> = list
+        .par_iter()
+        .enumerate()
+        .map(|(n, &i)| {
             let mut run = Run {
                 pixel: i,
-                samples: k,
+                samples: runs[n],
                 ..Run::default()
             };
-            let mut rays = 0u64;
-            for j in 0..k {
-                let sh = r.shade(
-                    (i % w) as u32,
-                    (i / w) as u32,
-                    s.count[i] + j,
-                    Quality::Full,
-                );
+            for sh in &shaded[starts[n]..starts[n + 1]] {
                 for c in 0..3 {
                     run.sum[c] += sh.color[c];
                     run.sum_sq[c] += sh.color[c] * sh.color[c];
                 }
-                rays += sh.rays as u64;
             }
-            (run, rays)
+            run
         })
         .collect();
-    budget.used += runs.iter().map(|&k| k as u64).sum::<u64>();
-    budget.rays += shaded.iter().map(|s| s.1).sum::<u64>();
-    shaded.into_iter().map(|s| s.0).collect()
+    budget.used += requests.len() as u64;
+    budget.rays += shaded.par_iter().map(|sh| sh.rays as u64).sum::<u64>();
+    done
 }
 
 /// The error estimates, whichever estimator keeps them.

@@ -56,7 +56,7 @@ pub use attention::{Attention, Combine, ImportanceError, PixelImportance};
 pub use estimate::{Prior, Samples};
 pub use ibr::Previous;
 pub use maps::Maps;
-pub use renderer::{NO_OBJECT, Primary, Quality, Renderer, Shaded};
+pub use renderer::{NO_OBJECT, Primary, Quality, Renderer, Request, Shaded};
 pub use schedule::{FirstOrderDensity, Priority};
 
 /// Share of the image re-sorted and refined per round after the first full pass

@@ -48,12 +48,23 @@ pub enum Quality {
 }
 
 /// One shaded sample.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct Shaded {
     /// Linear RGB.
     pub color: [f32; 3],
     /// Rays the sample cost (for ray budgets and statistics).
     pub rays: u32,
+}
+
+/// One sample the framework asks of a renderer: sample `index` of pixel (x, y).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Request {
+    /// Column.
+    pub x: u32,
+    /// Row.
+    pub y: u32,
+    /// The sample's index in the pixel's sequence (its samples so far).
+    pub index: u32,
 }
 
 /// What the framework needs of a renderer for one frame.
@@ -65,4 +76,16 @@ pub trait Renderer: Sync {
     /// Sample `index` of pixel (x, y) at quality `q`: deterministic in (pixel, index,
     /// frame), whatever thread asks and in whatever order.
     fn shade(&self, x: u32, y: u32, index: u32, q: Quality) -> Shaded;
+    /// Shades a list of samples at quality `q`, `out[k]` for `requests[k]` (the two have
+    /// one length): the framework hands every batch over as one list (SPEC §7), so a
+    /// GPU or a packet tracer can override this and trace them together. The default
+    /// shades them one by one across the thread pool; an override must give what
+    /// [`Self::shade`] would, for determinism.
+    fn shade_batch(&self, requests: &[Request], q: Quality, out: &mut [Shaded]) {
+        use rayon::prelude::*;
+        requests
+            .par_iter()
+            .zip(out.par_iter_mut())
+            .for_each(|(r, o)| *o = self.shade(r.x, r.y, r.index, q));
+    }
 }
