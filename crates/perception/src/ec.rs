@@ -646,6 +646,23 @@ impl CellShape {
     }
 }
 
+/// One cell of a band at work: its quadtree's shape, its top-left pixel, and whether its
+/// tree is pooled afresh (motion and saliency too: the frame's first map).
+#[derive(Clone, Copy)]
+struct CellAt<'a> {
+    shape: &'a CellShape,
+    origin: (usize, usize),
+    fresh: bool,
+}
+
+/// What working on a cell writes: its tree, the band's single-pixel ECs, and the
+/// thread's CSF memo.
+struct CellWork<'a> {
+    tree: &'a mut CellTree,
+    pix_ec: &'a mut [f32],
+    cache: &'a mut CsfCache,
+}
+
 struct Ctx<'a> {
     b: &'a FrameBuffers<'a>,
     sal: &'a [f32],
@@ -846,17 +863,13 @@ impl Ctx<'_> {
     /// Adds the samples and estimates of row `ly` of a cell to its base nodes (which
     /// [`Repool::Rows`] starts from zero) — in a `fresh` tree its motion and saliency too
     /// — and with single-pixel ECs evaluates them into `pix_ec` (the band's rows).
-    #[allow(clippy::too_many_arguments)]
-    fn pool_row(
-        &self,
-        shape: &CellShape,
-        (x0, y0): (usize, usize),
-        ly: usize,
-        fresh: bool,
-        ct: &mut CellTree,
-        pix_ec: &mut [f32],
-        cache: &mut CsfCache,
-    ) {
+    fn pool_row(&self, cell: CellAt<'_>, ly: usize, work: &mut CellWork<'_>) {
+        let CellAt {
+            shape,
+            origin: (x0, y0),
+            fresh,
+        } = cell;
+        let (ct, pix_ec, cache) = (&mut *work.tree, &mut *work.pix_ec, &mut *work.cache);
         let w = self.b.width;
         let bnx = shape.x.intervals[shape.base].len();
         let row = (y0 + ly) * w + x0;
@@ -916,19 +929,20 @@ impl Ctx<'_> {
     /// have changed. `out` and `pix_ec` are the band of rows holding the cell. Every
     /// node is pooled in the same order whatever changed, so an update gives exactly a
     /// full recomputation's result.
-    #[allow(clippy::too_many_arguments)]
     fn finish(
         &self,
-        shape: &CellShape,
-        (x0, y0): (usize, usize),
-        fresh: bool,
+        cell: CellAt<'_>,
         repool: Repool,
-        ct: &mut CellTree,
-        pix_ec: &mut [f32],
+        work: &mut CellWork<'_>,
         out: &mut [f32],
         down: &mut Vec<f32>,
-        cache: &mut CsfCache,
     ) {
+        let CellAt {
+            shape,
+            origin: (x0, y0),
+            fresh,
+        } = cell;
+        let (ct, pix_ec, cache) = (&mut *work.tree, &mut *work.pix_ec, &mut *work.cache);
         let w = self.b.width;
         let base = shape.base;
         let (xs, ys) = (&shape.x.intervals[base], &shape.y.intervals[base]);
@@ -1433,35 +1447,31 @@ fn compute(
                         }
                     }
                 }
+                let at = |cx: usize| CellAt {
+                    shape: shape(cx),
+                    origin: (cx * cell, y0),
+                    fresh,
+                };
                 for ly in 0..ch {
                     for (ct, (cx, r)) in cells.iter_mut().zip(repool.iter().enumerate()) {
                         if *r == Repool::Rows {
-                            ctx.pool_row(
-                                shape(cx),
-                                (cx * cell, y0),
-                                ly,
-                                fresh,
-                                ct,
-                                &mut band.pix_ec,
-                                cache,
-                            );
+                            let mut work = CellWork {
+                                tree: ct,
+                                pix_ec: &mut band.pix_ec,
+                                cache: &mut *cache,
+                            };
+                            ctx.pool_row(at(cx), ly, &mut work);
                         }
                     }
                 }
                 for (ct, (cx, &r)) in cells.iter_mut().zip(repool.iter().enumerate()) {
                     if r != Repool::Nothing {
-                        let at = (cx * cell, y0);
-                        ctx.finish(
-                            shape(cx),
-                            at,
-                            fresh,
-                            r,
-                            ct,
-                            &mut band.pix_ec,
-                            out,
-                            down,
-                            cache,
-                        );
+                        let mut work = CellWork {
+                            tree: ct,
+                            pix_ec: &mut band.pix_ec,
+                            cache: &mut *cache,
+                        };
+                        ctx.finish(at(cx), r, &mut work, out, down);
                     }
                 }
             },

@@ -36,20 +36,23 @@ fn reference(b: &FrameBuffers, v: Viewing, p: &EcParams) -> Vec<f32> {
     let s_max = Tracking::default().s_max(b.importance.iter().copied().fold(0.0, f32::max) as f64);
     let mut out = vec![0.0f32; w * h];
     let cell = ((p.cell_deg * ppd).round() as usize).max(1);
-    #[allow(clippy::too_many_arguments)]
-    fn node(
-        b: &FrameBuffers,
-        sal: &[f32],
-        p: &EcParams,
+    /// What every node of the frame reads.
+    struct Frame<'a> {
+        b: &'a FrameBuffers<'a>,
+        sal: &'a [f32],
+        p: &'a EcParams,
         ppd: f64,
         s_max: f64,
-        x: usize,
-        y: usize,
-        nw: usize,
-        nh: usize,
-        above: f64,
-        out: &mut [f32],
-    ) {
+    }
+    /// The node (x, y, width, height), below ancestors whose largest EC is `above`.
+    fn node(f: &Frame, (x, y, nw, nh): (usize, usize, usize, usize), above: f64, out: &mut [f32]) {
+        let Frame {
+            b,
+            sal,
+            p,
+            ppd,
+            s_max,
+        } = *f;
         let (mut s, mut s2, mut n, mut es, mut en, mut m, mut smax, mut px) = (
             [0.0f64; 3],
             [0.0f64; 3],
@@ -127,26 +130,22 @@ fn reference(b: &FrameBuffers, v: Viewing, p: &EcParams) -> Vec<f32> {
         for (cx, cw) in [(x, w0), (x + w0, nw - w0)] {
             for (cy, ch) in [(y, h0), (y + h0, nh - h0)] {
                 if cw > 0 && ch > 0 {
-                    node(b, sal, p, ppd, s_max, cx, cy, cw, ch, here, out);
+                    node(f, (cx, cy, cw, ch), here, out);
                 }
             }
         }
     }
+    let frame = Frame {
+        b,
+        sal: &sal,
+        p,
+        ppd,
+        s_max,
+    };
     for y0 in (0..h).step_by(cell) {
         for x0 in (0..w).step_by(cell) {
-            node(
-                b,
-                &sal,
-                p,
-                ppd,
-                s_max,
-                x0,
-                y0,
-                cell.min(w - x0),
-                cell.min(h - y0),
-                0.0,
-                &mut out,
-            );
+            let rect = (x0, y0, cell.min(w - x0), cell.min(h - y0));
+            node(&frame, rect, 0.0, &mut out);
         }
     }
     out
