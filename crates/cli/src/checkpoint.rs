@@ -6,8 +6,11 @@
 //! UTF-8; version 3: one `name=value` line per thing the frames depend on, see
 //! [`RunKey`]), frame u32, (version 2:) the budget carried to the next frame — samples u64,
 //! rays u64, seconds f64 —, width u32, height u32, then per pixel: object u32, depth f32,
-//! sum 3×f32, sum of squares 3×f32, count u32, accuracy (tag u8, value f32). Version 1
-//! (no carried budget) is still read.
+//! sum 3×f32, sum of squares 3×f32, count u32, accuracy (tag u8, value f32), and
+//! (version 4) the estimate reused from the frame before — prior colour 3×f32, weight
+//! f32 —, which the next frame's reuse reads as part of the pixel's mean. Earlier
+//! versions lost it, so a run resumed from one would not give an uninterrupted run's
+//! frames: they are refused, naming --restart.
 
 use std::path::Path;
 
@@ -16,7 +19,7 @@ use attend_framework::{Maps, Previous, Samples};
 use attend_perception::Accuracy;
 
 const MAGIC: &[u8; 8] = b"ATTENDCK";
-const VERSION: u32 = 3;
+const VERSION: u32 = 4;
 
 /// What a run's frames depend on, thing by thing: a checkpoint continues only the run it
 /// was written for, and a refusal names what changed.
@@ -91,7 +94,7 @@ pub fn encode(key: &RunKey, frame: u32, carry: Carry, f: &Previous) -> Vec<u8> {
     let key = key.encode();
     let m = &f.maps;
     let n = m.width * m.height;
-    let mut b = Vec::with_capacity(32 + key.len() + n * 45);
+    let mut b = Vec::with_capacity(32 + key.len() + n * 61);
     b.extend(MAGIC);
     b.extend(VERSION.to_le_bytes());
     b.extend((key.len() as u32).to_le_bytes());
@@ -116,6 +119,10 @@ pub fn encode(key: &RunKey, frame: u32, carry: Carry, f: &Previous) -> Vec<u8> {
         };
         b.push(tag);
         b.extend(v.to_le_bytes());
+        let prior = f.samples.prior[i];
+        for v in prior.color.iter().chain([&prior.weight]) {
+            b.extend(v.to_le_bytes());
+        }
     }
     b
 }
@@ -175,7 +182,7 @@ pub fn load(dir: &Path, key: &RunKey) -> Result<Option<(u32, Carry, Previous)>> 
     let stored =
         String::from_utf8_lossy(r.take(klen).with_context(|| ctx("truncated"))?).into_owned();
     let advice = "Use --restart to render the frames again, or another --out folder";
-    match key.differences(&stored).filter(|_| version >= 3) {
+    match key.differences(&stored).filter(|_| version >= 4) {
         Some(d) if d.is_empty() => {}
         Some(d) => bail!(
             "{} was written for a different render: {}. {advice}.",
@@ -183,7 +190,7 @@ pub fn load(dir: &Path, key: &RunKey) -> Result<Option<(u32, Carry, Previous)>> 
             d.join("; ")
         ),
         None => bail!(
-            "{} was written by an earlier attend, which recorded less of what its frames depend on. {advice}.",
+            "{} was written by an earlier attend, which recorded less of what its frames depend on and of the pixels it reused. {advice}.",
             path.display()
         ),
     }
@@ -227,6 +234,11 @@ pub fn load(dir: &Path, key: &RunKey) -> Result<Option<(u32, Carry, Previous)>> 
             2 => Accuracy::Exact,
             t => bail!(ctx(&format!("bad accuracy tag {t}"))),
         });
+        let color = [r.f32()?, r.f32()?, r.f32()?];
+        samples.prior[i] = attend_framework::Prior {
+            color,
+            weight: r.f32()?,
+        };
     }
     if r.at != bytes.len() {
         bail!(ctx("trailing bytes"));

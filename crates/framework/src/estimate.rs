@@ -1,6 +1,5 @@
 //! Per-pixel sample accumulation and the relative error estimate (SPEC §3).
 
-use attend_perception::cache::prefetch;
 use attend_perception::ec::{LUMINANCE_FLOOR, LUMINANCE_WEIGHTS, luminance};
 use attend_perception::{Accuracy, PixelMask};
 
@@ -12,11 +11,6 @@ use crate::renderer::NO_OBJECT;
 pub const NEIGHBOURS: usize = 5;
 /// Half width of the neighbour window (7×7, SPEC §3).
 pub const NEIGHBOUR_RADIUS: i32 = 3;
-
-/// How many samples ahead [`Samples::add_batch`] asks for a pixel's sums to be fetched
-/// into the cache: the renderer has evicted them since the last round, and waiting for
-/// each in turn is a large share of the adding (the overhead bench; BENCHMARKS.md).
-const PREFETCH_AHEAD: usize = 16;
 
 /// Rows per parallel task when adding a batch of samples.
 const BATCH_BAND_ROWS: usize = 8;
@@ -152,7 +146,7 @@ impl Samples {
             return;
         }
         if !in_pixel_order {
-            crate::awake::awake(|| batch.sort_unstable_by_key(|p| p.0));
+            batch.sort_unstable_by_key(|p| p.0);
         }
         debug_assert!(batch.is_sorted_by_key(|p| p.0), "a batch in pixel order");
         let bp = BATCH_BAND_ROWS * width.max(1);
@@ -194,16 +188,8 @@ impl Samples {
                     // The batch is in pixel order: the row is followed, not divided out.
                     let (mut row, mut row_start) = (0, 0);
                     let mine = mine(b);
-                    for (t, &(i, c)) in mine.iter().enumerate() {
+                    for &(i, c) in mine {
                         let j = i - b * bp;
-                        if let Some(&(ia, _)) = mine.get(t + PREFETCH_AHEAD) {
-                            // What the sample that many ahead will read and write.
-                            let ja = ia - b * bp;
-                            prefetch(&sum[ja]);
-                            prefetch(&sq[ja]);
-                            prefetch(&count[ja]);
-                            prefetch(&accuracy[ja]);
-                        }
                         let (s, q, n) = added(sum[j], sq[j], count[j], c);
                         (sum[j], sq[j], count[j]) = (s, q, n);
                         while j >= row_start + width {

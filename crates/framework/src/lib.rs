@@ -37,7 +37,6 @@
 #![deny(missing_docs)]
 
 pub mod attention;
-pub mod awake;
 pub mod blur;
 pub mod estimate;
 pub mod fill;

@@ -2,8 +2,6 @@
 
 use attend_perception::{Accuracy, PixelMask};
 
-use crate::awake::awake;
-
 /// Which pixels the first-order pass shades.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
 pub enum FirstOrderDensity {
@@ -129,42 +127,6 @@ fn ascending(x: f32) -> u32 {
 /// `least`, and of those equal to it: bit j for `chunk[j]`.
 #[inline(always)]
 fn compare_masks(chunk: &[f32], least: u32) -> (u64, u64) {
-    #[cfg(target_arch = "x86_64")]
-    {
-        use std::arch::x86_64::*;
-        let quads = chunk.chunks_exact(4);
-        let tail = quads.remainder();
-        let (mut above, mut equal) = (0u64, 0u64);
-        // SAFETY: SSE2 is part of every x86-64 CPU, and each load reads the 4 values of
-        // a chunk of 4.
-        unsafe {
-            // `ascending` with the sign bit flipped orders as a signed integer, which
-            // SSE2 compares: the bits, with the lower 31 flipped where the sign is set.
-            let l = _mm_set1_epi32((least ^ 0x8000_0000) as i32);
-            for (q, c) in quads.enumerate() {
-                let v = _mm_loadu_si128(c.as_ptr() as *const __m128i);
-                let s = _mm_xor_si128(v, _mm_srli_epi32(_mm_srai_epi32(v, 31), 1));
-                let gt = _mm_movemask_ps(_mm_castsi128_ps(_mm_cmpgt_epi32(s, l)));
-                let eq = _mm_movemask_ps(_mm_castsi128_ps(_mm_cmpeq_epi32(s, l)));
-                above |= (gt as u64) << (4 * q);
-                equal |= (eq as u64) << (4 * q);
-            }
-        }
-        if !tail.is_empty() {
-            let base = chunk.len() - tail.len();
-            let (a, e) = compare_masks_scalar(tail, least);
-            above |= a << base;
-            equal |= e << base;
-        }
-        (above, equal)
-    }
-    #[cfg(not(target_arch = "x86_64"))]
-    compare_masks_scalar(chunk, least)
-}
-
-/// [`compare_masks`], one value at a time.
-#[inline(always)]
-fn compare_masks_scalar(chunk: &[f32], least: u32) -> (u64, u64) {
     let (mut above, mut equal) = (0u64, 0u64);
     for (j, &e) in chunk.iter().enumerate() {
         let a = ascending(e);
@@ -228,8 +190,7 @@ where
     }
     let prefix = |i: usize| ec.map_or(0, |ec| Priority::packed_prefix(ec[i]));
     strided_sample(part, &prefix, &mut pool.sample);
-    // (The sequential steps between the parallel passes keep the other threads awake.)
-    let mut threshold = awake(|| sampled_threshold(k, &mut pool.sample, &key));
+    let mut threshold = sampled_threshold(k, &mut pool.sample, &key);
     pool.collect(ec, part, &key, threshold);
     if pool.len() < k && threshold != Threshold::ALL {
         threshold = Threshold::ALL;
@@ -238,7 +199,7 @@ where
     if pool.len() <= k {
         return pool.concat_pixels(None);
     }
-    let cut = awake(|| pool.cut(k, &key));
+    let cut = pool.cut(k, &key);
     pool.concat_pixels(Some(&cut))
 }
 
@@ -667,7 +628,6 @@ mod tests {
                 prop_assert_eq!(above >> j & 1 == 1, order == std::cmp::Ordering::Greater);
                 prop_assert_eq!(equal >> j & 1 == 1, order == std::cmp::Ordering::Equal);
             }
-            prop_assert_eq!(compare_masks(&values, ascending(pivot)), compare_masks_scalar(&values, ascending(pivot)));
             prop_assert!(values.len() == 64 || above >> values.len() == 0 && equal >> values.len() == 0);
         }
 

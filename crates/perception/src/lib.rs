@@ -29,7 +29,6 @@
 //! ```
 #![deny(missing_docs)]
 
-pub mod cache;
 pub mod colormap;
 pub mod csf;
 pub mod ec;

@@ -378,6 +378,41 @@ fn render_writes_frames_maps_and_stats_deterministically() {
     }
 }
 
+/// A run extended from its checkpoint renders the frames an uninterrupted run renders,
+/// byte for byte: the checkpoint keeps what image-based reuse reads, the estimates
+/// reused from the frame before included (a pixel's prior is part of its mean).
+#[test]
+fn a_run_extended_from_its_checkpoint_renders_what_one_run_does() {
+    let d = temp("extend");
+    let run = |dir: &std::path::Path, frames: &str| {
+        let (ok, _, err) = attend(&[
+            "render",
+            "--demo",
+            "--frames",
+            frames,
+            "--spp",
+            "4",
+            "--size",
+            "80x60",
+            "--out",
+            dir.to_str().unwrap(),
+        ]);
+        assert!(ok, "{err}");
+    };
+    let (whole, extended) = (d.join("whole"), d.join("extended"));
+    run(&whole, "0..4");
+    run(&extended, "0..2");
+    run(&extended, "0..4");
+    for f in 0..4 {
+        let name = format!("frame_{f:04}.exr");
+        assert!(
+            std::fs::read(whole.join(&name)).unwrap()
+                == std::fs::read(extended.join(&name)).unwrap(),
+            "{name} differs after resuming"
+        );
+    }
+}
+
 #[test]
 fn a_killed_render_resumes_to_identical_frames() {
     let d = temp("resume");

@@ -3,7 +3,6 @@
 
 use super::quadtree::*;
 use super::*;
-use crate::cache::prefetch_lines;
 
 /// One cell of a band at work: its quadtree's shape, its top-left pixel, and whether its
 /// tree is pooled afresh (motion and saliency too: the frame's first map).
@@ -237,15 +236,6 @@ impl Ctx<'_> {
         let r = row..row + cw;
         // Row slices zipped: no per-array bounds checks per pixel.
         let b = self.b;
-        if ly + ROW_PREFETCH_AHEAD < shape.y_parent.len() {
-            // The row that many below, a cache line at a time: the renderer has evicted
-            // it, and rows a frame's width apart defeat the hardware's prefetching.
-            let ahead = row + ROW_PREFETCH_AHEAD * w..row + ROW_PREFETCH_AHEAD * w + cw;
-            prefetch_lines(&b.sum[ahead.clone()]);
-            prefetch_lines(&b.sum_sq[ahead.clone()]);
-            prefetch_lines(&b.count[ahead.clone()]);
-            prefetch_lines(&b.accuracy[ahead]);
-        }
         let nodes = &mut ct.agg[first..];
         let inputs = b.sum[r.clone()]
             .iter()
@@ -485,9 +475,6 @@ impl Ctx<'_> {
         self.node_ec_from(&a, self.node_const(&f, 1, 1, cache))
     }
 }
-
-/// How many rows ahead a re-pool by rows asks for a cell's inputs to be fetched.
-pub(super) const ROW_PREFETCH_AHEAD: usize = 2;
 
 /// Number of entries of the per-thread CSF memo (direct-mapped).
 pub(super) const CSF_CACHE_SIZE: usize = 64;
