@@ -15,7 +15,7 @@
 use std::path::Path;
 
 use anyhow::{Context, Result, bail};
-use attend_framework::{Maps, Previous, Samples};
+use attend_framework::{Previous, Samples};
 use attend_perception::Accuracy;
 
 const MAGIC: &[u8; 8] = b"ATTENDCK";
@@ -92,8 +92,7 @@ pub const FILE: &str = "checkpoint.bin";
 /// Encodes the state after `frame`.
 pub fn encode(key: &RunKey, frame: u32, carry: Carry, f: &Previous) -> Vec<u8> {
     let key = key.encode();
-    let m = &f.maps;
-    let n = m.width * m.height;
+    let n = f.width * f.height;
     let mut b = Vec::with_capacity(32 + key.len() + n * 61);
     b.extend(MAGIC);
     b.extend(VERSION.to_le_bytes());
@@ -103,11 +102,11 @@ pub fn encode(key: &RunKey, frame: u32, carry: Carry, f: &Previous) -> Vec<u8> {
     b.extend(carry.samples.to_le_bytes());
     b.extend(carry.rays.to_le_bytes());
     b.extend(carry.seconds.to_le_bytes());
-    b.extend((m.width as u32).to_le_bytes());
-    b.extend((m.height as u32).to_le_bytes());
+    b.extend((f.width as u32).to_le_bytes());
+    b.extend((f.height as u32).to_le_bytes());
     for i in 0..n {
-        b.extend(m.object[i].to_le_bytes());
-        b.extend(m.depth[i].to_le_bytes());
+        b.extend(f.object[i].to_le_bytes());
+        b.extend(f.depth[i].to_le_bytes());
         for v in f.samples.sum[i].iter().chain(&f.samples.sum_sq[i]) {
             b.extend(v.to_le_bytes());
         }
@@ -209,16 +208,12 @@ pub fn load(dir: &Path, key: &RunKey) -> Result<Option<(u32, Carry, Previous)>> 
         .checked_mul(h)
         .filter(|&n| n <= 1 << 28)
         .with_context(|| ctx("absurd size"))?;
-    let mut maps = Maps {
-        width: w,
-        height: h,
-        ..Maps::default()
-    };
+    let (mut object, mut depth) = (Vec::with_capacity(n), Vec::with_capacity(n));
     let mut samples = Samples::new(n);
     let mut accuracy = Vec::with_capacity(n);
     for i in 0..n {
-        maps.object.push(r.u32().with_context(|| ctx("truncated"))?);
-        maps.depth.push(r.f32()?);
+        object.push(r.u32().with_context(|| ctx("truncated"))?);
+        depth.push(r.f32()?);
         for k in 0..3 {
             samples.sum[i][k] = r.f32()?;
         }
@@ -247,7 +242,10 @@ pub fn load(dir: &Path, key: &RunKey) -> Result<Option<(u32, Carry, Previous)>> 
         frame,
         carry,
         Previous {
-            maps,
+            width: w,
+            height: h,
+            object,
+            depth,
             samples,
             accuracy,
         },

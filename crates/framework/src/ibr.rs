@@ -43,15 +43,36 @@ pub enum ReuseCheck {
     Paper,
 }
 
-/// What image-based reuse keeps of the previous frame (and what a checkpoint stores).
+/// What image-based reuse reads of the previous frame (and what a checkpoint stores):
+/// where each object was and how far, and each pixel's estimate.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Previous {
-    /// Its maps (object ids and depths are read).
-    pub maps: Maps,
-    /// Its sample sums (a pixel without samples cannot be reused).
+    /// Width in pixels.
+    pub width: usize,
+    /// Height in pixels.
+    pub height: usize,
+    /// Object id per pixel.
+    pub object: Vec<u32>,
+    /// Depth per pixel.
+    pub depth: Vec<f32>,
+    /// Its sample sums and reused estimates (a pixel without either cannot be reused).
     pub samples: Samples,
     /// Its final relative errors.
     pub accuracy: Vec<Accuracy>,
+}
+
+impl Previous {
+    /// What reuse reads of a frame with `maps`, `samples` and final `accuracy`.
+    pub fn new(maps: Maps, samples: Samples, accuracy: Vec<Accuracy>) -> Self {
+        Self {
+            width: maps.width,
+            height: maps.height,
+            object: maps.object,
+            depth: maps.depth,
+            samples,
+            accuracy,
+        }
+    }
 }
 
 fn error_of(a: Accuracy) -> Option<f32> {
@@ -87,7 +108,7 @@ pub fn reuse(
 ) -> Vec<Reuse> {
     use rayon::prelude::*;
     let (w, h) = (maps.width, maps.height);
-    if prev.maps.width != w || prev.maps.height != h || w == 0 {
+    if prev.width != w || prev.height != h || w == 0 {
         return Vec::new();
     }
     let rows: Vec<Vec<Reuse>> = (0..h)
@@ -130,12 +151,12 @@ fn judge(
     }
     let q = qy as usize * w + qx as usize;
     // 1. The same object, at a consistent depth.
-    if prev.maps.object[q] != o || !prev.samples.is_sampled(q) {
+    if prev.object[q] != o || !prev.samples.is_sampled(q) {
         return None;
     }
     // The point's depth as the previous camera saw it (else the current depth).
     let d = maps.previous_depth[i].unwrap_or(maps.depth[i]);
-    let dq = prev.maps.depth[q];
+    let dq = prev.depth[q];
     if (dq - d).abs() > DEPTH_TOLERANCE * d {
         return None;
     }
@@ -162,7 +183,7 @@ fn judge(
         (qx as i32, qy as i32),
         pool,
         (w, h),
-        |k| (prev.maps.object[k] == o && prev.samples.is_sampled(k)).then_some(1.0),
+        |k| (prev.object[k] == o && prev.samples.is_sampled(k)).then_some(1.0),
         |k| prev.samples.mean(k),
     );
     let new_around = match check {
@@ -241,7 +262,7 @@ fn pooled(
 /// the task objects after refinement — half a pixel of shading gradient outweighs its
 /// noise: reused there without this term, pixels had 2–4 times the error of fresh ones.
 fn misregistration(prev: &Previous, q: usize, offset: [f32; 2]) -> f32 {
-    let (w, h) = (prev.maps.width, prev.maps.height);
+    let (w, h) = (prev.width, prev.height);
     let (x, y) = ((q % w) as i32, (q / w) as i32);
     let lum = |c: [f32; 3]| attend_perception::ec::luminance(c) as f32;
     let here = lum(prev.samples.mean(q));
@@ -251,7 +272,7 @@ fn misregistration(prev: &Previous, q: usize, offset: [f32; 2]) -> f32 {
             return None;
         }
         let k = ny as usize * w + nx as usize;
-        (prev.maps.object[k] == prev.maps.object[q] && prev.samples.is_sampled(k))
+        (prev.object[k] == prev.object[q] && prev.samples.is_sampled(k))
             .then(|| lum(prev.samples.mean(k)))
     };
     let slope = |minus: Option<f32>, plus: Option<f32>| match (minus, plus) {
@@ -297,11 +318,7 @@ mod tests {
         for i in 0..n {
             old.add(i, grey);
         }
-        let prev = Previous {
-            maps: maps.clone(),
-            samples: old,
-            accuracy: vec![Accuracy::Estimated(0.01); n],
-        };
+        let prev = Previous::new(maps.clone(), old, vec![Accuracy::Estimated(0.01); n]);
         let mut samples = Samples::new(n);
         samples.add(0, grey);
         samples.add(6, dark);
@@ -340,11 +357,7 @@ mod tests {
         for i in 0..n {
             old.add(i, [0.5 * (0.7 + 0.6 * scatter(i)); 3]);
         }
-        let prev = Previous {
-            maps: maps.clone(),
-            samples: old,
-            accuracy: vec![Accuracy::Estimated(0.01); n],
-        };
+        let prev = Previous::new(maps.clone(), old, vec![Accuracy::Estimated(0.01); n]);
         let mut samples = Samples::new(n);
         for i in (0..n).filter(|i| (i % w) % 2 == 0 && (i / w) % 2 == 0) {
             let v = if scatter(1 << 40 | i) < 0.9 { 0.3 } else { 2.3 };
@@ -386,11 +399,7 @@ mod tests {
             for i in 0..n {
                 old.add(i, [0.5 * (1.0 + slope * (i as f32 - 8.0)); 3]);
             }
-            let prev = Previous {
-                maps: maps.clone(),
-                samples: old,
-                accuracy: vec![Accuracy::Estimated(0.001); n],
-            };
+            let prev = Previous::new(maps.clone(), old, vec![Accuracy::Estimated(0.001); n]);
             let samples = Samples::new(n);
             let accuracy = vec![Accuracy::Estimated(0.05); n];
             let taken = reuse(&prev, &maps, &samples, &accuracy, ReuseCheck::Pooled);

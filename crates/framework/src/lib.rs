@@ -312,11 +312,7 @@ pub struct Frame {
 impl Frame {
     /// What the next frame's image-based reuse needs of this one.
     pub fn into_previous(self) -> ibr::Previous {
-        ibr::Previous {
-            maps: self.maps,
-            samples: self.samples,
-            accuracy: self.accuracy,
-        }
+        ibr::Previous::new(self.maps, self.samples, self.accuracy)
     }
 }
 
