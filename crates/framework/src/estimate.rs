@@ -132,7 +132,7 @@ impl Samples {
     /// depend on the batch's order or the thread count.
     ///
     /// `in_pixel_order`: the caller knows that the batch is sorted by pixel (as the lists
-    /// of [`crate::schedule::top_pixels`] are); else it is sorted here first. (Checking
+    /// of the scheduler's `top_pixels` are); else it is sorted here first. (Checking
     /// costs more than it seems: a batch just shaded lies in the other threads' caches.)
     pub fn add_batch(
         &mut self,

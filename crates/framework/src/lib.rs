@@ -39,7 +39,7 @@
 pub mod attention;
 pub mod blur;
 pub mod estimate;
-pub mod fill;
+pub(crate) mod fill;
 mod frame;
 pub mod ibr;
 pub mod maps;
@@ -47,7 +47,7 @@ pub mod noise;
 mod paper;
 mod pilot;
 mod renderer;
-pub mod schedule;
+pub(crate) mod schedule;
 
 use attend_perception::{Accuracy, EcMap, EcParams, Viewing};
 
