@@ -47,13 +47,10 @@ pub(super) struct Px {
 /// (1 for a pixel of importance above 0, else 0) to its count of such pixels.
 #[inline(always)]
 pub(super) fn add_fixed(f: &mut Fixed, motion: [f32; 2], important: f32, sal: f32) {
-    for (a, v) in f
-        .lanes
-        .iter_mut()
-        .zip([motion[0], motion[1], 1.0, important])
-    {
-        *a += v;
-    }
+    f.motion[0] += motion[0];
+    f.motion[1] += motion[1];
+    f.pixels += 1.0;
+    f.important += important;
     if sal > f.sal {
         f.sal = sal;
     }
@@ -68,16 +65,17 @@ pub(super) fn add_values(a: &mut Agg, p: Px) {
         Accuracy::Unknown => UNKNOWN_RELATIVE_ERROR as f32,
     };
     a.estimated += 1.0;
-    a.sum_sq[3] += err;
+    a.error_sum += err;
     if p.count == 0 {
         // Most pixels of a first-order frame: nothing to pool but the estimate.
         return;
     }
     let (s, q) = (p.sum, p.sum_sq);
-    for (a, v) in a.sum.iter_mut().zip([s[0], s[1], s[2], p.count as f32]) {
+    for (a, v) in a.sum.iter_mut().zip(s) {
         *a += v;
     }
-    for (a, v) in a.sum_sq[..3].iter_mut().zip(q) {
+    a.count += p.count as f32;
+    for (a, v) in a.sum_sq.iter_mut().zip(q) {
         *a += v;
     }
 }
@@ -100,7 +98,7 @@ impl Ctx<'_> {
     /// Relative error of a node: pooled standard error of the mean when it has enough
     /// samples, else the mean of its pixels' own estimates.
     pub(super) fn relative_error(&self, a: &Agg) -> f64 {
-        let n = a.sum[3] as f64;
+        let n = a.count as f64;
         if n >= self.p.min_pooled_samples as f64 {
             let inv_n = 1.0 / n;
             // Per channel Σ(c − mean)² = Σc² − (Σc)²/n; the luminance of the sums.
@@ -119,7 +117,7 @@ impl Ctx<'_> {
             (max_ss.max(0.0) * n / ((n - 1.0) * lum_sum * lum_sum)).sqrt()
         } else {
             // `estimated` is > 0 here: node_ec_from checked it.
-            a.sum_sq[3] as f64 / a.estimated as f64
+            a.error_sum as f64 / a.estimated as f64
         }
     }
 
@@ -138,8 +136,8 @@ impl Ctx<'_> {
         if rho > self.p.max_cpd {
             return never;
         }
-        let inv_px = 1.0 / f.lanes[2] as f64;
-        let (mx, my) = (f.lanes[0] as f64 * inv_px, f.lanes[1] as f64 * inv_px);
+        let inv_px = 1.0 / f.pixels as f64;
+        let (mx, my) = (f.motion[0] as f64 * inv_px, f.motion[1] as f64 * inv_px);
         let speed = (mx * mx + my * my).sqrt();
         let streak = self.p.shutter * speed;
         if self.p.shutter > 0.0 && streak * streak >= 4.0 * rad2 {
@@ -328,9 +326,9 @@ impl Ctx<'_> {
                     let f = &ct.fixed[boff + k];
                     let c = self.node_const(f, lw, lh, cache);
                     ct.node[boff + k] = c;
-                    ct.important[k] = if f.lanes[3] == f.lanes[2] {
+                    ct.important[k] = if f.important == f.pixels {
                         Importance::All
-                    } else if f.lanes[3] > 0.0 {
+                    } else if f.important > 0.0 {
                         Importance::Some
                     } else {
                         Importance::None

@@ -1,17 +1,20 @@
 //! The quadtrees of the EC map: node statistics pooled from children, the split
 //! structure of a cell, and the trees kept between updates.
 
-/// Pooled statistics of a quadtree node that change as samples are added, stored in f32
-/// lanes the compiler adds as vectors. The quadtree sums pairwise (four children at a
-/// time), so f32 rounding grows only with the tree's depth, far below the precision of
-/// the f32 per-pixel input sums. (What stays the same all frame long is pooled once, in
-/// [`Fixed`].)
+/// Pooled statistics of a quadtree node that change as samples are added, in f32. The
+/// quadtree sums pairwise (four children at a time), so f32 rounding grows only with the
+/// tree's depth, far below the precision of the f32 per-pixel input sums. (What stays
+/// the same all frame long is pooled once, in [`Fixed`].)
 #[derive(Clone, Copy, Default)]
 pub(super) struct Agg {
-    /// Σr, Σg, Σb, sample count.
-    pub(super) sum: [f32; 4],
-    /// Σr², Σg², Σb², Σ relative error.
-    pub(super) sum_sq: [f32; 4],
+    /// Σr, Σg, Σb.
+    pub(super) sum: [f32; 3],
+    /// Samples.
+    pub(super) count: f32,
+    /// Σr², Σg², Σb².
+    pub(super) sum_sq: [f32; 3],
+    /// Σ of the pixels' own relative errors.
+    pub(super) error_sum: f32,
     /// Pixels with an error estimate.
     pub(super) estimated: f32,
 }
@@ -19,9 +22,12 @@ pub(super) struct Agg {
 /// Pooled statistics of a quadtree node that stay the same within a frame.
 #[derive(Clone, Copy, Default)]
 pub(super) struct Fixed {
-    /// Σ motion x, Σ motion y, pixels, pixels of importance above 0 (lanes added as a
-    /// vector).
-    pub(super) lanes: [f32; 4],
+    /// Σ motion, x and y, pixels per frame.
+    pub(super) motion: [f32; 2],
+    /// Pixels.
+    pub(super) pixels: f32,
+    /// Pixels of importance above 0.
+    pub(super) important: f32,
     /// Largest saliency.
     pub(super) sal: f32,
 }
@@ -39,6 +45,8 @@ impl Pooled for Agg {
                 *a += b;
             }
         }
+        self.count += o.count;
+        self.error_sum += o.error_sum;
         self.estimated += o.estimated;
     }
 }
@@ -46,9 +54,10 @@ impl Pooled for Agg {
 impl Pooled for Fixed {
     #[inline(always)]
     fn merge(&mut self, o: &Fixed) {
-        for (a, b) in self.lanes.iter_mut().zip(&o.lanes) {
-            *a += b;
-        }
+        self.motion[0] += o.motion[0];
+        self.motion[1] += o.motion[1];
+        self.pixels += o.pixels;
+        self.important += o.important;
         // A comparison, not f32::max: the NaN handling of max() costs here, and
         // saliencies are never NaN.
         if o.sal > self.sal {
