@@ -122,13 +122,15 @@ impl Shot {
     /// reached stops a frame), `until_invisible`; none given: the shot's `[budget]`, or
     /// 4 spp. `mode` is "task", "adaptive" or "uniform". `importance(frame, maps)`
     /// returns an H×W array of importance per pixel, combined with the task map by
-    /// `importance_combine` ("multiply" or "replace"). `progress(info)` is called before
-    /// every refinement round. With `out`, the frames, their maps and `stats.jsonl` are
+    /// `importance_combine` ("multiply" or "replace"). `gaze(frame)` returns where the
+    /// viewer looks in that frame — an N×2 array of (x, y) pixels, or None — and the
+    /// model's eccentricity and pursuit then follow it instead of the nearest task
+    /// object. `progress(info)` is called before every refinement round. With `out`, the frames, their maps and `stats.jsonl` are
     /// written there as the CLI writes them.
     #[pyo3(signature = (
         frames=None, *, spp=None, samples_per_frame=None, rays_per_frame=None,
         seconds_per_frame=None, until_invisible=None, mode="task", seed=0, out=None,
-        progress=None, importance=None, importance_combine="multiply"
+        progress=None, importance=None, importance_combine="multiply", gaze=None
     ))]
     #[allow(clippy::too_many_arguments)]
     fn render(
@@ -145,6 +147,7 @@ impl Shot {
         progress: Option<Py<PyAny>>,
         importance: Option<Py<PyAny>>,
         importance_combine: &str,
+        gaze: Option<Py<PyAny>>,
     ) -> PyResult<Render> {
         let shot = &self.inner;
         let frames: Vec<u32> = match frames {
@@ -267,6 +270,7 @@ impl Shot {
             records: Vec::new(),
             progress,
             importance: importance.map(|i| (i, combine)),
+            gaze,
         })
     }
 
@@ -302,6 +306,7 @@ struct Render {
     records: Vec<stats::FrameRecord>,
     progress: Option<Py<PyAny>>,
     importance: Option<(Py<PyAny>, Combine)>,
+    gaze: Option<Py<PyAny>>,
 }
 
 /// A rendered frame: what `Render` yields.
@@ -364,6 +369,28 @@ fn motion<'py>(py: Python<'py>, m: &Maps) -> PyResult<Bound<'py, PyAny>> {
         .into_pyarray(py)
         .reshape([m.height, m.width, 2])?
         .into_any())
+}
+
+/// Where `gaze(frame)` says the viewer looks: an N×2 array of (x, y) pixels, or None.
+fn gaze_points(py: Python<'_>, gaze: &Py<PyAny>, frame: u32) -> PyResult<Option<Vec<[f32; 2]>>> {
+    let value = gaze.call1(py, (frame,))?;
+    if value.is_none(py) {
+        return Ok(None);
+    }
+    let numpy = py.import("numpy")?;
+    let array = numpy.call_method1("asarray", (value, "float32"))?;
+    let shape: Vec<usize> = array.getattr("shape")?.extract()?;
+    let points = match shape[..] {
+        [2] => array.call_method1("reshape", ((1usize, 2usize),))?,
+        [_, 2] => array,
+        _ => {
+            return Err(PyValueError::new_err(format!(
+                "gaze({frame}) returned a {shape:?} array: expected N×2 points (x, y) in pixels, or None"
+            )));
+        }
+    };
+    let flat: Vec<f32> = points.call_method0("ravel")?.extract()?;
+    Ok(Some(flat.chunks_exact(2).map(|p| [p[0], p[1]]).collect()))
 }
 
 /// Importance per pixel from a Python callable, called with the GIL taken back; its first
@@ -436,6 +463,10 @@ impl Render {
         };
         slf.next += 1;
         let this = &mut *slf;
+        let fixations = match &this.gaze {
+            Some(gaze) => gaze_points(py, gaze, f)?,
+            None => None,
+        };
         let error: Mutex<Option<PyErr>> = Mutex::new(None);
         let progress = this.progress.as_ref();
         let from_python = this.importance.as_ref().map(|(callable, combine)| {
@@ -471,7 +502,7 @@ impl Render {
             let outside = from_python
                 .as_ref()
                 .map(|(p, c)| (p as &dyn PixelImportance, *c));
-            sequence.render(f, &settings, outside, &report)
+            sequence.render(f, &settings, outside, fixations.as_deref(), &report)
         });
         let (frame, scene_s) = rendered.map_err(attend_error)?;
         if let Some(e) = error.into_inner().unwrap_or_else(|p| p.into_inner()) {

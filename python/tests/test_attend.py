@@ -217,3 +217,18 @@ def test_the_ec_map_sees_error_where_it_matters_and_not_where_there_is_none():
     assert (exact == 0).all()
     with pytest.raises(ValueError, match="variance: 10×10 pixels, expected the mean's 128×64"):
         attend.ec_map(mean, np.zeros((10, 10, 3)), count, importance, ppd=ppd)
+
+
+def test_gaze_moves_the_fovea_and_bad_gaze_is_refused(shot):
+    h, w = SIZE[1], SIZE[0]
+    y, x = np.mgrid[0:h, 0:w]
+    near = np.hypot(x - 8, y - 8) < 6
+    plain = next(iter(shot.render([0], spp=8)))
+    looked = next(iter(shot.render([0], spp=8, gaze=lambda f: [(8.0, 8.0)])))
+    assert looked.stats["samples"] == plain.stats["samples"]
+    assert looked.maps["spp"][near].mean() > 1.5 * plain.maps["spp"][near].mean()
+    # None: no gaze for that frame, the task objects again.
+    again = next(iter(shot.render([0], spp=8, gaze=lambda f: None)))
+    assert np.array_equal(again.image, plain.image)
+    with pytest.raises(ValueError, match=r"gaze\(0\) returned a \[3\] array"):
+        next(iter(shot.render([0], gaze=lambda f: [1, 2, 3])))

@@ -280,6 +280,10 @@ pub fn render(job: &RenderJob) -> Result<String> {
         // The message is refreshed at most every PROGRESS_INTERVAL_MS: its EC maximum is
         // a pass over the map, which would otherwise run after every round.
         let shown = std::sync::atomic::AtomicU64::new(0);
+        let fixations = job
+            .importance
+            .as_ref()
+            .and_then(|(source, _)| source.fixations(t as f64, shot.frames.interval() as f64));
         let outside_map = outside
             .as_ref()
             .map(|(map, _)| move |_: &attend_framework::Maps| map.clone());
@@ -290,6 +294,7 @@ pub fn render(job: &RenderJob) -> Result<String> {
                 .as_ref()
                 .zip(outside.as_ref())
                 .map(|(m, (_, c))| (m as &dyn attend_framework::PixelImportance, *c)),
+            fixations.as_deref(),
             &|p| {
                 let now = frame_start.elapsed().as_millis() as u64;
                 let last = shown.load(std::sync::atomic::Ordering::Relaxed);

@@ -57,6 +57,12 @@ pub struct Attention<'a> {
     pub pixels: Option<&'a dyn PixelImportance>,
     /// How `pixels` combines with the task map.
     pub combine: Combine,
+    /// Where the viewer is known to look in this frame (pixels from the top left, e.g.
+    /// recorded gaze): the eccentricity of the error-conspicuity model is then measured
+    /// from these points, and the eye pursues what lies under them, instead of the
+    /// nearest task object (the default estimator, task mode; points outside the frame
+    /// are ignored, and none inside falls back to the task objects).
+    pub fixations: Option<&'a [[f32; 2]]>,
 }
 
 impl<'a> Attention<'a> {
@@ -66,6 +72,7 @@ impl<'a> Attention<'a> {
             objects,
             pixels: None,
             combine: Combine::Multiply,
+            fixations: None,
         }
     }
 }

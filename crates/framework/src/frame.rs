@@ -368,6 +368,8 @@ pub(crate) struct Mapped<'a> {
     renderer: &'a dyn Renderer,
     settings: &'a FrameSettings,
     maps: Maps,
+    /// Where the viewer is known to look, if given ([`Attention::fixations`]).
+    fixations: Option<Vec<[f32; 2]>>,
     clock: Clock,
 }
 
@@ -423,6 +425,7 @@ impl FrameState<'_> {
             renderer,
             settings,
             maps,
+            fixations: attention.fixations.map(<[_]>::to_vec),
             clock,
         }
     }
@@ -501,6 +504,7 @@ impl<'a> FirstOrder<'a> {
             renderer,
             settings,
             maps,
+            fixations,
             mut clock,
         } = self.mapped;
         let task = settings.mode == Mode::Task;
@@ -515,6 +519,7 @@ impl<'a> FirstOrder<'a> {
                 settings.first_order,
                 settings.viewing,
                 &settings.ec,
+                fixations.as_deref(),
             ))),
         };
         clock.lap(Stage::Error);

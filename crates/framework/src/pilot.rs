@@ -90,6 +90,7 @@ impl Pilot {
         pattern: FirstOrderDensity,
         viewing: Viewing,
         params: &EcParams,
+        fixations: Option<&[[f32; 2]]>,
     ) -> Self {
         use rayon::prelude::*;
         let (w, h) = (maps.width, maps.height);
@@ -98,9 +99,14 @@ impl Pilot {
         let blind = vec![1.0; w * h];
         let task = mode == Mode::Task;
         let importance = if task { &maps.task } else { &blind };
-        // The viewer looks at the nearest task object and follows it.
+        // The viewer looks where recorded gaze says, else at the nearest task object, and
+        // follows what is there.
         let fixation = task
-            .then(|| Fixation::new(&maps.task, w, h, viewing.ppd))
+            .then(|| {
+                fixations
+                    .and_then(|p| Fixation::at_points(p, w, h, viewing.ppd))
+                    .or_else(|| Fixation::new(&maps.task, w, h, viewing.ppd))
+            })
             .flatten();
         let pursuit: Option<Vec<[f32; 2]>> = fixation
             .as_ref()

@@ -109,11 +109,29 @@ impl Fixation {
         if !seeds.iter().any(|&s| s) {
             return None;
         }
-        let (d2, nearest) = nearest_seed(&seeds, width, height);
-        Some(Self {
+        Some(Self::from_seeds(&seeds, width, height, ppd))
+    }
+
+    /// The fixation map of a viewer known to look at `points` (pixels from the top
+    /// left, e.g. recorded gaze); `None` when none of them falls in the frame.
+    pub fn at_points(points: &[[f32; 2]], width: usize, height: usize, ppd: f64) -> Option<Self> {
+        let mut seeds = vec![false; width * height];
+        let mut any = false;
+        for &[x, y] in points {
+            if x >= 0.0 && y >= 0.0 && (x as usize) < width && (y as usize) < height {
+                seeds[y as usize * width + x as usize] = true;
+                any = true;
+            }
+        }
+        any.then(|| Self::from_seeds(&seeds, width, height, ppd))
+    }
+
+    fn from_seeds(seeds: &[bool], width: usize, height: usize, ppd: f64) -> Self {
+        let (d2, nearest) = nearest_seed(seeds, width, height);
+        Self {
             eccentricity_deg: d2.iter().map(|&d| (d.sqrt() / ppd) as f32).collect(),
             nearest,
-        })
+        }
     }
 }
 

@@ -133,6 +133,21 @@ impl ImportanceSource {
         hash
     }
 
+    /// Where the viewer looked during the frame shown at `time` for `interval` seconds
+    /// (a gaze trace's samples, pixels), `None` for maps or before the first sample.
+    pub fn fixations(&self, time: f64, interval: f64) -> Option<Vec<[f32; 2]>> {
+        match self {
+            Self::Maps(_) => None,
+            Self::Gaze { samples, .. } => {
+                let points: Vec<[f32; 2]> = looked(samples, time, interval)
+                    .iter()
+                    .map(|s| [s.x as f32, s.y as f32])
+                    .collect();
+                (!points.is_empty()).then_some(points)
+            }
+        }
+    }
+
     /// The importance map of frame `f`, shown at `time` for `interval` seconds, for a
     /// `size` frame seen under `viewing`.
     pub fn map(
@@ -212,9 +227,24 @@ fn first_line(text: &str) -> usize {
         .unwrap_or(0)
 }
 
-/// The importance map of the samples that fall in [time, time + interval) — or, where
-/// none does, of the last sample before (the eye stays where it was; none before: 1
-/// everywhere) — each a Gaussian of `sigma_px` around where it looked, the highest where
+/// The samples of a frame shown at `time` for `interval` seconds: those in [time, time +
+/// interval), or, where none is, the last one before (the eye stays where it was); none
+/// before the first sample.
+pub fn looked(samples: &[GazeSample], time: f64, interval: f64) -> &[GazeSample] {
+    let end = time + interval.max(0.0);
+    let start = samples.partition_point(|s| s.time < time);
+    let stop = samples.partition_point(|s| s.time < end);
+    if stop > start {
+        &samples[start..stop]
+    } else if start > 0 {
+        &samples[start - 1..start]
+    } else {
+        &[]
+    }
+}
+
+/// The importance map of the samples [`looked`] at in a frame — without any, 1
+/// everywhere — each a Gaussian of `sigma_px` around where it looked, the highest where
 /// they overlap.
 pub fn gaze_map(
     samples: &[GazeSample],
@@ -223,16 +253,7 @@ pub fn gaze_map(
     [w, h]: [u32; 2],
     sigma_px: f64,
 ) -> Vec<f32> {
-    let end = time + interval.max(0.0);
-    let start = samples.partition_point(|s| s.time < time);
-    let stop = samples.partition_point(|s| s.time < end);
-    let looked: &[GazeSample] = if stop > start {
-        &samples[start..stop]
-    } else if start > 0 {
-        &samples[start - 1..start]
-    } else {
-        &[]
-    };
+    let looked = looked(samples, time, interval);
     let n = w as usize * h as usize;
     if looked.is_empty() {
         return vec![1.0; n];
@@ -389,6 +410,41 @@ mod tests {
             gaze_map(&s[1..], 0.0, 0.5, [w, h], 2.0)
                 .iter()
                 .all(|&v| v == 1.0)
+        );
+    }
+
+    #[test]
+    fn a_gaze_trace_says_where_the_viewer_looked_in_each_frame() {
+        let source = ImportanceSource::Gaze {
+            path: "gaze.csv".into(),
+            samples: vec![
+                GazeSample {
+                    time: 0.0,
+                    x: 5.0,
+                    y: 3.0,
+                },
+                GazeSample {
+                    time: 0.01,
+                    x: 6.0,
+                    y: 3.0,
+                },
+                GazeSample {
+                    time: 1.0,
+                    x: 15.0,
+                    y: 4.0,
+                },
+            ],
+        };
+        assert_eq!(
+            source.fixations(0.0, 0.5),
+            Some(vec![[5.0, 3.0], [6.0, 3.0]])
+        );
+        // No sample in the frame: the last one before.
+        assert_eq!(source.fixations(0.5, 0.25), Some(vec![[6.0, 3.0]]));
+        assert_eq!(source.fixations(-1.0, 0.5), None);
+        assert_eq!(
+            ImportanceSource::Maps("maps".into()).fixations(0.0, 1.0),
+            None
         );
     }
 

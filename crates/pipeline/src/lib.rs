@@ -16,10 +16,10 @@
 //!     ..frame_settings(&shot, 0.0, 1.0)
 //! };
 //! let mut frames = Sequence::new(&shot, 7);
-//! let (first, _) = frames.render(0, &settings, None, &|_| {}).unwrap();
+//! let (first, _) = frames.render(0, &settings, None, None, &|_| {}).unwrap();
 //! assert_eq!(first.stats.samples, 32 * 24 * 4);
 //! frames.keep(0, first);
-//! let (second, _) = frames.render(1, &settings, None, &|_| {}).unwrap();
+//! let (second, _) = frames.render(1, &settings, None, None, &|_| {}).unwrap();
 //! assert!(second.stats.reused_share > 0.0);
 //! ```
 #![deny(missing_docs)]

@@ -46,7 +46,8 @@ impl<S: Borrow<Shot>> Sequence<S> {
     }
 
     /// Renders frame `f` under `settings` (budgets included), with importance from
-    /// outside if given, calling `progress` before every refinement round; returns the
+    /// outside and where the viewer looks ([`attend_framework::Attention::fixations`])
+    /// if given, calling `progress` before every refinement round; returns the
     /// frame and the seconds the scene update took (animation, instance BVH, cameras),
     /// which the frame's own stage times do not count. Call [`Self::keep`] with the
     /// frame for the next one to reuse it.
@@ -55,6 +56,7 @@ impl<S: Borrow<Shot>> Sequence<S> {
         f: u32,
         settings: &FrameSettings,
         outside: Option<Outside<'_>>,
+        fixations: Option<&[[f32; 2]]>,
         progress: &(dyn Fn(Progress<'_>) + Sync),
     ) -> attend_scene::Result<(Frame, f64)> {
         let start = std::time::Instant::now();
@@ -73,6 +75,7 @@ impl<S: Borrow<Shot>> Sequence<S> {
         let attention = Attention {
             pixels: outside.map(|(p, _)| p),
             combine: outside.map_or(Combine::default(), |(_, c)| c),
+            fixations,
             ..Attention::objects(&importance)
         };
         let frame = render_frame_with_progress(&renderer, &attention, settings, previous, progress);

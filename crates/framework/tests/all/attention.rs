@@ -161,3 +161,44 @@ fn bottom_up_saliency_raises_the_task_map_where_the_image_stands_out() {
         "{with:.2} spp on the patch, {without:.2} without saliency"
     );
 }
+
+/// Where the viewer is known to look, the error is judged at the fovea: samples gather
+/// around the fixation (eccentricity measured from it), where without one — and with no
+/// task object in view — nothing tells the model where the viewer looks.
+#[test]
+fn known_fixations_move_the_fovea() {
+    let r = Field { patch: None };
+    let near = |x: u32, y: u32| (x as f32 - 12.0).hypot(y as f32 - 32.0) < 10.0;
+    let far = |x: u32, _y: u32| x > W - 24;
+    let blind = render_frame(&r, &[1.0], &settings(), None);
+    let looked = [[12.0f32, 32.0]];
+    let attention = Attention {
+        fixations: Some(&looked),
+        ..Attention::objects(&[1.0])
+    };
+    let f = render_frame_with_progress(&r, &attention, &settings(), None, &|_| {});
+    assert_eq!(f.stats.samples, blind.stats.samples);
+    let (at, away) = (mean_spp_where(&f, near), mean_spp_where(&f, far));
+    assert!(
+        at > 1.5 * away,
+        "{at:.2} spp at the fixation, {away:.2} far from it"
+    );
+    let (b_at, b_away) = (mean_spp_where(&blind, near), mean_spp_where(&blind, far));
+    assert!(
+        (b_at - b_away).abs() < 0.25 * b_away,
+        "{b_at:.2} / {b_away:.2} without it"
+    );
+    // A fixation outside the frame is ignored.
+    let outside = [[-5.0f32, 500.0]];
+    let g = render_frame_with_progress(
+        &r,
+        &Attention {
+            fixations: Some(&outside),
+            ..Attention::objects(&[1.0])
+        },
+        &settings(),
+        None,
+        &|_| {},
+    );
+    assert_eq!(g.samples.count, blind.samples.count);
+}
