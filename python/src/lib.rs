@@ -8,6 +8,7 @@ use std::sync::{Arc, Mutex};
 
 use attend_framework::{Combine, FrameSettings, Maps, Mode, NO_OBJECT, PixelImportance};
 use attend_perception::{Csf, CsfVariant, Tracking};
+use attend_pipeline::budget::{FrameBudget, Naming, SampleBudget, check_spp};
 use attend_pipeline::{Sequence, frame_settings, output, stats};
 use numpy::{IntoPyArray, PyArrayMethods, PyReadonlyArray2, PyUntypedArrayMethods};
 use pyo3::exceptions::{PyException, PyValueError};
@@ -20,12 +21,6 @@ pyo3::create_exception!(
     PyException,
     "A shot, scene or file that attend cannot use; the message says what and where."
 );
-
-/// Average samples per pixel when no budget is given (as `attend render`).
-const DEFAULT_SPP: f64 = 4.0;
-
-/// Most samples per pixel a frame or still may ask for (as `attend still`).
-const MAX_SPP: f64 = (1u64 << 20) as f64;
 
 fn attend_error(e: impl std::fmt::Display) -> PyErr {
     AttendError::new_err(e.to_string())
@@ -184,71 +179,24 @@ impl Shot {
         };
         let b = &shot.budget;
         let base = frame_settings(shot, shot.frames.shutter, b.jnd);
-        let [w, h] = shot.resolution;
-        let pixels = w as u64 * h as u64;
-        let given = spp.is_some()
-            || samples_per_frame.is_some()
-            || rays_per_frame.is_some()
-            || seconds_per_frame.is_some();
-        let (spp, samples_per_frame, rays_per_frame, seconds_per_frame) = if given {
-            (spp, samples_per_frame, rays_per_frame, seconds_per_frame)
-        } else {
-            (
-                None,
-                b.samples_per_frame.map(|n| n as i64),
-                b.rays_per_frame.map(|n| n as i64),
-                b.seconds_per_frame,
-            )
-        };
-        let first = base.first_order_samples(w as usize, h as usize);
-        let samples = match (spp, samples_per_frame) {
-            (Some(_), Some(_)) => {
-                return Err(PyValueError::new_err(
-                    "give spp or samples_per_frame, not both",
-                ));
-            }
-            (Some(s), None) => {
-                if !(s > 0.0 && s <= MAX_SPP) {
-                    return Err(PyValueError::new_err(format!(
-                        "spp={s}: expected an average in (0, {MAX_SPP}]"
-                    )));
+        let given = FrameBudget {
+            samples: match (spp, samples_per_frame) {
+                (Some(_), Some(_)) => {
+                    return Err(PyValueError::new_err(
+                        "give spp or samples_per_frame, not both",
+                    ));
                 }
-                (s * pixels as f64).round() as u64
-            }
-            (None, Some(n)) => {
-                if n <= 0 || n as f64 > MAX_SPP * pixels as f64 {
-                    return Err(PyValueError::new_err(format!(
-                        "samples_per_frame={n}: expected 1 to {} for a {w}×{h} frame",
-                        (MAX_SPP * pixels as f64) as u64
-                    )));
-                }
-                n as u64
-            }
-            (None, None) if rays_per_frame.is_some() || seconds_per_frame.is_some() => {
-                pixels * attend_framework::MAX_SAMPLES_PER_PIXEL
-            }
-            (None, None) => (DEFAULT_SPP * pixels as f64) as u64,
+                (Some(s), None) => Some(SampleBudget::PerPixel(s)),
+                (None, Some(n)) => Some(SampleBudget::PerFrame(n)),
+                (None, None) => None,
+            },
+            rays: rays_per_frame,
+            seconds: seconds_per_frame,
         };
-        if samples < first {
-            return Err(PyValueError::new_err(format!(
-                "a budget of {samples} samples a frame is below the first-order pass's {first}: most pixels would stay unsampled"
-            )));
-        }
-        let rays = match rays_per_frame {
-            Some(r) if r < first as i64 => {
-                return Err(PyValueError::new_err(format!(
-                    "rays_per_frame={r}: expected at least the first-order pass's {first}"
-                )));
-            }
-            r => r.map(|r| r as u64),
-        };
-        if let Some(s) = seconds_per_frame
-            && !(s > 0.0 && s.is_finite())
-        {
-            return Err(PyValueError::new_err(format!(
-                "seconds_per_frame={s}: expected a positive number of seconds"
-            )));
-        }
+        let (budget, naming) = given.or_shot(shot, Naming::Keywords);
+        let (samples, rays, seconds_per_frame) = budget
+            .resolve(shot.resolution, &base, naming)
+            .map_err(|e| PyValueError::new_err(e.to_string()))?;
         let settings = FrameSettings {
             samples,
             rays,
@@ -585,11 +533,7 @@ fn still<'py>(
     seed: u64,
     time: Option<f32>,
 ) -> PyResult<Bound<'py, PyAny>> {
-    if !(spp > 0.0 && spp <= MAX_SPP) {
-        return Err(PyValueError::new_err(format!(
-            "spp={spp}: expected a rate in (0, {MAX_SPP}]"
-        )));
-    }
+    check_spp(spp, Naming::Keywords).map_err(|e| PyValueError::new_err(e.to_string()))?;
     let time = time.unwrap_or(shot.inner.frames.start);
     if !time.is_finite() {
         return Err(PyValueError::new_err(
@@ -694,16 +638,7 @@ fn spectral_saliency<'py>(
     py: Python<'py>,
     luminance: &Bound<'py, PyAny>,
 ) -> PyResult<Bound<'py, PyAny>> {
-    let numpy = py.import("numpy")?;
-    let array = numpy.call_method1("ascontiguousarray", (luminance, "float32"))?;
-    let array: PyReadonlyArray2<f32> = array
-        .extract()
-        .map_err(|_| PyValueError::new_err("expected an H×W luminance array"))?;
-    let [h, w] = [array.shape()[0], array.shape()[1]];
-    if w == 0 || h == 0 {
-        return Err(PyValueError::new_err("expected a non-empty H×W array"));
-    }
-    let values = array.as_slice()?.to_vec();
+    let (values, [w, h]) = image_of(py, "luminance", luminance, None)?;
     let s =
         py.detach(|| attend_perception::spectral::saliency_map(&values, &vec![true; w * h], w, h));
     array2(py, s, [w, h])

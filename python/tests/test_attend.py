@@ -232,3 +232,19 @@ def test_gaze_moves_the_fovea_and_bad_gaze_is_refused(shot):
     assert np.array_equal(again.image, plain.image)
     with pytest.raises(ValueError, match=r"gaze\(0\) returned a \[3\] array"):
         next(iter(shot.render([0], gaze=lambda f: [1, 2, 3])))
+
+
+def test_a_fractional_budget_is_the_clis(shot, tmp_path):
+    # The budget is resolved once for both front ends: 2.5 spp is the same sample count.
+    binary = cli()
+    if binary is None:
+        pytest.skip("no attend binary: set ATTEND_BIN or build the workspace")
+    subprocess.run(
+        [binary, "render", "builtin:demo", "--frames", "0..1", "--spp", "2.3",
+         "--size", f"{SIZE[0]}x{SIZE[1]}", "--out", str(tmp_path / "cli")],
+        check=True, capture_output=True,
+    )
+    frame = next(iter(shot.render([0], spp=2.3)))
+    from_cli = read_rgb(tmp_path / "cli" / "frame_0000.exr")
+    assert np.array_equal(frame.image.view(np.uint32), from_cli.view(np.uint32))
+    assert frame.stats["budget"]["samples"] == int(np.ceil(2.3 * SIZE[0] * SIZE[1]))

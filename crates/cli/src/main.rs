@@ -9,7 +9,6 @@ mod info;
 mod output;
 mod render;
 mod report;
-mod stats;
 mod stills;
 mod sweep;
 
@@ -17,6 +16,8 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use anyhow::{Context, Result, bail};
+use attend_pipeline::budget::{FrameBudget, MAX_SPP, Naming, SampleBudget};
+use attend_pipeline::stats;
 use attend_scene::{Shot, demo::demo_shot, load_shot, shot::check_resolution};
 use attend_study::config::Level;
 use attend_trace::{Camera, MeshBvhs, PathTracer, SceneBvh, TraceSettings, preview};
@@ -285,12 +286,6 @@ enum Command {
     },
 }
 
-/// Most samples per pixel `attend still` accepts.
-const MAX_SPP: u32 = 1 << 20;
-
-/// Average samples per pixel of `attend render`'s budget when none is given.
-const DEFAULT_RENDER_SPP: u64 = 4;
-
 /// `still --stimuli`.
 #[derive(Clone, Copy, clap::ValueEnum)]
 enum StimuliArg {
@@ -327,99 +322,6 @@ impl From<CombineArg> for attend_framework::Combine {
     }
 }
 
-/// A sample budget as given: per pixel (`--spp`) or per frame.
-#[derive(Clone, Copy, Debug)]
-enum SampleBudget {
-    PerPixel(f64),
-    PerFrame(i64),
-}
-
-/// `attend render`'s budget as given, from the command line or the shot.
-#[derive(Clone, Copy, Debug)]
-struct RenderBudget {
-    samples: Option<SampleBudget>,
-    rays: Option<i64>,
-    seconds: Option<f64>,
-}
-
-impl RenderBudget {
-    /// Samples, rays and seconds per frame for a `size` frame, checked: each in range,
-    /// and a sample or ray budget large enough for the first-order pass (below it most
-    /// pixels would stay unsampled — black). Errors name the shot's keys where the
-    /// budget is the shot's, else the options.
-    fn resolve(
-        self,
-        size: [u32; 2],
-        settings: &attend_framework::FrameSettings,
-        from_shot: bool,
-    ) -> Result<(u64, Option<u64>, Option<f64>)> {
-        let name = |flag: &str, key: &str| {
-            if from_shot {
-                format!("[budget] {key}")
-            } else {
-                format!("--{flag}")
-            }
-        };
-        let pixels = size[0] as u64 * size[1] as u64;
-        let cap = pixels * MAX_SPP as u64;
-        let first = settings.first_order_samples(size[0] as usize, size[1] as usize);
-        let first_note = |what: &str| {
-            format!(
-                "the first-order pass alone takes {first} {what} at {}×{} (an average of {:.3} per pixel); a smaller budget leaves most pixels unsampled",
-                size[0],
-                size[1],
-                first as f64 / pixels as f64
-            )
-        };
-        let rays = match self.rays {
-            None => None,
-            Some(r) if r < 1 => bail!(
-                "{} {r}: expected a positive number of rays",
-                name("rays-per-frame", "rays_per_frame")
-            ),
-            Some(r) if (r as u64) < first => bail!(
-                "{} {r}: {}",
-                name("rays-per-frame", "rays_per_frame"),
-                first_note("rays at least")
-            ),
-            Some(r) => Some(r as u64),
-        };
-        let seconds = match self.seconds {
-            Some(t) if !(t > 0.0 && t.is_finite()) => bail!(
-                "{} {t}: expected a positive number of seconds",
-                name("seconds-per-frame", "seconds_per_frame")
-            ),
-            t => t,
-        };
-        let samples = match self.samples {
-            None if rays.is_some() || seconds.is_some() => cap,
-            None => DEFAULT_RENDER_SPP * pixels,
-            Some(SampleBudget::PerPixel(spp)) => {
-                check_spp(spp)?;
-                let n = (spp * pixels as f64).ceil() as u64;
-                if n < first {
-                    bail!("--spp {spp}: {}", first_note("samples"));
-                }
-                n
-            }
-            Some(SampleBudget::PerFrame(n)) => {
-                let key = name("samples-per-frame", "samples_per_frame");
-                if n < 1 || n as u64 > cap {
-                    bail!("{key} {n}: expected 1 to {cap} ({MAX_SPP} per pixel)");
-                }
-                if (n as u64) < first {
-                    bail!(
-                        "{key} {n}: {} (or give --spp, per pixel)",
-                        first_note("samples")
-                    );
-                }
-                n as u64
-            }
-        };
-        Ok((samples, rays, seconds))
-    }
-}
-
 /// `bench WHICH`.
 #[derive(Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
 enum BenchArg {
@@ -452,12 +354,9 @@ impl From<ModeArg> for attend_framework::Mode {
 }
 
 /// Refuses a per-pixel sample budget outside (0, [`MAX_SPP`]], the same way for every
-/// command that takes `--spp`.
+/// command.
 fn check_spp(spp: f64) -> Result<()> {
-    if !(spp > 0.0 && spp <= MAX_SPP as f64) {
-        bail!("--spp {spp}: expected an average above 0 and at most {MAX_SPP} samples per pixel");
-    }
-    Ok(())
+    Ok(attend_pipeline::budget::check_spp(spp, Naming::Flags)?)
 }
 
 fn parse_range(s: &str) -> Result<std::ops::Range<u32>, String> {
@@ -703,10 +602,7 @@ enum ExperimentAction {
 }
 
 fn open(file: &str) -> Result<Shot> {
-    if file == "builtin:demo" {
-        return Ok(demo_shot());
-    }
-    Ok(load_shot(Path::new(file))?)
+    Ok(attend_pipeline::open_shot(file)?)
 }
 
 fn render_preview(shot: &Shot, time: f32, size: [u32; 2], out: &Path) -> Result<()> {
@@ -980,36 +876,18 @@ fn run(cli: Cli) -> Result<()> {
             }
             let mode = mode.into();
             let b = &shot.budget;
-            let cli = [
-                spp.is_some(),
-                samples_per_frame.is_some(),
-                rays_per_frame.is_some(),
-                seconds_per_frame.is_some(),
-            ];
-            let (budget, from_shot) = if cli.iter().any(|&c| c) {
-                let samples = match (spp, samples_per_frame) {
+            let given = FrameBudget {
+                samples: match (spp, samples_per_frame) {
                     (Some(s), _) => Some(SampleBudget::PerPixel(s)),
                     (None, Some(n)) => Some(SampleBudget::PerFrame(n)),
                     (None, None) => None,
-                };
-                let budget = RenderBudget {
-                    samples,
-                    rays: rays_per_frame,
-                    seconds: seconds_per_frame,
-                };
-                (budget, false)
-            } else {
-                let budget = RenderBudget {
-                    samples: b
-                        .samples_per_frame
-                        .map(|n| SampleBudget::PerFrame(n as i64)),
-                    rays: b.rays_per_frame.map(|n| n as i64),
-                    seconds: b.seconds_per_frame,
-                };
-                (budget, true)
+                },
+                rays: rays_per_frame,
+                seconds: seconds_per_frame,
             };
+            let (budget, naming) = given.or_shot(&shot, Naming::Flags);
             let settings = render::frame_settings(&shot, 0.0, b.jnd);
-            let (samples, rays, seconds) = budget.resolve(shot.resolution, &settings, from_shot)?;
+            let (samples, rays, seconds) = budget.resolve(shot.resolution, &settings, naming)?;
             let shutter = shutter.unwrap_or(shot.frames.shutter);
             if !(0.0..=1.0).contains(&shutter) {
                 bail!("--shutter {shutter}: expected a fraction in [0, 1]");

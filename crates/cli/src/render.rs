@@ -253,19 +253,15 @@ pub fn render(job: &RenderJob) -> Result<String> {
         }
         let t = shot.frames.time(f);
         let frame_start = Instant::now();
-        let outside = match &job.importance {
-            Some((source, combine)) => {
-                let map = source.map(
-                    f,
-                    t as f64,
-                    shot.frames.interval() as f64,
-                    shot.resolution,
-                    settings.viewing,
-                )?;
-                Some((map, *combine))
-            }
-            None => None,
-        };
+        let outside = job
+            .importance
+            .as_ref()
+            .map(|(source, combine)| {
+                let (time, interval) = (t as f64, shot.frames.interval() as f64);
+                let frame = source.frame(f, time, interval, shot.resolution, settings.viewing);
+                frame.map(|frame| (frame, *combine))
+            })
+            .transpose()?;
         let scene_s = frame_start.elapsed().as_secs_f64();
         let pixels = shot.resolution[0] as u64 * shot.resolution[1] as u64;
         let (samples_budget, rays_budget, seconds_budget) =
@@ -280,21 +276,13 @@ pub fn render(job: &RenderJob) -> Result<String> {
         // The message is refreshed at most every PROGRESS_INTERVAL_MS: its EC maximum is
         // a pass over the map, which would otherwise run after every round.
         let shown = std::sync::atomic::AtomicU64::new(0);
-        let fixations = job
-            .importance
-            .as_ref()
-            .and_then(|(source, _)| source.fixations(t as f64, shot.frames.interval() as f64));
-        let outside_map = outside
-            .as_ref()
-            .map(|(map, _)| move |_: &attend_framework::Maps| map.clone());
         let (frame, scene_update_s) = sequence.render(
             f,
             &frame_settings,
-            outside_map
+            outside
                 .as_ref()
-                .zip(outside.as_ref())
-                .map(|(m, (_, c))| (m as &dyn attend_framework::PixelImportance, *c)),
-            fixations.as_deref(),
+                .map(|(o, c)| (o as &dyn attend_framework::PixelImportance, *c)),
+            outside.as_ref().and_then(|(o, _)| o.fixations.as_deref()),
             &|p| {
                 let now = frame_start.elapsed().as_millis() as u64;
                 let last = shown.load(std::sync::atomic::Ordering::Relaxed);

@@ -236,32 +236,36 @@ fn gaussian(values: &[f64], width: usize, height: usize, sigma: f64, radius: usi
 /// A separable filter with the 1-D `weights` (odd length, centred), normalised to sum 1,
 /// edges replicated.
 fn separable(values: &[f64], width: usize, height: usize, weights: &[f64]) -> Vec<f64> {
+    let rows = filter_axis(values, width, height, weights, true);
+    filter_axis(&rows, width, height, weights, false)
+}
+
+/// `weights` (normalised) along x (`along_x`) or y, edges replicated.
+fn filter_axis(
+    values: &[f64],
+    width: usize,
+    height: usize,
+    weights: &[f64],
+    along_x: bool,
+) -> Vec<f64> {
     let total: f64 = weights.iter().sum();
     let r = (weights.len() / 2) as isize;
-    let clamp = |v: isize, n: usize| v.clamp(0, n as isize - 1) as usize;
-    let mut rows = vec![0.0; values.len()];
-    for y in 0..height {
-        for x in 0..width {
-            rows[y * width + x] = weights
+    let (n, step) = if along_x { (width, 1) } else { (height, width) };
+    (0..width * height)
+        .map(|i| {
+            let at = if along_x { i % width } else { i / width } as isize;
+            let start = i - at as usize * step;
+            weights
                 .iter()
                 .enumerate()
-                .map(|(k, w)| w * values[y * width + clamp(x as isize + k as isize - r, width)])
+                .map(|(k, w)| {
+                    let j = (at + k as isize - r).clamp(0, n as isize - 1) as usize;
+                    w * values[start + j * step]
+                })
                 .sum::<f64>()
-                / total;
-        }
-    }
-    let mut out = vec![0.0; values.len()];
-    for y in 0..height {
-        for x in 0..width {
-            out[y * width + x] = weights
-                .iter()
-                .enumerate()
-                .map(|(k, w)| w * rows[clamp(y as isize + k as isize - r, height) * width + x])
-                .sum::<f64>()
-                / total;
-        }
-    }
-    out
+                / total
+        })
+        .collect()
 }
 
 #[cfg(test)]

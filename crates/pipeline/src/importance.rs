@@ -60,6 +60,22 @@ pub enum ImportanceSourceError {
     },
 }
 
+/// What an importance source says of one frame: its importance map, and where the
+/// viewer looked if the source knows.
+#[derive(Clone, Debug, PartialEq)]
+pub struct FrameImportance {
+    /// Importance per pixel, row-major.
+    pub map: Vec<f32>,
+    /// Where the viewer looked, pixels (see [`attend_framework::Attention::fixations`]).
+    pub fixations: Option<Vec<[f32; 2]>>,
+}
+
+impl attend_framework::PixelImportance for FrameImportance {
+    fn importance(&self, _maps: &attend_framework::Maps) -> Vec<f32> {
+        self.map.clone()
+    }
+}
+
 /// One gaze sample: where the viewer looked at a time.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct GazeSample {
@@ -131,6 +147,22 @@ impl ImportanceSource {
             }
         }
         hash
+    }
+
+    /// What the source says of frame `f`, shown at `time` for `interval` seconds, for a
+    /// `size` frame seen under `viewing`: its [`Self::map`] and [`Self::fixations`].
+    pub fn frame(
+        &self,
+        f: u32,
+        time: f64,
+        interval: f64,
+        size: [u32; 2],
+        viewing: Viewing,
+    ) -> Result<FrameImportance, ImportanceSourceError> {
+        Ok(FrameImportance {
+            map: self.map(f, time, interval, size, viewing)?,
+            fixations: self.fixations(time, interval),
+        })
     }
 
     /// Where the viewer looked during the frame shown at `time` for `interval` seconds

@@ -24,6 +24,7 @@
 //! ```
 #![deny(missing_docs)]
 
+pub mod budget;
 pub mod importance;
 pub mod output;
 mod sequence;
