@@ -31,19 +31,19 @@ fn added(sum: [f32; 3], sum_sq: [f32; 3], count: u32, c: [f32; 3]) -> ([f32; 3],
     )
 }
 
-/// What [`Samples::add_batch`] notes of each pixel it adds to.
+/// What [`Samples::add_noted`] notes of each pixel it adds to.
 #[derive(Debug)]
-pub struct Note<'a> {
+struct Note<'a> {
     /// The background pixels (exact once sampled): [`Maps::background`]. (Bits, read
     /// for every sample added, where the object map would cost a cache miss each.)
-    pub background: &'a PixelMask,
+    background: &'a PixelMask,
     /// The pixels that took a refinement sample this frame.
-    pub refined: &'a mut PixelMask,
+    refined: &'a mut PixelMask,
     /// Per pixel: the relative error, updated where it rests on the pixel's own samples.
-    pub accuracy: &'a mut [Accuracy],
+    accuracy: &'a mut [Accuracy],
     /// What changed since the last evaluation (to be spread to neighbours with
     /// [`Changes::spread`]).
-    pub changes: &'a mut Changes,
+    changes: &'a mut Changes,
 }
 
 /// Several samples of one pixel, summed.
@@ -126,15 +126,26 @@ impl Samples {
     }
 
     /// Adds a batch of samples — (pixel, colour), each pixel at most once — in parallel
-    /// over bands of rows, `width` pixels a row. With `note`, also re-estimates each
-    /// pixel's error as [`own_errors`] would, in the same pass (while the pixel's sums are
-    /// in cache), and marks it refined and changed (see [`Changes`]). The result does not
-    /// depend on the batch's order or the thread count.
+    /// over bands of rows, `width` pixels a row. The result does not depend on the
+    /// batch's order or the thread count. ([`PixelErrors::add`] also keeps the error
+    /// estimates up to date.)
     ///
     /// `in_pixel_order`: the caller knows that the batch is sorted by pixel (as the lists
     /// of the scheduler's `top_pixels` are); else it is sorted here first. (Checking
     /// costs more than it seems: a batch just shaded lies in the other threads' caches.)
     pub fn add_batch(
+        &mut self,
+        width: usize,
+        batch: &mut [(usize, [f32; 3])],
+        in_pixel_order: bool,
+    ) {
+        self.add_noted(width, batch, in_pixel_order, None);
+    }
+
+    /// [`Samples::add_batch`], with `note` also re-estimating each pixel's error from its
+    /// own samples where it has two or more, in the same pass (while the pixel's sums are in cache), and
+    /// marking it refined and changed (see [`Changes`]).
+    fn add_noted(
         &mut self,
         width: usize,
         batch: &mut [(usize, [f32; 3])],
@@ -260,19 +271,120 @@ pub fn relative_errors(s: &Samples, maps: &Maps, reused: &[Option<f32>], out: &m
     estimate_rows(s, maps, reused, out, None);
 }
 
-/// Re-estimates, from their own samples, the pixels of `pixels` that have two samples
-/// or more: their estimate depends on nothing else. [`update_errors`] does the rest.
-/// ([`Samples::add_batch`] does the same as it adds samples.)
-pub fn own_errors(s: &Samples, maps: &Maps, pixels: &[usize], out: &mut [Accuracy]) {
-    for &i in pixels {
-        own_update(s, maps, i, out);
-    }
+/// The relative error of every pixel of a frame (SPEC §3), kept up to date as samples
+/// are added: [`PixelErrors::add`] re-estimates the pixels that took samples as it adds
+/// them, and notes which neighbours' pooled estimates they touch; [`PixelErrors::update`]
+/// re-estimates those. What it holds after an update equals [`relative_errors`] of the
+/// same samples (the test oracle).
+#[derive(Clone, Debug)]
+pub struct PixelErrors {
+    accuracy: Vec<Accuracy>,
+    /// Whether `accuracy`, with what `changes` notes, describes the samples (else the
+    /// next update estimates every pixel).
+    current: bool,
+    /// What the samples added since the last update change.
+    changes: Changes,
+    /// The pixels the last update re-estimated, unless it estimated all of them.
+    updated: Option<PixelMask>,
+    /// Per pixel whose one sample was reused, the degraded error it keeps.
+    reused: Vec<Option<f32>>,
+    background: PixelMask,
 }
 
-fn own_update(s: &Samples, maps: &Maps, i: usize, out: &mut [Accuracy]) {
-    let background = maps.object[i] == NO_OBJECT;
-    if let Some(a) = own_estimate(background, &s.sum[i], &s.sum_sq[i], s.count[i]) {
-        out[i] = a;
+/// What the last [`PixelErrors::update`] changed.
+#[derive(Clone, Copy, Debug)]
+pub enum Updated<'a> {
+    /// Every pixel was estimated afresh.
+    All,
+    /// Only these pixels' estimates (or samples) changed.
+    Pixels(&'a PixelMask),
+}
+
+impl PixelErrors {
+    /// No estimate yet for a frame with `maps` whose samples so far are `samples`.
+    pub fn new(samples: &Samples, maps: &Maps) -> Self {
+        Self {
+            accuracy: Vec::new(),
+            current: false,
+            changes: Changes::new(samples, maps.width, maps.height),
+            updated: None,
+            reused: vec![None; maps.width * maps.height],
+            background: maps.background(),
+        }
+    }
+
+    /// Every pixel's error as of `samples`, computed afresh (nothing kept).
+    pub fn estimate(&self, samples: &Samples, maps: &Maps) -> Vec<Accuracy> {
+        let mut out = Vec::new();
+        relative_errors(samples, maps, &self.reused, &mut out);
+        out
+    }
+
+    /// Replaces pixel `i`'s estimate the paper's way (SPEC §4): the reused colour becomes
+    /// its one sample, which keeps the degraded `error` until the pixel is refined.
+    pub fn reuse(&mut self, samples: &mut Samples, i: usize, color: [f32; 3], error: f32) {
+        samples.reuse(i, color, 1.0, true);
+        self.reused[i] = Some(error);
+        self.current = false;
+    }
+
+    /// Adds a batch of samples (each pixel at most once; see [`Samples::add_batch`]),
+    /// marking the pixels in `refined` and re-estimating those the new samples decide.
+    pub fn add(
+        &mut self,
+        samples: &mut Samples,
+        width: usize,
+        batch: &mut [(usize, [f32; 3])],
+        in_pixel_order: bool,
+        refined: &mut PixelMask,
+    ) {
+        if !self.current {
+            samples.add_batch(width, batch, in_pixel_order);
+            for &(i, _) in batch.iter() {
+                refined.insert(i);
+            }
+            return;
+        }
+        let note = Note {
+            background: &self.background,
+            refined,
+            accuracy: &mut self.accuracy,
+            changes: &mut self.changes,
+        };
+        samples.add_noted(width, batch, in_pixel_order, Some(note));
+        self.changes.spread();
+    }
+
+    /// Brings every pixel's estimate up to date with `samples`.
+    pub fn update(&mut self, samples: &Samples, maps: &Maps) {
+        if self.current {
+            update_errors(
+                samples,
+                maps,
+                &self.reused,
+                &mut self.accuracy,
+                &self.changes,
+            );
+            let updated = self
+                .updated
+                .get_or_insert_with(|| PixelMask::new(maps.width, maps.height));
+            self.changes.hand_over(updated);
+        } else {
+            relative_errors(samples, maps, &self.reused, &mut self.accuracy);
+            self.changes = Changes::new(samples, maps.width, maps.height);
+            self.updated = None;
+            self.current = true;
+        }
+    }
+
+    /// What the last [`PixelErrors::update`] changed.
+    pub fn updated(&self) -> Updated<'_> {
+        self.updated.as_ref().map_or(Updated::All, Updated::Pixels)
+    }
+
+    /// Each pixel's error as of the last update (empty before the first).
+    pub fn accuracy(&self) -> &[Accuracy] {
+        &self.accuracy
     }
 }
 
@@ -288,12 +400,12 @@ fn own_estimate(background: bool, sum: &[f32; 3], sum_sq: &[f32; 3], n: u32) -> 
     })
 }
 
-/// Recomputes the relative error of the changed pixels (see [`Changes`], [`mark_changed`])
+/// Recomputes the relative error of the changed pixels (see [`Changes`])
 /// that have at most one sample — whose estimate pools neighbours or was reused; the
 /// others keep their value in `out`, which must hold an earlier result of
-/// [`relative_errors`] for the same frame, brought up to date by [`own_errors`] (or
-/// [`Samples::add_batch`]) for every pixel that took samples since.
-pub fn update_errors(
+/// [`relative_errors`] for the same frame, brought up to date by [`Samples::add_noted`]
+/// for every pixel that took samples since.
+fn update_errors(
     s: &Samples,
     maps: &Maps,
     reused: &[Option<f32>],
@@ -350,19 +462,6 @@ fn estimate_rows(
     );
 }
 
-/// Marks what a change of the samples of `changed` pixels — now in `s` — can affect: the
-/// pixels themselves, and every pixel within the 7×7 window of one that still has at
-/// most one sample (its estimate pools its neighbours). [`Changes`] does the same as
-/// samples are added.
-pub fn mark_changed(s: &Samples, maps: &Maps, changed: &[usize]) -> Changes {
-    let mut c = Changes::new(s, maps.width, maps.height);
-    for &j in changed {
-        c.changed.insert(j);
-    }
-    c.spread();
-    c
-}
-
 /// What new samples change: the pixels that took them, noted as they are added, then
 /// spread to the neighbours whose estimates pool them.
 ///
@@ -371,7 +470,7 @@ pub fn mark_changed(s: &Samples, maps: &Maps, changed: &[usize]) -> Changes {
 /// of the rows within reach and keeps the pixels whose estimate pools neighbours, instead
 /// of visiting each changed pixel's 49 neighbours one by one.
 #[derive(Clone, Debug)]
-pub struct Changes {
+struct Changes {
     /// The pixels whose samples or estimate changed since the last [`Changes::clear`].
     changed: PixelMask,
     /// The pixels with at most one sample: those whose estimates pool neighbours. Kept
@@ -384,8 +483,8 @@ pub struct Changes {
 
 impl Changes {
     /// Nothing changed yet, in a `width × height` image whose samples so far are `s`.
-    /// Samples added later must be noted ([`Samples::add_batch`] with a [`Note`]).
-    pub fn new(s: &Samples, width: usize, height: usize) -> Self {
+    /// Samples added later must be noted ([`Samples::add_noted`] with a [`Note`]).
+    fn new(s: &Samples, width: usize, height: usize) -> Self {
         Self {
             changed: PixelMask::new(width, height),
             few: PixelMask::from_fn(width, height, |i| s.count[i] <= 1),
@@ -393,20 +492,16 @@ impl Changes {
         }
     }
 
-    /// The pixels whose samples or estimate changed.
-    pub fn pixels(&self) -> &PixelMask {
-        &self.changed
-    }
-
-    /// Forgets what changed (once the estimates and the EC map have taken it in).
-    pub fn clear(&mut self) {
+    /// Forgets what changed (once the estimates have taken it in), handing it to `to`.
+    fn hand_over(&mut self, to: &mut PixelMask) {
+        std::mem::swap(&mut self.changed, to);
         self.changed.clear();
     }
 
     /// Marks as changed every pixel with at most one sample within the 7×7 window of a
     /// changed pixel. Pixels an earlier spread marked count as changed too: that only
     /// re-estimates more pixels, never changes a result.
-    pub fn spread(&mut self) {
+    fn spread(&mut self) {
         use rayon::prelude::*;
         let (w, h, words) = (
             self.changed.width(),
@@ -564,6 +659,31 @@ fn pixel_error(
 mod tests {
     use super::*;
 
+    /// Re-estimates, from their own samples, the pixels of `pixels` that have two samples
+    /// or more: their estimate depends on nothing else. [`update_errors`] does the rest.
+    /// (What [`Samples::add_noted`] does as it adds samples, pixel by pixel.)
+    fn own_errors(s: &Samples, maps: &Maps, pixels: &[usize], out: &mut [Accuracy]) {
+        for &i in pixels {
+            let background = maps.object[i] == NO_OBJECT;
+            if let Some(a) = own_estimate(background, &s.sum[i], &s.sum_sq[i], s.count[i]) {
+                out[i] = a;
+            }
+        }
+    }
+
+    /// Marks what a change of the samples of `changed` pixels — now in `s` — can affect: the
+    /// pixels themselves, and every pixel within the 7×7 window of one that still has at
+    /// most one sample (its estimate pools its neighbours). (What [`Changes::spread`] does
+    /// with the pixels noted as samples are added.)
+    fn mark_changed(s: &Samples, maps: &Maps, changed: &[usize]) -> Changes {
+        let mut c = Changes::new(s, maps.width, maps.height);
+        for &j in changed {
+            c.changed.insert(j);
+        }
+        c.spread();
+        c
+    }
+
     /// A pixel's own estimate is the textbook standard error of its mean over its mean
     /// luminance, taking the channel that varies most. Expected values by hand:
     /// * samples 0.4 and 0.6 in every channel: mean 0.5, sample variance
@@ -634,7 +754,7 @@ mod tests {
                 }
             }
             let gathered = mark_changed(&s, &maps, &changed);
-            let gathered: Vec<bool> = (0..w * h).map(|i| gathered.pixels().contains(i)).collect();
+            let gathered: Vec<bool> = (0..w * h).map(|i| gathered.changed.contains(i)).collect();
             assert_eq!(gathered, direct, "{w}x{h}, density {density} %");
         }
     }
@@ -708,7 +828,7 @@ mod tests {
                     accuracy: &mut got_acc,
                     changes: &mut changes,
                 };
-                got.add_batch(w, &mut batch, false, Some(note));
+                got.add_noted(w, &mut batch, false, Some(note));
             });
             assert!(got == s && got_acc == a, "{threads} threads");
             assert_eq!((&refined, &changes.changed), (&marked, &marked));
@@ -716,8 +836,11 @@ mod tests {
         }
     }
 
+    /// Kept up to date round after round — batches of new samples, a reused pixel now
+    /// and then — the estimates equal a full recomputation after every update, whatever
+    /// the thread count; and each update reports the pixels it changed.
     #[test]
-    fn incremental_update_equals_a_full_recompute() {
+    fn kept_estimates_equal_a_full_recompute() {
         let (w, h) = (40usize, 30usize);
         let n = w * h;
         let object = (0..n)
@@ -732,32 +855,69 @@ mod tests {
             })
             .collect();
         let maps = Maps::flat(w, h, object);
-        let mut s = Samples::new(n);
-        let mut state = 7u64;
-        let mut rnd = || {
-            state = state
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
-            (state >> 33) as usize
-        };
-        for _ in 0..200 {
-            let i = rnd() % n;
-            s.add(i, [(rnd() % 100) as f32 / 100.0; 3]);
-        }
-        let reused = vec![None; n];
-        let mut acc = Vec::new();
-        relative_errors(&s, &maps, &reused, &mut acc);
-        for round in 0..6 {
-            let changed: Vec<usize> = (0..150 + round * 40).map(|_| rnd() % n).collect();
-            for &i in &changed {
+        for threads in [1, 3] {
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .unwrap();
+            let mut state = 7u64;
+            let mut rnd = move || {
+                state = state
+                    .wrapping_mul(6364136223846793005)
+                    .wrapping_add(1442695040888963407);
+                (state >> 33) as usize
+            };
+            let mut s = Samples::new(n);
+            for _ in 0..200 {
+                let i = rnd() % n;
                 s.add(i, [(rnd() % 100) as f32 / 100.0; 3]);
             }
-            own_errors(&s, &maps, &changed, &mut acc);
-            let dirty = mark_changed(&s, &maps, &changed);
-            update_errors(&s, &maps, &reused, &mut acc, &dirty);
-            let mut full = Vec::new();
-            relative_errors(&s, &maps, &reused, &mut full);
-            assert_eq!(acc, full, "round {round}");
+            let mut errors = PixelErrors::new(&s, &maps);
+            let mut refined = PixelMask::new(w, h);
+            pool.install(|| errors.update(&s, &maps));
+            assert!(matches!(errors.updated(), Updated::All));
+            let mut reused = vec![None; n];
+            for round in 0..8 {
+                if round % 3 == 2 {
+                    let i = rnd() % n;
+                    errors.reuse(&mut s, i, [0.3; 3], 0.2);
+                    reused[i] = Some(0.2);
+                }
+                for _ in 0..2 {
+                    let mut pixels: Vec<usize> = (0..150 + round * 40).map(|_| rnd() % n).collect();
+                    pixels.sort_unstable();
+                    pixels.dedup();
+                    let mut batch: Vec<(usize, [f32; 3])> = pixels
+                        .iter()
+                        .map(|&i| (i, [(rnd() % 100) as f32 / 100.0; 3]))
+                        .collect();
+                    batch.reverse();
+                    pool.install(|| errors.add(&mut s, w, &mut batch, false, &mut refined));
+                }
+                pool.install(|| errors.update(&s, &maps));
+                let mut full = Vec::new();
+                relative_errors(&s, &maps, &reused, &mut full);
+                assert_eq!(
+                    errors.accuracy(),
+                    &full[..],
+                    "{threads} threads, round {round}"
+                );
+                let reported = match errors.updated() {
+                    Updated::All => None,
+                    Updated::Pixels(m) => Some(m.clone()),
+                };
+                if round % 3 == 2 {
+                    assert!(reported.is_none(), "after reuse, every pixel is estimated");
+                } else {
+                    let m = reported.expect("an incremental update");
+                    assert!(
+                        (0..n)
+                            .filter(|&i| refined.contains(i))
+                            .all(|i| m.contains(i))
+                    );
+                }
+                refined.clear();
+            }
         }
     }
 }

@@ -287,7 +287,7 @@ impl Estimates {
     ) {
         match self {
             Self::Pilot(p) => {
-                samples.add_batch(w, batch, in_pixel_order, None);
+                samples.add_batch(w, batch, in_pixel_order);
                 let pixels: Vec<usize> = batch.iter().map(|b| b.0).collect();
                 for &i in &pixels {
                     refined.insert(i);
@@ -309,7 +309,7 @@ impl Estimates {
     ) {
         match self {
             Self::Pilot(_) => {
-                samples.add_batch(w, batch, true, None);
+                samples.add_batch(w, batch, true);
                 for &(i, _) in batch.iter() {
                     refined.insert(i);
                 }
@@ -461,7 +461,7 @@ impl<'a> Mapped<'a> {
                 Quality::First,
                 &mut pending,
             );
-            samples.add_batch(w, &mut pending.batch, true, None);
+            samples.add_batch(w, &mut pending.batch, true);
         }
         self.clock.lap(Stage::FirstOrder);
         FirstOrder {

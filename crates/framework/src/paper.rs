@@ -9,7 +9,7 @@ use attend_perception::{
     Accuracy, EcMap, EcParams, FrameBuffers, PixelMask, Viewing, ec_map_update,
 };
 
-use crate::estimate::{self, Changes, Samples};
+use crate::estimate::{PixelErrors, Samples, Updated};
 use crate::ibr::Reuse;
 use crate::maps::Maps;
 use crate::schedule::Priority;
@@ -20,15 +20,8 @@ pub(crate) struct Paper {
     task: bool,
     viewing: Viewing,
     params: EcParams,
-    accuracy: Vec<Accuracy>,
+    errors: PixelErrors,
     ec: EcMap,
-    /// Whether `accuracy` and `ec` describe the samples (else they are to be computed
-    /// in full).
-    estimated: bool,
-    changes: Changes,
-    /// Per pixel whose one sample was reused, the degraded error it keeps.
-    reused: Vec<Option<f32>>,
-    background: PixelMask,
 }
 
 impl Paper {
@@ -44,84 +37,50 @@ impl Paper {
             task,
             viewing,
             params: *params,
-            accuracy: Vec::new(),
+            errors: PixelErrors::new(samples, maps),
             ec: EcMap::new(),
-            estimated: false,
-            changes: Changes::new(samples, maps.width, maps.height),
-            reused: vec![None; maps.width * maps.height],
-            background: maps.background(),
         }
     }
 
     /// The errors IBR judges by: those of the first-order samples alone.
     pub fn errors_before_reuse(&self, samples: &Samples, maps: &Maps) -> Vec<Accuracy> {
-        let mut out = Vec::new();
-        estimate::relative_errors(samples, maps, &self.reused, &mut out);
-        out
+        self.errors.estimate(samples, maps)
     }
 
     /// Takes the reused estimates the paper's way: the old colour becomes the pixel's
     /// one sample, which keeps the degraded error until the pixel is refined.
     pub fn reuse(&mut self, samples: &mut Samples, reuses: &[Reuse]) {
         for r in reuses {
-            samples.reuse(r.pixel, r.color, 1.0, true);
-            self.reused[r.pixel] = Some(r.error);
+            self.errors.reuse(samples, r.pixel, r.color, r.error);
         }
-        self.estimated = false;
     }
 
     /// Brings the error estimates and the EC map up to date with the samples.
     pub fn evaluate(&mut self, samples: &Samples, maps: &Maps) {
-        let full = !self.estimated;
-        if full {
-            estimate::relative_errors(samples, maps, &self.reused, &mut self.accuracy);
-        } else {
-            estimate::update_errors(
-                samples,
-                maps,
-                &self.reused,
-                &mut self.accuracy,
-                &self.changes,
-            );
-        }
+        self.errors.update(samples, maps);
         let buffers = FrameBuffers {
             width: maps.width,
             height: maps.height,
             sum: &samples.sum,
             sum_sq: &samples.sum_sq,
             count: &samples.count,
-            accuracy: &self.accuracy,
+            accuracy: self.errors.accuracy(),
             motion: &maps.motion,
             importance: &maps.task,
         };
-        let result = if full {
-            // (A fresh map: the update computes it in full and keeps its trees.)
-            self.ec = EcMap::new();
-            ec_map_update(
-                &buffers,
-                self.viewing,
-                &self.params,
-                &mut self.ec,
-                self.changes.pixels(),
-            )
-        } else if self.changes.pixels().is_empty() {
-            Ok(())
-        } else {
-            ec_map_update(
-                &buffers,
-                self.viewing,
-                &self.params,
-                &mut self.ec,
-                self.changes.pixels(),
-            )
+        let result = match self.errors.updated() {
+            // A fresh map: the update computes it in full and keeps its trees.
+            Updated::All => {
+                self.ec = EcMap::new();
+                let none = PixelMask::new(maps.width, maps.height);
+                ec_map_update(&buffers, self.viewing, &self.params, &mut self.ec, &none)
+            }
+            Updated::Pixels(changed) if changed.is_empty() => Ok(()),
+            Updated::Pixels(changed) => {
+                ec_map_update(&buffers, self.viewing, &self.params, &mut self.ec, changed)
+            }
         };
         result.expect("the framework's buffers are consistent");
-        if full {
-            self.changes = Changes::new(samples, maps.width, maps.height);
-        } else {
-            self.changes.clear();
-        }
-        self.estimated = true;
     }
 
     /// Adds a batch of samples (each pixel at most once), noting what they change.
@@ -133,21 +92,8 @@ impl Paper {
         in_pixel_order: bool,
         refined: &mut PixelMask,
     ) {
-        if !self.estimated {
-            samples.add_batch(width, batch, in_pixel_order, None);
-            for &(i, _) in batch.iter() {
-                refined.insert(i);
-            }
-            return;
-        }
-        let note = estimate::Note {
-            background: &self.background,
-            refined,
-            accuracy: &mut self.accuracy,
-            changes: &mut self.changes,
-        };
-        samples.add_batch(width, batch, in_pixel_order, Some(note));
-        self.changes.spread();
+        self.errors
+            .add(samples, width, batch, in_pixel_order, refined);
     }
 
     /// The EC map, or `None` where ranking by error alone.
@@ -158,12 +104,12 @@ impl Paper {
     /// Pixel `i`'s refinement key (SPEC §6): EC ↓ (task mode), error ↓, count ↑, pixel ↑.
     pub fn key(&self, samples: &Samples, i: usize) -> u128 {
         let ec = if self.task { self.ec.ec[i] } else { 0.0 };
-        Priority::new(i, ec, self.accuracy[i], samples.count[i]).packed()
+        Priority::new(i, ec, self.errors.accuracy()[i], samples.count[i]).packed()
     }
 
     /// The last accuracy.
     pub fn accuracy(&self) -> &[Accuracy] {
-        &self.accuracy
+        self.errors.accuracy()
     }
 
     /// The last EC map.
