@@ -1,13 +1,14 @@
 //! Ray-query and path-tracing throughput: Mrays/s for primary, diffuse-bounce and shadow
 //! rays, samples/s of the full integrator, on one and two threads, plus BVH build time
 //! and memory — on the conference room (331k triangles), the Cornell box and the
-//! built-in office. Run with `cargo bench -p attend-trace --bench trace`; prints a
+//! built-in office, for each backend (the 4-wide BVH and `obvhs`'s, in one run). Run with `cargo bench -p attend-trace --bench trace`; prints a
 //! Markdown table (scenes under ../shared/scenes are skipped, with a note, when absent).
 
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use attend_scene::{Shot, load_shot};
+use attend_trace::accel::Backend;
 use attend_trace::bsdf::{Frame, sample_cosine};
 use attend_trace::lights::Lights;
 use attend_trace::sampler::SampleKey;
@@ -53,10 +54,10 @@ fn best<T>(f: impl Fn() -> T) -> (f64, T) {
     (best, out.expect("REPEATS > 0"))
 }
 
-fn bench_scene(name: &str, shot: &Shot, rows: &mut Vec<String>) {
+fn bench_scene(name: &str, shot: &Shot, backend: Backend, rows: &mut Vec<String>) {
     let scene = &shot.scene;
     let t0 = Instant::now();
-    let meshes = MeshBvhs::build(scene);
+    let meshes = MeshBvhs::build_with(scene, backend);
     let blas_s = t0.elapsed().as_secs_f64();
     let at = scene.at(0.0, 0.0);
     let t1 = Instant::now();
@@ -161,7 +162,7 @@ fn bench_scene(name: &str, shot: &Shot, rows: &mut Vec<String>) {
         );
         let (path_s, img) = pool.install(|| best(|| tracer.render(1, &|_| {})));
         rows.push(format!(
-            "| {name} | {threads} | {:.2} | {:.2} | {:.2} | {:.3} | {:.2} |",
+            "| {name} | {backend:?} | {threads} | {:.2} | {:.2} | {:.2} | {:.3} | {:.2} |",
             n as f64 / primary.0 / 1e6,
             origins.len() as f64 / diffuse.0 / 1e6,
             origins.len() as f64 / shadow.0 / 1e6,
@@ -170,7 +171,7 @@ fn bench_scene(name: &str, shot: &Shot, rows: &mut Vec<String>) {
         ));
     }
     println!(
-        "{name}: {} triangles, {} instances; BVH build {:.1} ms (meshes) + {:.2} ms (instances); BVH memory {:.1} MiB",
+        "{name}, {backend:?}: {} triangles, {} instances; BVH build {:.1} ms (meshes) + {:.2} ms (instances); BVH memory {:.1} MiB",
         meshes.triangles(),
         bvh.instances(),
         blas_s * 1e3,
@@ -186,11 +187,16 @@ fn main() {
         return;
     }
     let mut rows = vec![
-        "| scene | threads | primary Mrays/s | diffuse Mrays/s | shadow Mrays/s | path Msamples/s | path Mrays/s |".to_string(),
-        "|---|---|---|---|---|---|---|".to_string(),
+        "| scene | backend | threads | primary Mrays/s | diffuse Mrays/s | shadow Mrays/s | path Msamples/s | path Mrays/s |".to_string(),
+        "|---|---|---|---|---|---|---|---|".to_string(),
     ];
+    let all = |name: &str, shot: &Shot, rows: &mut Vec<String>| {
+        for backend in [Backend::Wide, Backend::Obvhs] {
+            bench_scene(name, shot, backend, rows);
+        }
+    };
     match conference() {
-        Some(shot) => bench_scene("conference (331k tris)", &shot, &mut rows),
+        Some(shot) => all("conference (331k tris)", &shot, &mut rows),
         None => println!(
             "skipping the conference room: {} is absent",
             shared().display()
@@ -198,9 +204,9 @@ fn main() {
     }
     let cbox: &Path = &shared().join("reference/cbox/cbox.gltf");
     match load_shot(cbox) {
-        Ok(shot) => bench_scene("Cornell box", &shot, &mut rows),
+        Ok(shot) => all("Cornell box", &shot, &mut rows),
         Err(_) => println!("skipping the Cornell box: {} is absent", cbox.display()),
     }
-    bench_scene("demo office", &attend_scene::demo::demo_shot(), &mut rows);
+    all("demo office", &attend_scene::demo::demo_shot(), &mut rows);
     println!("\n{}", rows.join("\n"));
 }

@@ -1,6 +1,10 @@
-//! Two-level ray acceleration with `obvhs`: one compressed-wide BVH per mesh (BLAS),
-//! built once, in object space; a small top-level BVH over the instances (TLAS), rebuilt
-//! whenever instances move (every frame of an animation: it holds only instances).
+//! Two-level ray acceleration: one BVH per mesh (BLAS), built once, in object space; a
+//! small top-level BVH over the instances (TLAS), rebuilt whenever instances move (every
+//! frame of an animation: it holds only instances).
+//!
+//! Two backends: [`Backend::Wide`], our 4-wide BVH ([`crate::wide`]), the default; and
+//! [`Backend::Obvhs`], `obvhs`'s compressed-wide BVH, kept as the reference the wide one
+//! is tested against ray for ray.
 
 use std::time::Duration;
 
@@ -13,7 +17,18 @@ use obvhs::cwbvh::builder::{build_cwbvh, build_cwbvh_from_tris};
 use obvhs::ray::{Ray, RayHit};
 use obvhs::triangle::Triangle;
 
+use crate::wide::{BoxBvh4, BoxRay, MeshBvh4};
 use crate::{Hit, RayQuery};
+
+/// Which BVH answers the ray queries.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum Backend {
+    /// The 4-wide BVH of [`crate::wide`].
+    #[default]
+    Wide,
+    /// `obvhs`'s compressed-wide BVH (the reference).
+    Obvhs,
+}
 
 /// Möller–Trumbore: distance and barycentrics (weights of v1 and v2) of a ray-triangle
 /// hit within the ray's `[tmin, tmax]`, `None` on a miss.
@@ -41,47 +56,25 @@ fn intersect(t: &Triangle, ray: &Ray) -> Option<(f32, f32, f32)> {
     (d >= ray.tmin && d <= ray.tmax).then_some((d, u, v))
 }
 
-/// A mesh's bottom-level BVH with its triangles in BVH order.
-pub struct Blas {
+/// A mesh's `obvhs` BVH with its triangles in BVH order.
+struct CwMesh {
     bvh: CwBvh,
     tris: Vec<Triangle>,
     /// Original triangle index of each BVH-ordered triangle.
     ids: Vec<u32>,
-    bounds: Aabb,
 }
 
-impl Blas {
-    /// Builds the BVH of one mesh.
-    pub fn build(mesh: &attend_scene::Mesh) -> Self {
-        let tris: Vec<Triangle> = mesh
-            .triangles
-            .iter()
-            .map(|t| {
-                let [a, b, c] = t.map(|i| Vec3A::from(mesh.positions[i as usize]));
-                Triangle {
-                    v0: a,
-                    v1: b,
-                    v2: c,
-                }
-            })
-            .collect();
-        let mut bounds = Aabb::empty();
-        for t in &tris {
-            bounds = bounds.union(&t.aabb());
-        }
+impl CwMesh {
+    fn build(tris: &[Triangle]) -> Self {
         if tris.is_empty() {
             return Self {
                 bvh: CwBvh::default(),
-                tris,
+                tris: Vec::new(),
                 ids: Vec::new(),
-                bounds,
             };
         }
-        let bvh = build_cwbvh_from_tris(
-            &tris,
-            BvhBuildParams::fast_build(),
-            &mut Duration::default(),
-        );
+        let bvh =
+            build_cwbvh_from_tris(tris, BvhBuildParams::fast_build(), &mut Duration::default());
         let ordered = bvh
             .primitive_indices
             .iter()
@@ -92,12 +85,10 @@ impl Blas {
             bvh,
             tris: ordered,
             ids,
-            bounds,
         }
     }
 
-    /// Approximate memory held, in bytes.
-    pub fn memory_bytes(&self) -> usize {
+    fn memory_bytes(&self) -> usize {
         self.tris.len() * std::mem::size_of::<Triangle>()
             + self.ids.len() * 4
             + self.bvh.nodes.len() * std::mem::size_of::<obvhs::cwbvh::node::CwBvhNode>()
@@ -105,30 +96,70 @@ impl Blas {
     }
 }
 
+/// The per-mesh BVHs of one backend.
+enum Blases {
+    Wide(Vec<MeshBvh4>),
+    Obvhs(Vec<CwMesh>),
+}
+
 /// The per-mesh BVHs of a scene, built once and shared by every frame.
 pub struct MeshBvhs {
-    /// One per [`Scene::meshes`].
-    pub blas: Vec<Blas>,
+    blas: Blases,
+    /// Per mesh: its box in object space and its triangle count.
+    meshes: Vec<(Aabb, usize)>,
 }
 
 impl MeshBvhs {
-    /// Builds every mesh's BVH (in parallel).
+    /// Builds every mesh's BVH (in parallel) with the default backend.
     pub fn build(scene: &Scene) -> Self {
+        Self::build_with(scene, Backend::default())
+    }
+
+    /// Builds every mesh's BVH (in parallel) with `backend`.
+    pub fn build_with(scene: &Scene, backend: Backend) -> Self {
         use rayon::prelude::*;
-        Self {
-            blas: scene.meshes.par_iter().map(Blas::build).collect(),
-        }
+        let tris: Vec<Vec<Triangle>> = scene.meshes.par_iter().map(triangles).collect();
+        let meshes = tris
+            .iter()
+            .map(|t| {
+                let bounds = t.iter().fold(Aabb::empty(), |b, t| b.union(&t.aabb()));
+                (bounds, t.len())
+            })
+            .collect();
+        let blas = match backend {
+            Backend::Wide => Blases::Wide(tris.par_iter().map(|t| MeshBvh4::build(t)).collect()),
+            Backend::Obvhs => Blases::Obvhs(tris.par_iter().map(|t| CwMesh::build(t)).collect()),
+        };
+        Self { blas, meshes }
     }
 
     /// Total triangles.
     pub fn triangles(&self) -> usize {
-        self.blas.iter().map(|b| b.tris.len()).sum()
+        self.meshes.iter().map(|m| m.1).sum()
     }
 
     /// Approximate memory held, in bytes.
     pub fn memory_bytes(&self) -> usize {
-        self.blas.iter().map(Blas::memory_bytes).sum()
+        match &self.blas {
+            Blases::Wide(b) => b.iter().map(MeshBvh4::memory_bytes).sum(),
+            Blases::Obvhs(b) => b.iter().map(CwMesh::memory_bytes).sum(),
+        }
     }
+}
+
+/// A mesh's triangles in object space.
+fn triangles(mesh: &attend_scene::Mesh) -> Vec<Triangle> {
+    mesh.triangles
+        .iter()
+        .map(|t| {
+            let [a, b, c] = t.map(|i| Vec3A::from(mesh.positions[i as usize]));
+            Triangle {
+                v0: a,
+                v1: b,
+                v2: c,
+            }
+        })
+        .collect()
 }
 
 #[derive(Clone)]
@@ -137,12 +168,19 @@ struct PlacedInstance {
     world_to_object: Affine3A,
 }
 
+/// The top level of one backend over its meshes' BVHs.
+#[derive(Clone)]
+enum Levels<'a> {
+    Wide(BoxBvh4, &'a [MeshBvh4]),
+    Obvhs(CwBvh, &'a [CwMesh]),
+}
+
 /// The scene's instances at one time over shared mesh BVHs: answers ray queries.
 #[derive(Clone)]
 pub struct SceneBvh<'a> {
-    meshes: &'a MeshBvhs,
-    tlas: CwBvh,
-    /// Instances in TLAS order, with the index into `SceneAt::instances`.
+    levels: Levels<'a>,
+    /// Instances in the top level's leaf order (`Levels::Obvhs`) or box order
+    /// (`Levels::Wide`), with the index into `SceneAt::instances`.
     placed: Vec<(u32, PlacedInstance)>,
 }
 
@@ -152,8 +190,8 @@ impl<'a> SceneBvh<'a> {
         let mut boxes = Vec::new();
         let mut placed = Vec::new();
         for (i, inst) in at.instances.iter().enumerate() {
-            let blas = &meshes.blas[inst.mesh];
-            if blas.tris.is_empty() {
+            let (bounds, count) = meshes.meshes[inst.mesh];
+            if count == 0 {
                 continue;
             }
             let m = Affine3A::from_mat4(inst.transform);
@@ -161,7 +199,7 @@ impl<'a> SceneBvh<'a> {
             if !m.is_finite() || !inv.is_finite() || m.matrix3.determinant().abs() < 1e-30 {
                 continue; // A collapsed instance (scale 0) holds no visible surface.
             }
-            let (lo, hi) = (blas.bounds.min, blas.bounds.max);
+            let (lo, hi) = (bounds.min, bounds.max);
             let mut b = Aabb::empty();
             for c in 0..8 {
                 let p = Vec3A::new(
@@ -180,50 +218,108 @@ impl<'a> SceneBvh<'a> {
                 },
             ));
         }
-        let tlas = if boxes.is_empty() {
-            CwBvh::default()
-        } else {
-            build_cwbvh(
-                &boxes,
-                BvhBuildParams::fast_build(),
-                &mut Duration::default(),
-            )
+        let levels = match &meshes.blas {
+            Blases::Wide(blas) => Levels::Wide(BoxBvh4::build(&boxes), blas),
+            Blases::Obvhs(blas) => {
+                let tlas = if boxes.is_empty() {
+                    CwBvh::default()
+                } else {
+                    build_cwbvh(
+                        &boxes,
+                        BvhBuildParams::fast_build(),
+                        &mut Duration::default(),
+                    )
+                };
+                let mut order: Vec<Option<(u32, PlacedInstance)>> =
+                    placed.into_iter().map(Some).collect();
+                placed = tlas
+                    .primitive_indices
+                    .iter()
+                    .map(|&i| {
+                        order[i as usize]
+                            .take()
+                            .expect("each instance appears once in the TLAS")
+                    })
+                    .collect();
+                Levels::Obvhs(tlas, blas)
+            }
         };
-        let mut order: Vec<Option<(u32, PlacedInstance)>> = placed.into_iter().map(Some).collect();
-        let placed = tlas
-            .primitive_indices
-            .iter()
-            .map(|&i| {
-                order[i as usize]
-                    .take()
-                    .expect("each instance appears once in the TLAS")
-            })
-            .collect();
-        Self {
-            meshes,
-            tlas,
-            placed,
-        }
+        Self { levels, placed }
     }
 
     /// Number of instances in the top level.
     pub fn instances(&self) -> usize {
         self.placed.len()
     }
-}
 
-impl RayQuery for SceneBvh<'_> {
-    fn closest(&self, origin: Vec3, dir: Vec3, t_min: f32, t_max: f32) -> Option<Hit> {
-        if self.placed.is_empty() {
-            return None;
-        }
+    fn closest_wide(
+        &self,
+        tlas: &BoxBvh4,
+        blas: &[MeshBvh4],
+        o: Vec3A,
+        d: Vec3A,
+        t_min: f32,
+        t_max: f32,
+    ) -> Option<Hit> {
+        let ray = BoxRay::new(o, d, t_min);
+        let mut t_max = t_max;
+        let mut best = None;
+        tlas.traverse(&ray, &mut t_max, |i, t_max| {
+            let (index, inst) = &self.placed[i];
+            let m = &inst.world_to_object;
+            let local = BoxRay::new(m.transform_point3a(o), m.transform_vector3a(d), t_min);
+            if let Some(h) = blas[inst.mesh].closest(&local, t_max) {
+                best = Some(Hit {
+                    t: h.t,
+                    instance: *index,
+                    triangle: h.triangle,
+                    u: h.u,
+                    v: h.v,
+                });
+            }
+            false
+        });
+        best
+    }
+
+    fn occluded_wide(
+        &self,
+        tlas: &BoxBvh4,
+        blas: &[MeshBvh4],
+        o: Vec3A,
+        d: Vec3A,
+        t_min: f32,
+        t_max: f32,
+    ) -> bool {
+        let ray = BoxRay::new(o, d, t_min);
+        let mut t_max = t_max;
+        let mut blocked = false;
+        tlas.traverse(&ray, &mut t_max, |i, t_max| {
+            let inst = &self.placed[i].1;
+            let m = &inst.world_to_object;
+            let local = BoxRay::new(m.transform_point3a(o), m.transform_vector3a(d), t_min);
+            blocked = blas[inst.mesh].occluded(&local, *t_max);
+            blocked
+        });
+        blocked
+    }
+
+    fn closest_obvhs(
+        &self,
+        tlas: &CwBvh,
+        blas: &[CwMesh],
+        origin: Vec3,
+        dir: Vec3,
+        t_min: f32,
+        t_max: f32,
+    ) -> Option<Hit> {
         let ray = Ray::new(Vec3A::from(origin), Vec3A::from(dir), t_min, t_max);
         let mut best: Option<Hit> = None;
         let mut best_t = t_max;
         let mut top = RayHit::none();
-        self.tlas.ray_traverse(ray, &mut top, |r, id| {
+        tlas.ray_traverse(ray, &mut top, |r, id| {
             let (index, inst) = &self.placed[id];
-            let blas = &self.meshes.blas[inst.mesh];
+            let blas = &blas[inst.mesh];
             let local = Ray::new(
                 inst.world_to_object.transform_point3a(r.origin),
                 inst.world_to_object.transform_vector3a(r.direction),
@@ -254,18 +350,23 @@ impl RayQuery for SceneBvh<'_> {
         best
     }
 
-    fn occluded(&self, origin: Vec3, dir: Vec3, t_min: f32, t_max: f32) -> bool {
-        if self.placed.is_empty() {
-            return false;
-        }
+    fn occluded_obvhs(
+        &self,
+        tlas: &CwBvh,
+        blas: &[CwMesh],
+        origin: Vec3,
+        dir: Vec3,
+        t_min: f32,
+        t_max: f32,
+    ) -> bool {
         let ray = Ray::new(Vec3A::from(origin), Vec3A::from(dir), t_min, t_max);
         let mut blocked = false;
-        self.tlas.ray_traverse_anyhit(ray, |r, id| {
+        tlas.ray_traverse_anyhit(ray, |r, id| {
             if blocked {
                 return;
             }
             let (_, inst) = &self.placed[id];
-            let blas = &self.meshes.blas[inst.mesh];
+            let blas = &blas[inst.mesh];
             let local = Ray::new(
                 inst.world_to_object.transform_point3a(r.origin),
                 inst.world_to_object.transform_vector3a(r.direction),
@@ -277,6 +378,28 @@ impl RayQuery for SceneBvh<'_> {
             });
         });
         blocked
+    }
+}
+
+impl RayQuery for SceneBvh<'_> {
+    fn closest(&self, origin: Vec3, dir: Vec3, t_min: f32, t_max: f32) -> Option<Hit> {
+        if self.placed.is_empty() {
+            return None;
+        }
+        match &self.levels {
+            Levels::Wide(t, b) => self.closest_wide(t, b, origin.into(), dir.into(), t_min, t_max),
+            Levels::Obvhs(t, b) => self.closest_obvhs(t, b, origin, dir, t_min, t_max),
+        }
+    }
+
+    fn occluded(&self, origin: Vec3, dir: Vec3, t_min: f32, t_max: f32) -> bool {
+        if self.placed.is_empty() {
+            return false;
+        }
+        match &self.levels {
+            Levels::Wide(t, b) => self.occluded_wide(t, b, origin.into(), dir.into(), t_min, t_max),
+            Levels::Obvhs(t, b) => self.occluded_obvhs(t, b, origin, dir, t_min, t_max),
+        }
     }
 }
 

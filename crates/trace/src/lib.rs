@@ -1,9 +1,11 @@
 //! The path tracer of attend. It knows nothing of perception: the framework asks it for
 //! samples of pixels, one at a time, and it answers deterministically.
 //!
-//! * Ray queries sit behind a small trait ([`RayQuery`]); the backend is `obvhs`'s
-//!   compressed-wide BVH, two-level: one BVH per mesh built once ([`MeshBvhs`]), a
-//!   top level over the instances rebuilt per frame ([`SceneBvh`]).
+//! * Ray queries sit behind a small trait ([`RayQuery`]); the backend is a 4-wide BVH
+//!   ([`wide`]: `obvhs` builds a binary BVH, we collapse it to nodes of four boxes and
+//!   leaves of four triangles tested together), two-level: one BVH per mesh built once
+//!   ([`MeshBvhs`]), a top level over the instances rebuilt per frame ([`SceneBvh`]).
+//!   `obvhs`'s own compressed-wide BVH stays as the reference ([`accel::Backend`]).
 //! * [`PathTracer`] traces paths with next-event estimation and multiple importance
 //!   sampling, through the glTF metallic-roughness BSDF ([`bsdf`]).
 //! * The `k`-th sample of pixel `p` in frame `f` is a pure function of
@@ -31,6 +33,7 @@ pub mod integrator;
 pub mod lights;
 mod preview;
 pub mod sampler;
+pub mod wide;
 
 pub use accel::{MeshBvhs, SceneBvh};
 pub use camera::Camera;
@@ -55,8 +58,8 @@ pub struct Hit {
     pub v: f32,
 }
 
-/// Ray queries against a placed scene. The seam that lets a faster backend (Embree, a
-/// GPU) replace `obvhs`.
+/// Ray queries against a placed scene. The seam that lets another backend (Embree, a
+/// GPU) replace ours.
 pub trait RayQuery: Sync {
     /// The closest hit along `origin + t·dir` for `t` in `(t_min, t_max)`.
     fn closest(&self, origin: Vec3, dir: Vec3, t_min: f32, t_max: f32) -> Option<Hit>;

@@ -2,6 +2,7 @@
 //! of one per file); each file is a module, `cargo test -p CRATE --test all MODULE` runs
 //! one of them.
 
+mod backends;
 mod common;
 mod conference;
 mod cornell;

@@ -1,0 +1,702 @@
+//! A 4-wide BVH for CPU ray queries: `obvhs`'s binary BVH (PLOC, reinsertion, SAH leaf
+//! collapse) collapsed into nodes of four children whose boxes are stored as structure
+//! of arrays, so one ray meets all four boxes in one pass of 4-lane arithmetic; the
+//! leaves' triangles are packed four to a [`Tri4`], tested together.
+//!
+//! Traversal is ordered (the nearest box is entered first, the others wait on a stack
+//! with their entry distance and are dropped when a closer hit has been found) and
+//! occlusion queries stop at the first hit. The arithmetic is plain `[f32; 4]` lanes
+//! that the compiler maps to SSE (the x86-64 baseline) or NEON.
+
+use std::time::Duration;
+
+use glam::Vec3A;
+use obvhs::BvhBuildParams;
+use obvhs::aabb::Aabb;
+use obvhs::bvh2::Bvh2;
+use obvhs::bvh2::builder::{build_bvh2, build_bvh2_from_tris};
+use obvhs::triangle::Triangle;
+
+/// Children per node.
+pub const WIDTH: usize = 4;
+
+/// Most items a leaf holds (triangle packs or instances): its count is stored in three
+/// bits.
+const MAX_LEAF_ITEMS: usize = 8;
+
+/// Build parameters of a mesh's BVH: `obvhs`'s "medium" preset (PLOC, reinsertion before
+/// and after the leaf collapse; about Embree's build time, see its documentation), with
+/// leaves of at most [`WIDTH`] triangles so that each leaf is one [`Tri4`].
+pub const MESH_BUILD: BvhBuildParams = {
+    let mut p = BvhBuildParams::medium_build();
+    p.max_prims_per_leaf = WIDTH as u32;
+    p
+};
+
+/// Build parameters of the top level: rebuilt every frame over a few instances, so the
+/// fast preset; one instance per leaf (instances overlap; each is entered on its own).
+pub const INSTANCE_BUILD: BvhBuildParams = {
+    let mut p = BvhBuildParams::fast_build();
+    p.max_prims_per_leaf = 1;
+    p
+};
+
+/// A child reference: an inner node's index, or (top bit set) a leaf's first item and
+/// item count.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+struct Child(u32);
+
+impl Child {
+    const LEAF: u32 = 1 << 31;
+    const COUNT_SHIFT: u32 = 28;
+    const FIRST_MASK: u32 = (1 << Self::COUNT_SHIFT) - 1;
+
+    fn inner(index: u32) -> Self {
+        debug_assert!(index < Self::LEAF);
+        Self(index)
+    }
+
+    fn leaf(first: usize, count: usize) -> Self {
+        assert!(
+            (1..=MAX_LEAF_ITEMS).contains(&count),
+            "leaf of {count} items"
+        );
+        assert!(
+            first <= Self::FIRST_MASK as usize,
+            "more leaf items than a BVH holds"
+        );
+        Self(Self::LEAF | ((count as u32 - 1) << Self::COUNT_SHIFT) | first as u32)
+    }
+
+    /// `Some((first, count))` for a leaf.
+    #[inline(always)]
+    fn as_leaf(self) -> Option<(usize, usize)> {
+        (self.0 & Self::LEAF != 0).then(|| {
+            (
+                (self.0 & Self::FIRST_MASK) as usize,
+                ((self.0 >> Self::COUNT_SHIFT) & 7) as usize + 1,
+            )
+        })
+    }
+}
+
+/// Four children's boxes, one array per bound and axis; an empty slot has `lo = +∞`,
+/// `hi = −∞`, which no ray enters.
+#[derive(Clone, Copy, Debug)]
+#[repr(C, align(16))]
+struct Node {
+    /// `[lo x, hi x, lo y, hi y, lo z, hi z]`, each per child.
+    bounds: [[f32; WIDTH]; 6],
+    child: [Child; WIDTH],
+}
+
+impl Node {
+    const EMPTY: Node = Node {
+        bounds: [
+            [f32::INFINITY; WIDTH],
+            [f32::NEG_INFINITY; WIDTH],
+            [f32::INFINITY; WIDTH],
+            [f32::NEG_INFINITY; WIDTH],
+            [f32::INFINITY; WIDTH],
+            [f32::NEG_INFINITY; WIDTH],
+        ],
+        child: [Child(0); WIDTH],
+    };
+
+    fn set(&mut self, k: usize, b: &Aabb, child: Child) {
+        for axis in 0..3 {
+            self.bounds[2 * axis][k] = b.min[axis];
+            self.bounds[2 * axis + 1][k] = b.max[axis];
+        }
+        self.child[k] = child;
+    }
+}
+
+/// A ray prepared for box tests.
+#[derive(Clone, Copy, Debug)]
+pub struct BoxRay {
+    origin: Vec3A,
+    dir: Vec3A,
+    /// 1 / direction, with zero components replaced by a tiny value of their sign (no
+    /// 0 · ∞ on a box's face).
+    inv: [f32; 3],
+    /// Per axis, the index into [`Node::bounds`] of the near plane (lo or hi, by the
+    /// direction's sign); the far plane is the other.
+    near: [usize; 3],
+    t_min: f32,
+}
+
+/// Pads the far distance of a box test for the rounding of its arithmetic (three
+/// operations of relative error 2⁻²⁴ each, as pbrt's robust traversal takes
+/// 1 + 2γ₃), so that a ray grazing a face is never lost.
+const FAR_PAD: f32 = 1.0 + 2.0 * (3.0 * f32::EPSILON * 0.5) / (1.0 - 3.0 * f32::EPSILON * 0.5);
+
+impl BoxRay {
+    /// The ray `origin + t·dir`, `t ≥ t_min`.
+    pub fn new(origin: Vec3A, dir: Vec3A, t_min: f32) -> Self {
+        let safe = |d: f32| {
+            if d.abs() < 1e-30 {
+                1e-30f32.copysign(d)
+            } else {
+                d
+            }
+        };
+        let inv = [1.0 / safe(dir.x), 1.0 / safe(dir.y), 1.0 / safe(dir.z)];
+        let near = std::array::from_fn(|a| if inv[a] < 0.0 { 2 * a + 1 } else { 2 * a });
+        Self {
+            origin,
+            dir,
+            inv,
+            near,
+            t_min,
+        }
+    }
+
+    /// The entry distance into each of the node's four boxes, `+∞` for those the ray
+    /// misses within `t_max`.
+    #[inline(always)]
+    fn enter(&self, node: &Node, t_max: f32) -> [f32; WIDTH] {
+        let mut t0 = [self.t_min; WIDTH];
+        let mut t1 = [t_max; WIDTH];
+        for a in 0..3 {
+            let (o, inv) = (self.origin[a], self.inv[a]);
+            let near = &node.bounds[self.near[a]];
+            let far = &node.bounds[self.near[a] ^ 1];
+            for k in 0..WIDTH {
+                let tn = (near[k] - o) * inv;
+                let tf = (far[k] - o) * inv * FAR_PAD;
+                t0[k] = if tn > t0[k] { tn } else { t0[k] };
+                t1[k] = if tf < t1[k] { tf } else { t1[k] };
+            }
+        }
+        std::array::from_fn(|k| if t0[k] <= t1[k] { t0[k] } else { f32::INFINITY })
+    }
+}
+
+/// Entries a traversal stack holds without allocating: three waiting siblings per level
+/// of a tree 42 levels deep (a 4-wide tree of a billion leaves is 15).
+const STACK: usize = 128;
+
+/// A 4-wide BVH over items the caller holds (triangle packs or instances), numbered in
+/// leaf order.
+#[derive(Clone, Debug, Default)]
+pub struct Bvh4 {
+    nodes: Vec<Node>,
+    /// The root, unless the tree is empty.
+    root: Option<Child>,
+    /// Most entries a traversal can hold on its stack.
+    stack_needed: usize,
+}
+
+impl Bvh4 {
+    /// Collapses `bvh2` (whose leaves index its `primitive_indices`); `leaf` is given each
+    /// leaf's primitives (original indices) and returns the range of items it appended
+    /// for them (at most [`MAX_LEAF_ITEMS`]).
+    fn collapse(bvh2: &Bvh2, mut leaf: impl FnMut(&[u32]) -> (usize, usize)) -> Self {
+        let mut out = Self::default();
+        let Some(root) = bvh2.nodes.first() else {
+            return out;
+        };
+        let prims = |n: &obvhs::bvh2::node::Bvh2Node| {
+            let first = n.first_index as usize;
+            &bvh2.primitive_indices[first..first + n.prim_count as usize]
+        };
+        if root.is_leaf() {
+            if root.prim_count == 0 {
+                return out;
+            }
+            let (first, count) = leaf(prims(root));
+            let mut node = Node::EMPTY;
+            node.set(0, &root.aabb, Child::leaf(first, count));
+            out.nodes.push(node);
+            out.root = Some(Child::inner(0));
+            out.stack_needed = 1;
+            return out;
+        }
+        let mut depth = 0;
+        let root = out.collapse_inner(bvh2, 0, 1, &mut depth, &mut leaf, &prims);
+        out.root = Some(root);
+        out.stack_needed = (WIDTH - 1) * depth + 1;
+        out
+    }
+
+    /// Appends the 4-wide node for bvh2's inner node `index` and those below it; `depth`
+    /// becomes the deepest level reached.
+    fn collapse_inner<'b>(
+        &mut self,
+        bvh2: &'b Bvh2,
+        index: usize,
+        level: usize,
+        depth: &mut usize,
+        leaf: &mut impl FnMut(&[u32]) -> (usize, usize),
+        prims: &impl Fn(&'b obvhs::bvh2::node::Bvh2Node) -> &'b [u32],
+    ) -> Child {
+        *depth = (*depth).max(level);
+        let n = &bvh2.nodes[index];
+        let first = n.first_index as usize;
+        // Open the largest inner child until there are four (the greedy surface-area
+        // collapse of Wald et al. 2008).
+        let mut kids: Vec<usize> = vec![first, first + 1];
+        while kids.len() < WIDTH {
+            let widest = kids
+                .iter()
+                .enumerate()
+                .filter(|&(_, &c)| !bvh2.nodes[c].is_leaf())
+                .max_by(|a, b| {
+                    let area = |c: usize| bvh2.nodes[c].aabb.half_area();
+                    area(*a.1).total_cmp(&area(*b.1))
+                })
+                .map(|(k, _)| k);
+            let Some(k) = widest else { break };
+            let c = bvh2.nodes[kids[k]].first_index as usize;
+            kids.splice(k..=k, [c, c + 1]);
+        }
+        let at = self.nodes.len();
+        self.nodes.push(Node::EMPTY);
+        for (k, &c) in kids.iter().enumerate() {
+            let node = &bvh2.nodes[c];
+            let child = if node.is_leaf() {
+                let (f, count) = leaf(prims(node));
+                Child::leaf(f, count)
+            } else {
+                self.collapse_inner(bvh2, c, level + 1, depth, leaf, prims)
+            };
+            self.nodes[at].set(k, &node.aabb, child);
+        }
+        Child::inner(at as u32)
+    }
+
+    /// Approximate memory held, in bytes.
+    pub fn memory_bytes(&self) -> usize {
+        self.nodes.len() * std::mem::size_of::<Node>()
+    }
+
+    /// Visits the leaves the ray enters before `t_max`, nearest box first, calling
+    /// `visit(first, count, t_max)` with the leaf's items; `visit` may lower `t_max` (a
+    /// closer hit), which prunes what is left, and returns `true` to stop.
+    #[inline(always)]
+    pub fn traverse(
+        &self,
+        ray: &BoxRay,
+        t_max: &mut f32,
+        mut visit: impl FnMut(usize, usize, &mut f32) -> bool,
+    ) {
+        let Some(root) = self.root else { return };
+        // Uninitialised: a zeroed stack would be written in full for every query, and
+        // a path traverses one mesh BVH per instance its rays enter.
+        let mut local = [std::mem::MaybeUninit::<(Child, f32)>::uninit(); STACK];
+        let mut heap;
+        let stack: &mut [std::mem::MaybeUninit<(Child, f32)>] = if self.stack_needed <= STACK {
+            &mut local
+        } else {
+            heap = vec![std::mem::MaybeUninit::uninit(); self.stack_needed];
+            &mut heap
+        };
+        let mut top = 0;
+        let mut current = root;
+        loop {
+            if let Some((first, count)) = current.as_leaf() {
+                if visit(first, count, t_max) {
+                    return;
+                }
+            } else {
+                let node = &self.nodes[current.0 as usize];
+                let t = ray.enter(node, *t_max);
+                // The children entered, nearest last: the nearest is visited next, the
+                // others wait on the stack, farthest deepest.
+                let mut hits = [(Child(0), 0.0f32); WIDTH];
+                let mut n = 0;
+                for (k, &tk) in t.iter().enumerate() {
+                    if tk < f32::INFINITY {
+                        let mut j = n;
+                        while j > 0 && hits[j - 1].1 < tk {
+                            hits[j] = hits[j - 1];
+                            j -= 1;
+                        }
+                        hits[j] = (node.child[k], tk);
+                        n += 1;
+                    }
+                }
+                if n > 0 {
+                    for &h in &hits[..n - 1] {
+                        stack[top].write(h);
+                        top += 1;
+                    }
+                    current = hits[n - 1].0;
+                    continue;
+                }
+            }
+            // Next: the nearest waiting child still in front of the closest hit.
+            loop {
+                if top == 0 {
+                    return;
+                }
+                top -= 1;
+                // SAFETY: entries below `top` were all written above.
+                let (child, t_enter) = unsafe { stack[top].assume_init() };
+                if t_enter <= *t_max {
+                    current = child;
+                    break;
+                }
+            }
+        }
+    }
+}
+
+/// Four triangles, one array per coordinate of a vertex and two edges: the Möller–
+/// Trumbore test of one ray against all four at once. Unused lanes hold a degenerate
+/// triangle, which no ray hits.
+#[derive(Clone, Copy, Debug)]
+#[repr(C, align(16))]
+pub struct Tri4 {
+    /// `[v0 x, y, z, e1 x, y, z, e2 x, y, z]` with e1 = v1 − v0, e2 = v2 − v0.
+    c: [[f32; WIDTH]; 9],
+    /// Each lane's triangle (an index the caller chose), `u32::MAX` where unused.
+    pub ids: [u32; WIDTH],
+}
+
+impl Tri4 {
+    fn new(tris: &[(u32, &Triangle)]) -> Self {
+        debug_assert!(tris.len() <= WIDTH);
+        let mut p = Tri4 {
+            c: [[0.0; WIDTH]; 9],
+            ids: [u32::MAX; WIDTH],
+        };
+        for (k, &(id, t)) in tris.iter().enumerate() {
+            let (e1, e2) = (t.v1 - t.v0, t.v2 - t.v0);
+            for a in 0..3 {
+                p.c[a][k] = t.v0[a];
+                p.c[3 + a][k] = e1[a];
+                p.c[6 + a][k] = e2[a];
+            }
+            p.ids[k] = id;
+        }
+        p
+    }
+
+    /// Per lane, the hit distance within `[t_min, t_max]` and the barycentrics
+    /// (weights of v1 and v2); `t = +∞` where the lane's triangle is missed. The same
+    /// arithmetic as the scalar Möller–Trumbore test of [`crate::accel`].
+    #[inline(always)]
+    pub fn intersect(
+        &self,
+        o: Vec3A,
+        d: Vec3A,
+        t_min: f32,
+        t_max: f32,
+    ) -> ([f32; WIDTH], [f32; WIDTH], [f32; WIDTH]) {
+        let c = &self.c;
+        let mut t = [f32::INFINITY; WIDTH];
+        let mut us = [0.0; WIDTH];
+        let mut vs = [0.0; WIDTH];
+        for k in 0..WIDTH {
+            let (e1x, e1y, e1z) = (c[3][k], c[4][k], c[5][k]);
+            let (e2x, e2y, e2z) = (c[6][k], c[7][k], c[8][k]);
+            // p = d × e2
+            let (px, py, pz) = (
+                d.y * e2z - d.z * e2y,
+                d.z * e2x - d.x * e2z,
+                d.x * e2y - d.y * e2x,
+            );
+            let det = e1x * px + e1y * py + e1z * pz;
+            let inv = 1.0 / det;
+            let (sx, sy, sz) = (o.x - c[0][k], o.y - c[1][k], o.z - c[2][k]);
+            let u = (sx * px + sy * py + sz * pz) * inv;
+            // q = s × e1
+            let (qx, qy, qz) = (
+                sy * e1z - sz * e1y,
+                sz * e1x - sx * e1z,
+                sx * e1y - sy * e1x,
+            );
+            let v = (d.x * qx + d.y * qy + d.z * qz) * inv;
+            let dist = (e2x * qx + e2y * qy + e2z * qz) * inv;
+            let hit = det.abs() >= 1e-30
+                && (0.0..=1.0).contains(&u)
+                && v >= 0.0
+                && u + v <= 1.0
+                && dist >= t_min
+                && dist <= t_max;
+            t[k] = if hit { dist } else { f32::INFINITY };
+            us[k] = u;
+            vs[k] = v;
+        }
+        (t, us, vs)
+    }
+}
+
+/// A mesh's triangles in a 4-wide BVH.
+#[derive(Clone, Debug, Default)]
+pub struct MeshBvh4 {
+    bvh: Bvh4,
+    packs: Vec<Tri4>,
+}
+
+/// A hit on a mesh: distance, triangle (original index), barycentrics.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct MeshHit {
+    /// Distance along the ray (in units of its direction's length).
+    pub t: f32,
+    /// The triangle's index in the mesh.
+    pub triangle: u32,
+    /// Weight of the triangle's second vertex.
+    pub u: f32,
+    /// Weight of the triangle's third vertex.
+    pub v: f32,
+}
+
+impl MeshBvh4 {
+    /// Builds the BVH of `tris` (their order is the triangles' indices).
+    pub fn build(tris: &[Triangle]) -> Self {
+        if tris.is_empty() {
+            return Self::default();
+        }
+        let bvh2 = build_bvh2_from_tris(tris, MESH_BUILD, &mut Duration::default());
+        let mut packs = Vec::new();
+        let bvh = Bvh4::collapse(&bvh2, |prims| {
+            let first = packs.len();
+            for chunk in prims.chunks(WIDTH) {
+                let lane: Vec<(u32, &Triangle)> =
+                    chunk.iter().map(|&i| (i, &tris[i as usize])).collect();
+                packs.push(Tri4::new(&lane));
+            }
+            (first, packs.len() - first)
+        });
+        Self { bvh, packs }
+    }
+
+    /// Approximate memory held, in bytes.
+    pub fn memory_bytes(&self) -> usize {
+        self.bvh.memory_bytes() + self.packs.len() * std::mem::size_of::<Tri4>()
+    }
+
+    /// The closest hit of `ray` (origin `o`, direction `d`) before `*t_max`, lowering
+    /// `*t_max` to it.
+    #[inline(always)]
+    pub fn closest(&self, ray: &BoxRay, t_max: &mut f32) -> Option<MeshHit> {
+        let mut best = None;
+        self.bvh.traverse(ray, t_max, |first, count, t_max| {
+            for p in &self.packs[first..first + count] {
+                let (t, u, v) = p.intersect(ray.origin, ray.dir, ray.t_min, *t_max);
+                for k in 0..WIDTH {
+                    if t[k] < *t_max {
+                        *t_max = t[k];
+                        best = Some(MeshHit {
+                            t: t[k],
+                            triangle: p.ids[k],
+                            u: u[k],
+                            v: v[k],
+                        });
+                    }
+                }
+            }
+            false
+        });
+        best
+    }
+
+    /// Whether anything lies along `ray` before `t_max`.
+    #[inline(always)]
+    pub fn occluded(&self, ray: &BoxRay, t_max: f32) -> bool {
+        let mut blocked = false;
+        let mut t_max = t_max;
+        self.bvh.traverse(ray, &mut t_max, |first, count, t_max| {
+            blocked = self.packs[first..first + count].iter().any(|p| {
+                let (t, _, _) = p.intersect(ray.origin, ray.dir, ray.t_min, *t_max);
+                t.iter().any(|&t| t < f32::INFINITY)
+            });
+            blocked
+        });
+        blocked
+    }
+}
+
+/// A 4-wide BVH over boxes (the top level: one per instance), each leaf one box.
+#[derive(Clone, Debug, Default)]
+pub struct BoxBvh4 {
+    bvh: Bvh4,
+    /// Each leaf item's box index.
+    order: Vec<u32>,
+}
+
+impl BoxBvh4 {
+    /// Builds the BVH of `boxes`.
+    pub fn build(boxes: &[Aabb]) -> Self {
+        if boxes.is_empty() {
+            return Self::default();
+        }
+        let bvh2 = build_bvh2(boxes, INSTANCE_BUILD, &mut Duration::default());
+        let mut order = Vec::with_capacity(boxes.len());
+        let bvh = Bvh4::collapse(&bvh2, |prims| {
+            let first = order.len();
+            order.extend_from_slice(prims);
+            (first, prims.len())
+        });
+        Self { bvh, order }
+    }
+
+    /// Visits the boxes the ray enters before `*t_max`, nearest first; `visit(index,
+    /// t_max)` may lower `t_max` and returns `true` to stop.
+    #[inline(always)]
+    pub fn traverse(
+        &self,
+        ray: &BoxRay,
+        t_max: &mut f32,
+        mut visit: impl FnMut(usize, &mut f32) -> bool,
+    ) {
+        self.bvh.traverse(ray, t_max, |first, count, t_max| {
+            self.order[first..first + count]
+                .iter()
+                .any(|&i| visit(i as usize, t_max))
+        });
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use glam::vec3a;
+
+    fn tri(a: [f32; 3], b: [f32; 3], c: [f32; 3]) -> Triangle {
+        Triangle {
+            v0: a.into(),
+            v1: b.into(),
+            v2: c.into(),
+        }
+    }
+
+    /// A grid of `n × n` unit squares (two triangles each) in the plane z = `z`.
+    fn grid(n: usize, z: f32) -> Vec<Triangle> {
+        let mut out = Vec::new();
+        for j in 0..n {
+            for i in 0..n {
+                let (x, y) = (i as f32, j as f32);
+                out.push(tri([x, y, z], [x + 1.0, y, z], [x + 1.0, y + 1.0, z]));
+                out.push(tri([x, y, z], [x + 1.0, y + 1.0, z], [x, y + 1.0, z]));
+            }
+        }
+        out
+    }
+
+    /// Against every triangle tested one by one: the nearest hit of rays at random
+    /// through two stacked grids (many leaves, several levels of 4-wide nodes), and
+    /// what `t_min` and `t_max` cut off.
+    #[test]
+    fn closest_hits_equal_a_test_of_every_triangle() {
+        let mut tris = grid(20, 0.0);
+        tris.extend(grid(20, 2.0));
+        let bvh = MeshBvh4::build(&tris);
+        let mut state = 12345u64;
+        let mut rnd = move || {
+            state = state
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (state >> 40) as f32 / (1u64 << 24) as f32
+        };
+        for _ in 0..2000 {
+            let o = vec3a(20.0 * rnd(), 20.0 * rnd(), 5.0 + 3.0 * rnd());
+            let target = vec3a(20.0 * rnd(), 20.0 * rnd(), -1.0);
+            let d = (target - o).normalize();
+            let (t_min, t_max) = (4.0 * rnd(), 4.0 + 8.0 * rnd());
+            let expected = tris
+                .iter()
+                .enumerate()
+                .filter_map(|(i, t)| {
+                    let p = Tri4::new(&[(i as u32, t)]);
+                    let (ts, _, _) = p.intersect(o, d, t_min, t_max);
+                    (ts[0] < f32::INFINITY).then_some(ts[0])
+                })
+                .min_by(f32::total_cmp);
+            let mut t = t_max;
+            let got = bvh.closest(&BoxRay::new(o, d, t_min), &mut t);
+            assert_eq!(
+                got.map(|h| h.t),
+                expected,
+                "ray {o} {d} in [{t_min}, {t_max}]"
+            );
+            if let Some(h) = got {
+                assert_eq!(t, h.t, "t_max lowered to the hit");
+                let p = tris[h.triangle as usize];
+                let q = p.v0 * (1.0 - h.u - h.v) + p.v1 * h.u + p.v2 * h.v;
+                assert!((q - (o + d * h.t)).length() < 1e-4);
+            }
+            assert_eq!(
+                bvh.occluded(&BoxRay::new(o, d, t_min), t_max),
+                expected.is_some()
+            );
+        }
+    }
+
+    /// `t_min` is honoured exactly: a surface 10⁻⁵ ahead is hit (`obvhs`'s traversal
+    /// enters no box before 10⁻⁴), one just behind `t_min` is not.
+    #[test]
+    fn surfaces_just_ahead_are_hit() {
+        let tris = grid(3, 0.0);
+        let bvh = MeshBvh4::build(&tris);
+        let down = vec3a(0.0, 0.0, -1.0);
+        let mut t = f32::INFINITY;
+        let h = bvh
+            .closest(&BoxRay::new(vec3a(1.3, 1.6, 1e-5), down, 0.0), &mut t)
+            .expect("the grid just below");
+        assert!((h.t - 1e-5).abs() < 1e-9, "{h:?}");
+        let mut t = f32::INFINITY;
+        assert!(
+            bvh.closest(&BoxRay::new(vec3a(1.3, 1.6, 1e-5), down, 2e-5), &mut t)
+                .is_none()
+        );
+    }
+
+    /// Degenerate inputs: no triangles, one triangle (a root that is a leaf), rays
+    /// along an axis (zero direction components) hitting a box face edge-on.
+    #[test]
+    fn small_and_edge_on_cases() {
+        let empty = MeshBvh4::build(&[]);
+        let mut t = f32::INFINITY;
+        let ray = BoxRay::new(vec3a(0.2, 0.2, 1.0), vec3a(0.0, 0.0, -1.0), 0.0);
+        assert!(empty.closest(&ray, &mut t).is_none());
+        assert!(!empty.occluded(&ray, f32::INFINITY));
+        let one = MeshBvh4::build(&[tri([0.0; 3], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0])]);
+        let h = one.closest(&ray, &mut t).expect("the one triangle");
+        assert_eq!((h.triangle, h.t), (0, 1.0));
+        // Along the plane's edge x = 0 (its box is flat in z and touches the ray).
+        let mut t = f32::INFINITY;
+        let along = BoxRay::new(vec3a(0.0, 0.5, 1.0), vec3a(0.0, 0.0, -1.0), 0.0);
+        assert!(one.closest(&along, &mut t).is_some());
+        let boxes = BoxBvh4::build(&[]);
+        let mut t = f32::INFINITY;
+        let mut visited = 0;
+        boxes.traverse(&ray, &mut t, |_, _| {
+            visited += 1;
+            false
+        });
+        assert_eq!(visited, 0);
+    }
+
+    /// The top level visits every box the ray crosses, nearest first, and stops when
+    /// asked.
+    #[test]
+    fn boxes_are_visited_nearest_first() {
+        let boxes: Vec<Aabb> = (0..40)
+            .map(|i| {
+                let x = i as f32 * 2.0;
+                Aabb::new(vec3a(x, -1.0, -1.0), vec3a(x + 1.0, 1.0, 1.0))
+            })
+            .collect();
+        let bvh = BoxBvh4::build(&boxes);
+        let ray = BoxRay::new(vec3a(-5.0, 0.0, 0.0), vec3a(1.0, 0.0, 0.0), 0.0);
+        let mut seen = Vec::new();
+        let mut t = f32::INFINITY;
+        bvh.traverse(&ray, &mut t, |i, _| {
+            seen.push(i);
+            false
+        });
+        let mut sorted = seen.clone();
+        sorted.sort_unstable();
+        assert_eq!(sorted, (0..40).collect::<Vec<_>>());
+        let mut first = Vec::new();
+        bvh.traverse(&ray, &mut t, |i, _| {
+            first.push(i);
+            first.len() == 3
+        });
+        assert_eq!(first, [0, 1, 2], "nearest first, and stopped at the third");
+    }
+}
