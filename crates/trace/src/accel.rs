@@ -2,7 +2,7 @@
 //! small top-level BVH over the instances (TLAS), rebuilt whenever instances move (every
 //! frame of an animation: it holds only instances).
 //!
-//! Two backends: [`Backend::Wide`], our 4-wide BVH ([`crate::wide`]), the default; and
+//! Two backends: [`Backend::Wide`], our 8-wide BVH ([`crate::wide`]), the default; and
 //! [`Backend::Obvhs`], `obvhs`'s compressed-wide BVH, kept as the reference the wide one
 //! is tested against ray for ray.
 
@@ -10,6 +10,7 @@ use std::time::Duration;
 
 use attend_scene::{Scene, SceneAt};
 use glam::{Affine3A, Vec3, Vec3A};
+use multiversion::multiversion;
 use obvhs::BvhBuildParams;
 use obvhs::aabb::Aabb;
 use obvhs::cwbvh::CwBvh;
@@ -17,13 +18,13 @@ use obvhs::cwbvh::builder::{build_cwbvh, build_cwbvh_from_tris};
 use obvhs::ray::{Ray, RayHit};
 use obvhs::triangle::Triangle;
 
-use crate::wide::{BoxBvh4, BoxRay, MeshBvh4};
+use crate::wide::{BoxBvh, BoxRay, MeshBvh};
 use crate::{Hit, RayQuery};
 
 /// Which BVH answers the ray queries.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub enum Backend {
-    /// The 4-wide BVH of [`crate::wide`].
+    /// The 8-wide BVH of [`crate::wide`].
     #[default]
     Wide,
     /// `obvhs`'s compressed-wide BVH (the reference).
@@ -98,7 +99,7 @@ impl CwMesh {
 
 /// The per-mesh BVHs of one backend.
 enum Blases {
-    Wide(Vec<MeshBvh4>),
+    Wide(Vec<MeshBvh>),
     Obvhs(Vec<CwMesh>),
 }
 
@@ -127,7 +128,7 @@ impl MeshBvhs {
             })
             .collect();
         let blas = match backend {
-            Backend::Wide => Blases::Wide(tris.par_iter().map(|t| MeshBvh4::build(t)).collect()),
+            Backend::Wide => Blases::Wide(tris.par_iter().map(|t| MeshBvh::build(t)).collect()),
             Backend::Obvhs => Blases::Obvhs(tris.par_iter().map(|t| CwMesh::build(t)).collect()),
         };
         Self { blas, meshes }
@@ -141,7 +142,7 @@ impl MeshBvhs {
     /// Approximate memory held, in bytes.
     pub fn memory_bytes(&self) -> usize {
         match &self.blas {
-            Blases::Wide(b) => b.iter().map(MeshBvh4::memory_bytes).sum(),
+            Blases::Wide(b) => b.iter().map(MeshBvh::memory_bytes).sum(),
             Blases::Obvhs(b) => b.iter().map(CwMesh::memory_bytes).sum(),
         }
     }
@@ -171,7 +172,7 @@ struct PlacedInstance {
 /// The top level of one backend over its meshes' BVHs.
 #[derive(Clone)]
 enum Levels<'a> {
-    Wide(BoxBvh4, &'a [MeshBvh4]),
+    Wide(BoxBvh, &'a [MeshBvh]),
     Obvhs(CwBvh, &'a [CwMesh]),
 }
 
@@ -219,7 +220,7 @@ impl<'a> SceneBvh<'a> {
             ));
         }
         let levels = match &meshes.blas {
-            Blases::Wide(blas) => Levels::Wide(BoxBvh4::build(&boxes), blas),
+            Blases::Wide(blas) => Levels::Wide(BoxBvh::build(&boxes), blas),
             Blases::Obvhs(blas) => {
                 let tlas = if boxes.is_empty() {
                     CwBvh::default()
@@ -250,58 +251,6 @@ impl<'a> SceneBvh<'a> {
     /// Number of instances in the top level.
     pub fn instances(&self) -> usize {
         self.placed.len()
-    }
-
-    fn closest_wide(
-        &self,
-        tlas: &BoxBvh4,
-        blas: &[MeshBvh4],
-        o: Vec3A,
-        d: Vec3A,
-        t_min: f32,
-        t_max: f32,
-    ) -> Option<Hit> {
-        let ray = BoxRay::new(o, d, t_min);
-        let mut t_max = t_max;
-        let mut best = None;
-        tlas.traverse(&ray, &mut t_max, |i, t_max| {
-            let (index, inst) = &self.placed[i];
-            let m = &inst.world_to_object;
-            let local = BoxRay::new(m.transform_point3a(o), m.transform_vector3a(d), t_min);
-            if let Some(h) = blas[inst.mesh].closest(&local, t_max) {
-                best = Some(Hit {
-                    t: h.t,
-                    instance: *index,
-                    triangle: h.triangle,
-                    u: h.u,
-                    v: h.v,
-                });
-            }
-            false
-        });
-        best
-    }
-
-    fn occluded_wide(
-        &self,
-        tlas: &BoxBvh4,
-        blas: &[MeshBvh4],
-        o: Vec3A,
-        d: Vec3A,
-        t_min: f32,
-        t_max: f32,
-    ) -> bool {
-        let ray = BoxRay::new(o, d, t_min);
-        let mut t_max = t_max;
-        let mut blocked = false;
-        tlas.traverse(&ray, &mut t_max, |i, t_max| {
-            let inst = &self.placed[i].1;
-            let m = &inst.world_to_object;
-            let local = BoxRay::new(m.transform_point3a(o), m.transform_vector3a(d), t_min);
-            blocked = blas[inst.mesh].occluded(&local, *t_max);
-            blocked
-        });
-        blocked
     }
 
     fn closest_obvhs(
@@ -381,13 +330,73 @@ impl<'a> SceneBvh<'a> {
     }
 }
 
+/// A ray: origin, direction, `t_min`, `t_max`.
+type RaySpan = (Vec3A, Vec3A, f32, f32);
+
+/// The closest hit through the wide BVHs. Compiled also for AVX2 (eight lanes of each
+/// node's boxes in one instruction), chosen at run time; the arithmetic is the same
+/// IEEE operations on every target, so the answers are too.
+#[multiversion(targets("x86_64+avx+avx2"))]
+fn closest_wide(
+    placed: &[(u32, PlacedInstance)],
+    tlas: &BoxBvh,
+    blas: &[MeshBvh],
+    (o, d, t_min, t_max): RaySpan,
+) -> Option<Hit> {
+    let ray = BoxRay::new(o, d, t_min);
+    let mut t_max = t_max;
+    let mut best = None;
+    tlas.traverse(&ray, &mut t_max, |i, t_max| {
+        let (index, inst) = &placed[i];
+        let m = &inst.world_to_object;
+        let local = BoxRay::new(m.transform_point3a(o), m.transform_vector3a(d), t_min);
+        if let Some(h) = blas[inst.mesh].closest(&local, t_max) {
+            best = Some(Hit {
+                t: h.t,
+                instance: *index,
+                triangle: h.triangle,
+                u: h.u,
+                v: h.v,
+            });
+        }
+        false
+    });
+    best
+}
+
+/// Whether anything blocks the ray, through the wide BVHs (targets as [`closest_wide`]).
+#[multiversion(targets("x86_64+avx+avx2"))]
+fn occluded_wide(
+    placed: &[(u32, PlacedInstance)],
+    tlas: &BoxBvh,
+    blas: &[MeshBvh],
+    (o, d, t_min, t_max): RaySpan,
+) -> bool {
+    let ray = BoxRay::new(o, d, t_min);
+    let mut t_max = t_max;
+    let mut blocked = false;
+    tlas.traverse(&ray, &mut t_max, |i, t_max| {
+        let inst = &placed[i].1;
+        let m = &inst.world_to_object;
+        let local = BoxRay::new(m.transform_point3a(o), m.transform_vector3a(d), t_min);
+        blocked = blas[inst.mesh].occluded(&local, *t_max);
+        blocked
+    });
+    blocked
+}
+
 impl RayQuery for SceneBvh<'_> {
     fn closest(&self, origin: Vec3, dir: Vec3, t_min: f32, t_max: f32) -> Option<Hit> {
         if self.placed.is_empty() {
             return None;
         }
         match &self.levels {
-            Levels::Wide(t, b) => self.closest_wide(t, b, origin.into(), dir.into(), t_min, t_max),
+            Levels::Wide(t, b) => closest_wide(
+                &self.placed,
+                t,
+                b,
+                (origin.into(), dir.into(), t_min, t_max),
+            ),
             Levels::Obvhs(t, b) => self.closest_obvhs(t, b, origin, dir, t_min, t_max),
         }
     }
@@ -397,7 +406,12 @@ impl RayQuery for SceneBvh<'_> {
             return false;
         }
         match &self.levels {
-            Levels::Wide(t, b) => self.occluded_wide(t, b, origin.into(), dir.into(), t_min, t_max),
+            Levels::Wide(t, b) => occluded_wide(
+                &self.placed,
+                t,
+                b,
+                (origin.into(), dir.into(), t_min, t_max),
+            ),
             Levels::Obvhs(t, b) => self.occluded_obvhs(t, b, origin, dir, t_min, t_max),
         }
     }

@@ -1,9 +1,9 @@
 //! The path tracer of attend. It knows nothing of perception: the framework asks it for
 //! samples of pixels, one at a time, and it answers deterministically.
 //!
-//! * Ray queries sit behind a small trait ([`RayQuery`]); the backend is a 4-wide BVH
-//!   ([`wide`]: `obvhs` builds a binary BVH, we collapse it to nodes of four boxes and
-//!   leaves of four triangles tested together), two-level: one BVH per mesh built once
+//! * Ray queries sit behind a small trait ([`RayQuery`]); the backend is an 8-wide BVH
+//!   ([`wide`]: `obvhs` builds a binary BVH, we collapse it to nodes of eight boxes and
+//!   leaves of eight triangles tested together), two-level: one BVH per mesh built once
 //!   ([`MeshBvhs`]), a top level over the instances rebuilt per frame ([`SceneBvh`]).
 //!   `obvhs`'s own compressed-wide BVH stays as the reference ([`accel::Backend`]).
 //! * [`PathTracer`] traces paths with next-event estimation and multiple importance

@@ -1,12 +1,16 @@
-//! A 4-wide BVH for CPU ray queries: `obvhs`'s binary BVH (PLOC, reinsertion, SAH leaf
-//! collapse) collapsed into nodes of four children whose boxes are stored as structure
-//! of arrays, so one ray meets all four boxes in one pass of 4-lane arithmetic; the
-//! leaves' triangles are packed four to a [`Tri4`], tested together.
+//! An 8-wide BVH for CPU ray queries: `obvhs`'s binary BVH (PLOC, reinsertion, SAH leaf
+//! collapse) collapsed into nodes of [`WIDTH`] children whose boxes are stored as
+//! structure of arrays, so one ray meets all eight boxes in one pass of lane-wise
+//! arithmetic; the leaves' triangles are packed eight to a [`TriPack`], tested together.
 //!
 //! Traversal is ordered (the nearest box is entered first, the others wait on a stack
 //! with their entry distance and are dropped when a closer hit has been found) and
-//! occlusion queries stop at the first hit. The arithmetic is plain `[f32; 4]` lanes
-//! that the compiler maps to SSE (the x86-64 baseline) or NEON.
+//! occlusion queries stop at the first hit. The arithmetic is plain `[f32; WIDTH]`
+//! lanes that the compiler maps to SIMD: two SSE registers on the x86-64 baseline, one
+//! AVX register where [`crate::accel`] is compiled for AVX2 (chosen at run time).
+//! Eight lanes against four, in one run of `cargo bench -p attend-trace --bench trace`
+//! (conference room, one thread): about the same on primary rays, 2–14 % faster on
+//! diffuse and shadow rays, 4 % more paths per second (BENCHMARKS.md).
 
 use std::time::Duration;
 
@@ -17,8 +21,8 @@ use obvhs::bvh2::Bvh2;
 use obvhs::bvh2::builder::{build_bvh2, build_bvh2_from_tris};
 use obvhs::triangle::Triangle;
 
-/// Children per node.
-pub const WIDTH: usize = 4;
+/// Children per node, and triangles per leaf pack.
+pub const WIDTH: usize = 8;
 
 /// Most items a leaf holds (triangle packs or instances): its count is stored in three
 /// bits.
@@ -26,7 +30,7 @@ const MAX_LEAF_ITEMS: usize = 8;
 
 /// Build parameters of a mesh's BVH: `obvhs`'s "medium" preset (PLOC, reinsertion before
 /// and after the leaf collapse; about Embree's build time, see its documentation), with
-/// leaves of at most [`WIDTH`] triangles so that each leaf is one [`Tri4`].
+/// leaves of at most [`WIDTH`] triangles so that each leaf is one [`TriPack`].
 pub const MESH_BUILD: BvhBuildParams = {
     let mut p = BvhBuildParams::medium_build();
     p.max_prims_per_leaf = WIDTH as u32;
@@ -36,7 +40,7 @@ pub const MESH_BUILD: BvhBuildParams = {
 /// Build parameters of the top level: rebuilt every frame over a few instances, so the
 /// fast preset; one instance per leaf (instances overlap; each is entered on its own).
 pub const INSTANCE_BUILD: BvhBuildParams = {
-    let mut p = BvhBuildParams::fast_build();
+    let mut p = BvhBuildParams::medium_build();
     p.max_prims_per_leaf = 1;
     p
 };
@@ -80,7 +84,7 @@ impl Child {
     }
 }
 
-/// Four children's boxes, one array per bound and axis; an empty slot has `lo = +∞`,
+/// A node's children's boxes, one array per bound and axis; an empty slot has `lo = +∞`,
 /// `hi = −∞`, which no ray enters.
 #[derive(Clone, Copy, Debug)]
 #[repr(C, align(16))]
@@ -152,7 +156,7 @@ impl BoxRay {
         }
     }
 
-    /// The entry distance into each of the node's four boxes, `+∞` for those the ray
+    /// The entry distance into each of the node's boxes, `+∞` for those the ray
     /// misses within `t_max`.
     #[inline(always)]
     fn enter(&self, node: &Node, t_max: f32) -> [f32; WIDTH] {
@@ -173,14 +177,15 @@ impl BoxRay {
     }
 }
 
-/// Entries a traversal stack holds without allocating: three waiting siblings per level
-/// of a tree 42 levels deep (a 4-wide tree of a billion leaves is 15).
-const STACK: usize = 128;
+/// Entries a traversal stack holds without allocating: seven waiting siblings per level
+/// of a tree 36 levels deep (an 8-wide tree of a billion leaves is 10). A deeper tree
+/// traverses with a stack on the heap.
+const STACK: usize = 256;
 
-/// A 4-wide BVH over items the caller holds (triangle packs or instances), numbered in
+/// A wide BVH over items the caller holds (triangle packs or instances), numbered in
 /// leaf order.
 #[derive(Clone, Debug, Default)]
-pub struct Bvh4 {
+pub struct WideBvh {
     nodes: Vec<Node>,
     /// The root, unless the tree is empty.
     root: Option<Child>,
@@ -188,7 +193,7 @@ pub struct Bvh4 {
     stack_needed: usize,
 }
 
-impl Bvh4 {
+impl WideBvh {
     /// Collapses `bvh2` (whose leaves index its `primitive_indices`); `leaf` is given each
     /// leaf's primitives (original indices) and returns the range of items it appended
     /// for them (at most [`MAX_LEAF_ITEMS`]).
@@ -220,7 +225,7 @@ impl Bvh4 {
         out
     }
 
-    /// Appends the 4-wide node for bvh2's inner node `index` and those below it; `depth`
+    /// Appends the wide node for bvh2's inner node `index` and those below it; `depth`
     /// becomes the deepest level reached.
     fn collapse_inner<'b>(
         &mut self,
@@ -234,7 +239,7 @@ impl Bvh4 {
         *depth = (*depth).max(level);
         let n = &bvh2.nodes[index];
         let first = n.first_index as usize;
-        // Open the largest inner child until there are four (the greedy surface-area
+        // Open the largest inner child until there are WIDTH (the greedy surface-area
         // collapse of Wald et al. 2008).
         let mut kids: Vec<usize> = vec![first, first + 1];
         while kids.len() < WIDTH {
@@ -343,22 +348,22 @@ impl Bvh4 {
     }
 }
 
-/// Four triangles, one array per coordinate of a vertex and two edges: the Möller–
-/// Trumbore test of one ray against all four at once. Unused lanes hold a degenerate
+/// [`WIDTH`] triangles, one array per coordinate of a vertex and two edges: the Möller–
+/// Trumbore test of one ray against all of them at once. Unused lanes hold a degenerate
 /// triangle, which no ray hits.
 #[derive(Clone, Copy, Debug)]
 #[repr(C, align(16))]
-pub struct Tri4 {
+pub struct TriPack {
     /// `[v0 x, y, z, e1 x, y, z, e2 x, y, z]` with e1 = v1 − v0, e2 = v2 − v0.
     c: [[f32; WIDTH]; 9],
     /// Each lane's triangle (an index the caller chose), `u32::MAX` where unused.
     pub ids: [u32; WIDTH],
 }
 
-impl Tri4 {
+impl TriPack {
     fn new(tris: &[(u32, &Triangle)]) -> Self {
         debug_assert!(tris.len() <= WIDTH);
-        let mut p = Tri4 {
+        let mut p = TriPack {
             c: [[0.0; WIDTH]; 9],
             ids: [u32::MAX; WIDTH],
         };
@@ -424,11 +429,11 @@ impl Tri4 {
     }
 }
 
-/// A mesh's triangles in a 4-wide BVH.
+/// A mesh's triangles in a wide BVH.
 #[derive(Clone, Debug, Default)]
-pub struct MeshBvh4 {
-    bvh: Bvh4,
-    packs: Vec<Tri4>,
+pub struct MeshBvh {
+    bvh: WideBvh,
+    packs: Vec<TriPack>,
 }
 
 /// A hit on a mesh: distance, triangle (original index), barycentrics.
@@ -444,7 +449,7 @@ pub struct MeshHit {
     pub v: f32,
 }
 
-impl MeshBvh4 {
+impl MeshBvh {
     /// Builds the BVH of `tris` (their order is the triangles' indices).
     pub fn build(tris: &[Triangle]) -> Self {
         if tris.is_empty() {
@@ -452,12 +457,12 @@ impl MeshBvh4 {
         }
         let bvh2 = build_bvh2_from_tris(tris, MESH_BUILD, &mut Duration::default());
         let mut packs = Vec::new();
-        let bvh = Bvh4::collapse(&bvh2, |prims| {
+        let bvh = WideBvh::collapse(&bvh2, |prims| {
             let first = packs.len();
             for chunk in prims.chunks(WIDTH) {
                 let lane: Vec<(u32, &Triangle)> =
                     chunk.iter().map(|&i| (i, &tris[i as usize])).collect();
-                packs.push(Tri4::new(&lane));
+                packs.push(TriPack::new(&lane));
             }
             (first, packs.len() - first)
         });
@@ -466,7 +471,7 @@ impl MeshBvh4 {
 
     /// Approximate memory held, in bytes.
     pub fn memory_bytes(&self) -> usize {
-        self.bvh.memory_bytes() + self.packs.len() * std::mem::size_of::<Tri4>()
+        self.bvh.memory_bytes() + self.packs.len() * std::mem::size_of::<TriPack>()
     }
 
     /// The closest hit of `ray` (origin `o`, direction `d`) before `*t_max`, lowering
@@ -510,15 +515,15 @@ impl MeshBvh4 {
     }
 }
 
-/// A 4-wide BVH over boxes (the top level: one per instance), each leaf one box.
+/// A wide BVH over boxes (the top level: one per instance), each leaf one box.
 #[derive(Clone, Debug, Default)]
-pub struct BoxBvh4 {
-    bvh: Bvh4,
+pub struct BoxBvh {
+    bvh: WideBvh,
     /// Each leaf item's box index.
     order: Vec<u32>,
 }
 
-impl BoxBvh4 {
+impl BoxBvh {
     /// Builds the BVH of `boxes`.
     pub fn build(boxes: &[Aabb]) -> Self {
         if boxes.is_empty() {
@@ -526,7 +531,7 @@ impl BoxBvh4 {
         }
         let bvh2 = build_bvh2(boxes, INSTANCE_BUILD, &mut Duration::default());
         let mut order = Vec::with_capacity(boxes.len());
-        let bvh = Bvh4::collapse(&bvh2, |prims| {
+        let bvh = WideBvh::collapse(&bvh2, |prims| {
             let first = order.len();
             order.extend_from_slice(prims);
             (first, prims.len())
@@ -578,13 +583,13 @@ mod tests {
     }
 
     /// Against every triangle tested one by one: the nearest hit of rays at random
-    /// through two stacked grids (many leaves, several levels of 4-wide nodes), and
+    /// through two stacked grids (many leaves, several levels of wide nodes), and
     /// what `t_min` and `t_max` cut off.
     #[test]
     fn closest_hits_equal_a_test_of_every_triangle() {
         let mut tris = grid(20, 0.0);
         tris.extend(grid(20, 2.0));
-        let bvh = MeshBvh4::build(&tris);
+        let bvh = MeshBvh::build(&tris);
         let mut state = 12345u64;
         let mut rnd = move || {
             state = state
@@ -601,7 +606,7 @@ mod tests {
                 .iter()
                 .enumerate()
                 .filter_map(|(i, t)| {
-                    let p = Tri4::new(&[(i as u32, t)]);
+                    let p = TriPack::new(&[(i as u32, t)]);
                     let (ts, _, _) = p.intersect(o, d, t_min, t_max);
                     (ts[0] < f32::INFINITY).then_some(ts[0])
                 })
@@ -631,7 +636,7 @@ mod tests {
     #[test]
     fn surfaces_just_ahead_are_hit() {
         let tris = grid(3, 0.0);
-        let bvh = MeshBvh4::build(&tris);
+        let bvh = MeshBvh::build(&tris);
         let down = vec3a(0.0, 0.0, -1.0);
         let mut t = f32::INFINITY;
         let h = bvh
@@ -649,19 +654,19 @@ mod tests {
     /// along an axis (zero direction components) hitting a box face edge-on.
     #[test]
     fn small_and_edge_on_cases() {
-        let empty = MeshBvh4::build(&[]);
+        let empty = MeshBvh::build(&[]);
         let mut t = f32::INFINITY;
         let ray = BoxRay::new(vec3a(0.2, 0.2, 1.0), vec3a(0.0, 0.0, -1.0), 0.0);
         assert!(empty.closest(&ray, &mut t).is_none());
         assert!(!empty.occluded(&ray, f32::INFINITY));
-        let one = MeshBvh4::build(&[tri([0.0; 3], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0])]);
+        let one = MeshBvh::build(&[tri([0.0; 3], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0])]);
         let h = one.closest(&ray, &mut t).expect("the one triangle");
         assert_eq!((h.triangle, h.t), (0, 1.0));
         // Along the plane's edge x = 0 (its box is flat in z and touches the ray).
         let mut t = f32::INFINITY;
         let along = BoxRay::new(vec3a(0.0, 0.5, 1.0), vec3a(0.0, 0.0, -1.0), 0.0);
         assert!(one.closest(&along, &mut t).is_some());
-        let boxes = BoxBvh4::build(&[]);
+        let boxes = BoxBvh::build(&[]);
         let mut t = f32::INFINITY;
         let mut visited = 0;
         boxes.traverse(&ray, &mut t, |_, _| {
@@ -681,7 +686,7 @@ mod tests {
                 Aabb::new(vec3a(x, -1.0, -1.0), vec3a(x + 1.0, 1.0, 1.0))
             })
             .collect();
-        let bvh = BoxBvh4::build(&boxes);
+        let bvh = BoxBvh::build(&boxes);
         let ray = BoxRay::new(vec3a(-5.0, 0.0, 0.0), vec3a(1.0, 0.0, 0.0), 0.0);
         let mut seen = Vec::new();
         let mut t = f32::INFINITY;

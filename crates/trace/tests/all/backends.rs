@@ -1,4 +1,4 @@
-//! The 4-wide BVH (the default backend) against `obvhs`'s compressed-wide BVH (the
+//! The 8-wide BVH (the default backend) against `obvhs`'s compressed-wide BVH (the
 //! reference), ray for ray: camera rays, rays leaving surfaces in every direction, and
 //! occlusion rays of finite length, on the demo (instances, an animated camera and
 //! teapots, at two times) and, where ../shared is present, on the conference room
