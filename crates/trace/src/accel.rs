@@ -10,7 +10,6 @@ use std::time::Duration;
 
 use attend_scene::{Scene, SceneAt};
 use glam::{Affine3A, Vec3, Vec3A};
-use multiversion::multiversion;
 use obvhs::BvhBuildParams;
 use obvhs::aabb::Aabb;
 use obvhs::cwbvh::CwBvh;
@@ -183,6 +182,8 @@ pub struct SceneBvh<'a> {
     /// Instances in the top level's leaf order (`Levels::Obvhs`) or box order
     /// (`Levels::Wide`), with the index into `SceneAt::instances`.
     placed: Vec<(u32, PlacedInstance)>,
+    /// The instructions the wide queries run with.
+    isa: Isa,
 }
 
 impl<'a> SceneBvh<'a> {
@@ -245,12 +246,30 @@ impl<'a> SceneBvh<'a> {
                 Levels::Obvhs(tlas, blas)
             }
         };
-        Self { levels, placed }
+        Self {
+            levels,
+            placed,
+            isa: Isa::detect(),
+        }
     }
 
     /// Number of instances in the top level.
     pub fn instances(&self) -> usize {
         self.placed.len()
+    }
+
+    /// The instructions the wide BVH's queries run with (the best the CPU has, unless
+    /// set by [`SceneBvh::with_isa`]).
+    pub fn isa(&self) -> Isa {
+        self.isa
+    }
+
+    /// The same queries run with `isa`, or `None` where the CPU lacks it.
+    pub fn with_isa(mut self, isa: Isa) -> Option<Self> {
+        isa.supported().then(|| {
+            self.isa = isa;
+            self
+        })
     }
 
     fn closest_obvhs(
@@ -333,56 +352,118 @@ impl<'a> SceneBvh<'a> {
 /// A ray: origin, direction, `t_min`, `t_max`.
 type RaySpan = (Vec3A, Vec3A, f32, f32);
 
-/// The closest hit through the wide BVHs. Compiled also for AVX2 (eight lanes of each
-/// node's boxes in one instruction), chosen at run time; the arithmetic is the same
-/// IEEE operations on every target, so the answers are too.
-#[multiversion(targets("x86_64+avx+avx2"))]
-fn closest_wide(
-    placed: &[(u32, PlacedInstance)],
-    tlas: &BoxBvh,
-    blas: &[MeshBvh],
-    (o, d, t_min, t_max): RaySpan,
-) -> Option<Hit> {
-    let ray = BoxRay::new(o, d, t_min);
-    let mut t_max = t_max;
-    let mut best = None;
-    tlas.traverse(&ray, &mut t_max, |i, t_max| {
-        let (index, inst) = &placed[i];
-        let m = &inst.world_to_object;
-        let local = BoxRay::new(m.transform_point3a(o), m.transform_vector3a(d), t_min);
-        if let Some(h) = blas[inst.mesh].closest(&local, t_max) {
-            best = Some(Hit {
-                t: h.t,
-                instance: *index,
-                triangle: h.triangle,
-                u: h.u,
-                v: h.v,
-            });
-        }
-        false
-    });
-    best
+/// Which instructions the wide BVH's queries run with. Both give the same answers, bit
+/// for bit (the same IEEE operations, lane by lane; tested in `tests/all/backends.rs`),
+/// so frames do not depend on the machine.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Isa {
+    /// The target's baseline (SSE2 on x86-64): a node's eight boxes in two registers.
+    Baseline,
+    /// AVX2 (x86-64): eight lanes in one instruction. Up to 14 % more shadow rays per
+    /// second on the conference room, 4 % more paths (BENCHMARKS.md, session 14).
+    Avx2,
 }
 
-/// Whether anything blocks the ray, through the wide BVHs (targets as [`closest_wide`]).
-#[multiversion(targets("x86_64+avx+avx2"))]
-fn occluded_wide(
-    placed: &[(u32, PlacedInstance)],
-    tlas: &BoxBvh,
-    blas: &[MeshBvh],
-    (o, d, t_min, t_max): RaySpan,
-) -> bool {
-    let ray = BoxRay::new(o, d, t_min);
-    let mut t_max = t_max;
-    let mut blocked = false;
-    tlas.traverse(&ray, &mut t_max, |i, t_max| {
-        let inst = &placed[i].1;
-        let m = &inst.world_to_object;
-        let local = BoxRay::new(m.transform_point3a(o), m.transform_vector3a(d), t_min);
-        blocked = blas[inst.mesh].occluded(&local, *t_max);
+impl Isa {
+    /// The best this CPU runs.
+    pub fn detect() -> Self {
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx2") {
+            return Self::Avx2;
+        }
+        Self::Baseline
+    }
+
+    /// Whether this CPU runs it.
+    pub fn supported(self) -> bool {
+        self == Self::Baseline || Self::detect() == Self::Avx2
+    }
+}
+
+/// What the wide queries read: the instances in box order, the top level, the meshes.
+struct Wide<'s> {
+    placed: &'s [(u32, PlacedInstance)],
+    tlas: &'s BoxBvh,
+    blas: &'s [MeshBvh],
+}
+
+/// The closest hit, inlined into each instruction set's version.
+macro_rules! closest_wide {
+    ($w:expr, $ray:expr) => {{
+        let (w, (o, d, t_min, t_max)): (&Wide, RaySpan) = ($w, $ray);
+        let ray = BoxRay::new(o, d, t_min);
+        let mut t_max = t_max;
+        let mut best = None;
+        w.tlas.traverse(&ray, &mut t_max, |i, t_max| {
+            let (index, inst) = &w.placed[i];
+            let m = &inst.world_to_object;
+            let local = BoxRay::new(m.transform_point3a(o), m.transform_vector3a(d), t_min);
+            if let Some(h) = w.blas[inst.mesh].closest(&local, t_max) {
+                best = Some(Hit {
+                    t: h.t,
+                    instance: *index,
+                    triangle: h.triangle,
+                    u: h.u,
+                    v: h.v,
+                });
+            }
+            false
+        });
+        best
+    }};
+}
+
+/// Whether anything blocks the ray, inlined into each instruction set's version.
+macro_rules! occluded_wide {
+    ($w:expr, $ray:expr) => {{
+        let (w, (o, d, t_min, t_max)): (&Wide, RaySpan) = ($w, $ray);
+        let ray = BoxRay::new(o, d, t_min);
+        let mut t_max = t_max;
+        let mut blocked = false;
+        w.tlas.traverse(&ray, &mut t_max, |i, t_max| {
+            let inst = &w.placed[i].1;
+            let m = &inst.world_to_object;
+            let local = BoxRay::new(m.transform_point3a(o), m.transform_vector3a(d), t_min);
+            blocked = w.blas[inst.mesh].occluded(&local, *t_max);
+            blocked
+        });
         blocked
-    });
-    blocked
+    }};
+}
+
+impl Wide<'_> {
+    fn closest(&self, isa: Isa, ray: RaySpan) -> Option<Hit> {
+        match isa {
+            #[cfg(target_arch = "x86_64")]
+            // SAFETY: a `SceneBvh` holds `Isa::Avx2` only where the CPU has AVX2 (`new`
+            // detects it, `with_isa` checks it).
+            Isa::Avx2 => unsafe { self.closest_avx2(ray) },
+            _ => closest_wide!(self, ray),
+        }
+    }
+
+    fn occluded(&self, isa: Isa, ray: RaySpan) -> bool {
+        match isa {
+            #[cfg(target_arch = "x86_64")]
+            // SAFETY: as in `closest`.
+            Isa::Avx2 => unsafe { self.occluded_avx2(ray) },
+            _ => occluded_wide!(self, ray),
+        }
+    }
+
+    // (The bodies are macros rather than `#[inline(always)]` functions so that their
+    // closures are compiled with the version's instructions too.)
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    fn closest_avx2(&self, ray: RaySpan) -> Option<Hit> {
+        closest_wide!(self, ray)
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    fn occluded_avx2(&self, ray: RaySpan) -> bool {
+        occluded_wide!(self, ray)
+    }
 }
 
 impl RayQuery for SceneBvh<'_> {
@@ -391,12 +472,12 @@ impl RayQuery for SceneBvh<'_> {
             return None;
         }
         match &self.levels {
-            Levels::Wide(t, b) => closest_wide(
-                &self.placed,
-                t,
-                b,
-                (origin.into(), dir.into(), t_min, t_max),
-            ),
+            Levels::Wide(tlas, blas) => Wide {
+                placed: &self.placed,
+                tlas,
+                blas,
+            }
+            .closest(self.isa, (origin.into(), dir.into(), t_min, t_max)),
             Levels::Obvhs(t, b) => self.closest_obvhs(t, b, origin, dir, t_min, t_max),
         }
     }
@@ -406,12 +487,12 @@ impl RayQuery for SceneBvh<'_> {
             return false;
         }
         match &self.levels {
-            Levels::Wide(t, b) => occluded_wide(
-                &self.placed,
-                t,
-                b,
-                (origin.into(), dir.into(), t_min, t_max),
-            ),
+            Levels::Wide(tlas, blas) => Wide {
+                placed: &self.placed,
+                tlas,
+                blas,
+            }
+            .occluded(self.isa, (origin.into(), dir.into(), t_min, t_max)),
             Levels::Obvhs(t, b) => self.occluded_obvhs(t, b, origin, dir, t_min, t_max),
         }
     }

@@ -11,6 +11,9 @@
 //! point of its triangle on the ray. An occlusion answer may differ only where the
 //! blocker lies at the ray's end: counted, and it must stay rare.
 //!
+//! The wide BVH's AVX2 version (where the CPU has it) and its baseline version must
+//! agree bit for bit.
+//!
 //! The rays start at `t_min` = 10⁻³: the reference enters no box before t = 10⁻⁴
 //! whatever the ray's `t_min` (`obvhs`'s `cwbvh::node::EPSILON`), so it misses surfaces
 //! closer than that, which the wide BVH finds (see `wide`'s own tests).
@@ -18,7 +21,7 @@
 use crate::common::reference_dir;
 
 use attend_scene::{Shot, demo::demo_shot, load_shot};
-use attend_trace::accel::Backend;
+use attend_trace::accel::{Backend, Isa};
 use attend_trace::{Camera, Hit, MeshBvhs, RayQuery, SceneBvh};
 use glam::{Vec2, Vec3};
 
@@ -59,6 +62,13 @@ fn compare(shot: &Shot, time: f32, size: [u32; 2], tally: &mut Tally) {
     let wide_meshes = MeshBvhs::build_with(scene, Backend::Wide);
     let reference_meshes = MeshBvhs::build_with(scene, Backend::Obvhs);
     let wide = SceneBvh::new(&wide_meshes, &at);
+    let baseline = wide
+        .clone()
+        .with_isa(Isa::Baseline)
+        .expect("every CPU runs the baseline");
+    if wide.isa() == Isa::Baseline {
+        println!("this CPU has no AVX2: the baseline is compared with itself");
+    }
     let reference = SceneBvh::new(&reference_meshes, &at);
     assert_eq!(wide.instances(), reference.instances());
     let camera = Camera::new(shot.camera_at(time).expect("a camera"), size);
@@ -84,6 +94,13 @@ fn compare(shot: &Shot, time: f32, size: [u32; 2], tally: &mut Tally) {
             reference.closest(o, d, T_MIN, t_max),
         );
         tally.closest += 1;
+        // The instruction sets agree bit for bit (frames must not depend on the machine).
+        assert_eq!(a, baseline.closest(o, d, T_MIN, t_max), "ray {o} {d}");
+        assert_eq!(
+            wide.occluded(o, d, T_MIN, t_max),
+            baseline.occluded(o, d, T_MIN, t_max),
+            "ray {o} {d}"
+        );
         match (a, b) {
             (None, None) => {}
             (Some(a), Some(b)) => {
