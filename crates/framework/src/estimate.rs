@@ -143,8 +143,8 @@ impl Samples {
     }
 
     /// [`Samples::add_batch`], with `note` also re-estimating each pixel's error from its
-    /// own samples where it has two or more, in the same pass (while the pixel's sums are in cache), and
-    /// marking it refined and changed (see [`Changes`]).
+    /// own samples where it has two or more, in the same pass (while the pixel's sums are
+    /// in cache), and marking it refined and changed (see [`Changes`]).
     fn add_noted(
         &mut self,
         width: usize,

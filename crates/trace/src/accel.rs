@@ -168,6 +168,16 @@ struct PlacedInstance {
     world_to_object: Affine3A,
 }
 
+impl PlacedInstance {
+    /// A world-space ray's origin and direction in the instance's object space (the
+    /// direction not renormalised: distances along it stay the world's).
+    #[inline(always)]
+    fn to_object(&self, o: Vec3A, d: Vec3A) -> (Vec3A, Vec3A) {
+        let m = &self.world_to_object;
+        (m.transform_point3a(o), m.transform_vector3a(d))
+    }
+}
+
 /// The top level of one backend over its meshes' BVHs.
 #[derive(Clone)]
 enum Levels<'a> {
@@ -264,6 +274,16 @@ impl<'a> SceneBvh<'a> {
         self.isa
     }
 
+    /// The wide queries over this scene's instances.
+    fn wide<'s>(&'s self, tlas: &'s BoxBvh, blas: &'s [MeshBvh]) -> Wide<'s> {
+        Wide {
+            placed: &self.placed,
+            tlas,
+            blas,
+            isa: self.isa,
+        }
+    }
+
     /// The same queries run with `isa`, or `None` where the CPU lacks it.
     pub fn with_isa(mut self, isa: Isa) -> Option<Self> {
         isa.supported().then(|| {
@@ -288,12 +308,8 @@ impl<'a> SceneBvh<'a> {
         tlas.ray_traverse(ray, &mut top, |r, id| {
             let (index, inst) = &self.placed[id];
             let blas = &blas[inst.mesh];
-            let local = Ray::new(
-                inst.world_to_object.transform_point3a(r.origin),
-                inst.world_to_object.transform_vector3a(r.direction),
-                r.tmin,
-                best_t.min(r.tmax),
-            );
+            let (o, d) = inst.to_object(r.origin, r.direction);
+            let local = Ray::new(o, d, r.tmin, best_t.min(r.tmax));
             let mut found = f32::INFINITY;
             let mut bottom = RayHit::none();
             blas.bvh.ray_traverse(local, &mut bottom, |lr, tid| {
@@ -335,12 +351,8 @@ impl<'a> SceneBvh<'a> {
             }
             let (_, inst) = &self.placed[id];
             let blas = &blas[inst.mesh];
-            let local = Ray::new(
-                inst.world_to_object.transform_point3a(r.origin),
-                inst.world_to_object.transform_vector3a(r.direction),
-                r.tmin,
-                r.tmax,
-            );
+            let (o, d) = inst.to_object(r.origin, r.direction);
+            let local = Ray::new(o, d, r.tmin, r.tmax);
             blocked = !blas.bvh.ray_traverse_miss(local, |lr, tid| {
                 intersect(&blas.tris[tid], lr).map_or(f32::INFINITY, |h| h.0)
             });
@@ -359,8 +371,8 @@ type RaySpan = (Vec3A, Vec3A, f32, f32);
 pub enum Isa {
     /// The target's baseline (SSE2 on x86-64): a node's eight boxes in two registers.
     Baseline,
-    /// AVX2 (x86-64): eight lanes in one instruction. Up to 14 % more shadow rays per
-    /// second on the conference room, 4 % more paths (BENCHMARKS.md, session 14).
+    /// AVX2 (x86-64): eight lanes in one instruction (what it gains: BENCHMARKS.md,
+    /// session 14).
     Avx2,
 }
 
@@ -380,11 +392,13 @@ impl Isa {
     }
 }
 
-/// What the wide queries read: the instances in box order, the top level, the meshes.
+/// What the wide queries read: the instances in box order, the top level, the meshes,
+/// and the instructions to run them with.
 struct Wide<'s> {
     placed: &'s [(u32, PlacedInstance)],
     tlas: &'s BoxBvh,
     blas: &'s [MeshBvh],
+    isa: Isa,
 }
 
 /// The closest hit, inlined into each instruction set's version.
@@ -396,8 +410,8 @@ macro_rules! closest_wide {
         let mut best = None;
         w.tlas.traverse(&ray, &mut t_max, |i, t_max| {
             let (index, inst) = &w.placed[i];
-            let m = &inst.world_to_object;
-            let local = BoxRay::new(m.transform_point3a(o), m.transform_vector3a(d), t_min);
+            let (lo, ld) = inst.to_object(o, d);
+            let local = BoxRay::new(lo, ld, t_min);
             if let Some(h) = w.blas[inst.mesh].closest(&local, t_max) {
                 best = Some(Hit {
                     t: h.t,
@@ -422,8 +436,8 @@ macro_rules! occluded_wide {
         let mut blocked = false;
         w.tlas.traverse(&ray, &mut t_max, |i, t_max| {
             let inst = &w.placed[i].1;
-            let m = &inst.world_to_object;
-            let local = BoxRay::new(m.transform_point3a(o), m.transform_vector3a(d), t_min);
+            let (lo, ld) = inst.to_object(o, d);
+            let local = BoxRay::new(lo, ld, t_min);
             blocked = w.blas[inst.mesh].occluded(&local, *t_max);
             blocked
         });
@@ -432,8 +446,8 @@ macro_rules! occluded_wide {
 }
 
 impl Wide<'_> {
-    fn closest(&self, isa: Isa, ray: RaySpan) -> Option<Hit> {
-        match isa {
+    fn closest(&self, ray: RaySpan) -> Option<Hit> {
+        match self.isa {
             #[cfg(target_arch = "x86_64")]
             // SAFETY: a `SceneBvh` holds `Isa::Avx2` only where the CPU has AVX2 (`new`
             // detects it, `with_isa` checks it).
@@ -442,8 +456,8 @@ impl Wide<'_> {
         }
     }
 
-    fn occluded(&self, isa: Isa, ray: RaySpan) -> bool {
-        match isa {
+    fn occluded(&self, ray: RaySpan) -> bool {
+        match self.isa {
             #[cfg(target_arch = "x86_64")]
             // SAFETY: as in `closest`.
             Isa::Avx2 => unsafe { self.occluded_avx2(ray) },
@@ -472,12 +486,10 @@ impl RayQuery for SceneBvh<'_> {
             return None;
         }
         match &self.levels {
-            Levels::Wide(tlas, blas) => Wide {
-                placed: &self.placed,
-                tlas,
-                blas,
+            Levels::Wide(tlas, blas) => {
+                self.wide(tlas, blas)
+                    .closest((origin.into(), dir.into(), t_min, t_max))
             }
-            .closest(self.isa, (origin.into(), dir.into(), t_min, t_max)),
             Levels::Obvhs(t, b) => self.closest_obvhs(t, b, origin, dir, t_min, t_max),
         }
     }
@@ -487,12 +499,10 @@ impl RayQuery for SceneBvh<'_> {
             return false;
         }
         match &self.levels {
-            Levels::Wide(tlas, blas) => Wide {
-                placed: &self.placed,
-                tlas,
-                blas,
+            Levels::Wide(tlas, blas) => {
+                self.wide(tlas, blas)
+                    .occluded((origin.into(), dir.into(), t_min, t_max))
             }
-            .occluded(self.isa, (origin.into(), dir.into(), t_min, t_max)),
             Levels::Obvhs(t, b) => self.occluded_obvhs(t, b, origin, dir, t_min, t_max),
         }
     }

@@ -7,10 +7,9 @@
 //! with their entry distance and are dropped when a closer hit has been found) and
 //! occlusion queries stop at the first hit. The arithmetic is plain `[f32; WIDTH]`
 //! lanes that the compiler maps to SIMD: two SSE registers on the x86-64 baseline, one
-//! AVX register where [`crate::accel`] is compiled for AVX2 (chosen at run time).
-//! Eight lanes against four, in one run of `cargo bench -p attend-trace --bench trace`
-//! (conference room, one thread): about the same on primary rays, 2–14 % faster on
-//! diffuse and shadow rays, 4 % more paths per second (BENCHMARKS.md).
+//! AVX register where [`crate::accel`] runs its AVX2 version ([`crate::accel::Isa`]).
+//! Eight lanes rather than four for that version: faster on diffuse and shadow rays, the
+//! same on primary ones (BENCHMARKS.md, session 14).
 
 use std::time::Duration;
 
@@ -40,7 +39,7 @@ pub const MESH_BUILD: BvhBuildParams = {
 /// Build parameters of the top level: rebuilt every frame over a few instances, so the
 /// fast preset; one instance per leaf (instances overlap; each is entered on its own).
 pub const INSTANCE_BUILD: BvhBuildParams = {
-    let mut p = BvhBuildParams::medium_build();
+    let mut p = BvhBuildParams::fast_build();
     p.max_prims_per_leaf = 1;
     p
 };
@@ -78,7 +77,7 @@ impl Child {
         (self.0 & Self::LEAF != 0).then(|| {
             (
                 (self.0 & Self::FIRST_MASK) as usize,
-                ((self.0 >> Self::COUNT_SHIFT) & 7) as usize + 1,
+                ((self.0 >> Self::COUNT_SHIFT) & (MAX_LEAF_ITEMS as u32 - 1)) as usize + 1,
             )
         })
     }
@@ -185,7 +184,7 @@ const STACK: usize = 256;
 /// A wide BVH over items the caller holds (triangle packs or instances), numbered in
 /// leaf order.
 #[derive(Clone, Debug, Default)]
-pub struct WideBvh {
+struct WideBvh {
     nodes: Vec<Node>,
     /// The root, unless the tree is empty.
     root: Option<Child>,
@@ -272,7 +271,7 @@ impl WideBvh {
     }
 
     /// Approximate memory held, in bytes.
-    pub fn memory_bytes(&self) -> usize {
+    fn memory_bytes(&self) -> usize {
         self.nodes.len() * std::mem::size_of::<Node>()
     }
 
@@ -280,7 +279,7 @@ impl WideBvh {
     /// `visit(first, count, t_max)` with the leaf's items; `visit` may lower `t_max` (a
     /// closer hit), which prunes what is left, and returns `true` to stop.
     #[inline(always)]
-    pub fn traverse(
+    fn traverse(
         &self,
         ray: &BoxRay,
         t_max: &mut f32,
@@ -361,13 +360,13 @@ pub struct TriPack {
 }
 
 impl TriPack {
-    fn new(tris: &[(u32, &Triangle)]) -> Self {
-        debug_assert!(tris.len() <= WIDTH);
+    /// The pack of up to [`WIDTH`] triangles, each with the id it is reported by.
+    fn new<'t>(tris: impl IntoIterator<Item = (u32, &'t Triangle)>) -> Self {
         let mut p = TriPack {
             c: [[0.0; WIDTH]; 9],
             ids: [u32::MAX; WIDTH],
         };
-        for (k, &(id, t)) in tris.iter().enumerate() {
+        for (k, (id, t)) in tris.into_iter().enumerate() {
             let (e1, e2) = (t.v1 - t.v0, t.v2 - t.v0);
             for a in 0..3 {
                 p.c[a][k] = t.v0[a];
@@ -460,9 +459,7 @@ impl MeshBvh {
         let bvh = WideBvh::collapse(&bvh2, |prims| {
             let first = packs.len();
             for chunk in prims.chunks(WIDTH) {
-                let lane: Vec<(u32, &Triangle)> =
-                    chunk.iter().map(|&i| (i, &tris[i as usize])).collect();
-                packs.push(TriPack::new(&lane));
+                packs.push(TriPack::new(chunk.iter().map(|&i| (i, &tris[i as usize]))));
             }
             (first, packs.len() - first)
         });
@@ -474,8 +471,7 @@ impl MeshBvh {
         self.bvh.memory_bytes() + self.packs.len() * std::mem::size_of::<TriPack>()
     }
 
-    /// The closest hit of `ray` (origin `o`, direction `d`) before `*t_max`, lowering
-    /// `*t_max` to it.
+    /// The closest hit of `ray` before `*t_max`, lowering `*t_max` to it.
     #[inline(always)]
     pub fn closest(&self, ray: &BoxRay, t_max: &mut f32) -> Option<MeshHit> {
         let mut best = None;
@@ -606,7 +602,7 @@ mod tests {
                 .iter()
                 .enumerate()
                 .filter_map(|(i, t)| {
-                    let p = TriPack::new(&[(i as u32, t)]);
+                    let p = TriPack::new([(i as u32, t)]);
                     let (ts, _, _) = p.intersect(o, d, t_min, t_max);
                     (ts[0] < f32::INFINITY).then_some(ts[0])
                 })
