@@ -137,6 +137,8 @@ impl Bsdf {
         ior: f32,
     ) -> Self {
         let r0 = ((ior - 1.0) / (ior + 1.0)).powi(2);
+        // A negative factor would make F0 negative while `has_specular` says no lobe.
+        let specular_factor = specular_factor.max(0.0);
         Self {
             base,
             metallic: metallic.clamp(0.0, 1.0),
@@ -148,6 +150,11 @@ impl Bsdf {
 
     fn has_specular(&self) -> bool {
         self.metallic > 0.0 || self.f90 > 0.0
+    }
+
+    /// Whether [`Bsdf::sample`] reads its lobe-choice number (both lobes exist).
+    pub fn chooses_lobe(&self) -> bool {
+        self.has_diffuse() && self.has_specular()
     }
 
     fn has_diffuse(&self) -> bool {
@@ -175,6 +182,10 @@ impl Bsdf {
         if wo.z <= 0.0 || wi.z <= 0.0 {
             return Vec3::ZERO;
         }
+        if !self.has_specular() {
+            // No metal and F90 = 0, so F0 = 0 too: the Fresnel term is 0 everywhere.
+            return self.base * FRAC_1_PI * (1.0 - self.metallic);
+        }
         let h = (wo + wi).normalize_or_zero();
         if h == Vec3::ZERO {
             return Vec3::ZERO;
@@ -182,9 +193,6 @@ impl Bsdf {
         let voh = wo.dot(h).max(0.0);
         let fd = schlick(self.f0, self.f90, voh);
         let diffuse = self.base * FRAC_1_PI * (1.0 - fd.max_element());
-        if !self.has_specular() {
-            return diffuse * (1.0 - self.metallic);
-        }
         let spec = ggx_d(h.z, self.alpha) * smith_g1(wo.z, self.alpha) * smith_g1(wi.z, self.alpha)
             / (4.0 * wo.z * wi.z);
         let fm = schlick(self.base, 1.0, voh);

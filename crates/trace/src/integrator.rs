@@ -381,7 +381,12 @@ impl<'a> PathTracer<'a> {
             let (bsdf, wo) = (at.bsdf, at.wo);
             let p = surf.p;
             // Next-event estimation: one area light, every punctual light, the environment.
-            let u = s.next_1d();
+            let u = if self.lights.chooses_group() {
+                s.next_1d()
+            } else {
+                s.skip(1);
+                0.0
+            };
             let (u1, u2) = s.next_2d();
             if let Some(ls) = self
                 .lights
@@ -394,14 +399,21 @@ impl<'a> PathTracer<'a> {
                     out.radiance += self.direct(&at, ls, false, &mut out.rays) * beta;
                 }
             }
-            let (e1, e2) = s.next_2d();
             if self.lights.env.is_some() {
+                let (e1, e2) = s.next_2d();
                 if let Some(ls) = self.lights.env.sample(surf.ns, e1, e2) {
                     out.radiance += self.direct(&at, ls, true, &mut out.rays) * beta;
                 }
+            } else {
+                s.skip(2);
             }
             // Continue the path by sampling the BSDF.
-            let ul = s.next_1d();
+            let ul = if bsdf.chooses_lobe() {
+                s.next_1d()
+            } else {
+                s.skip(1);
+                0.0
+            };
             let (ua, ub) = s.next_2d();
             let Some(bs) = bsdf.sample(wo, ul, ua, ub) else {
                 break;

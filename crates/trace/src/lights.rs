@@ -549,6 +549,12 @@ impl Lights {
             .map(|&k| (&self.area[k], k))
     }
 
+    /// Whether choosing an area light reads its group-choice number (more than one
+    /// group; the triangle within a group is chosen by the light point's first number).
+    pub fn chooses_group(&self) -> bool {
+        self.groups.len() > 1
+    }
+
     /// Whether groups are weighed at each shading point (else chosen by power). One
     /// group needs no weighing.
     fn weighed(&self) -> bool {

@@ -170,6 +170,13 @@ impl SampleStream {
         )
     }
 
+    /// Passes over `n` dimensions without drawing them (a draw the caller does not need
+    /// costs nothing, and the dimensions after it stay where they were).
+    #[inline]
+    pub fn skip(&mut self, n: u32) {
+        self.dim += n;
+    }
+
     /// Jumps to dimension `dim` (so every bounce can start at a fixed dimension).
     pub fn at(&mut self, dim: u32) -> &mut Self {
         self.dim = dim;
