@@ -153,6 +153,30 @@ impl Scene {
             .collect()
     }
 
+    /// Per node: whether an enabled clip moves it, itself or through an ancestor. A node
+    /// that is not moved has the same world transform at every time.
+    pub fn animated_nodes(&self) -> Vec<bool> {
+        let mut driven = vec![false; self.nodes.len()];
+        for ch in self
+            .clips
+            .iter()
+            .filter(|c| c.enabled)
+            .flat_map(|c| &c.channels)
+        {
+            if let Some(d) = driven.get_mut(ch.node) {
+                *d = true;
+            }
+        }
+        let mut animated = vec![false; self.nodes.len()];
+        let mut stack: Vec<(usize, bool)> = self.roots.iter().map(|&r| (r, false)).collect();
+        while let Some((n, parent)) = stack.pop() {
+            let moved = parent || driven[n];
+            animated[n] = moved;
+            stack.extend(self.nodes[n].children.iter().map(|&c| (c, moved)));
+        }
+        animated
+    }
+
     /// World transforms of all nodes at scene time `t`.
     pub fn world_transforms_at(&self, t: f32) -> Vec<Mat4> {
         let local = self.local_transforms_at(t);
@@ -295,4 +319,60 @@ fn rigid(m: Mat4) -> Mat4 {
         glam::Quat::IDENTITY
     };
     Mat4::from_rotation_translation(rot, trans)
+}
+
+#[cfg(test)]
+mod tests {
+    use glam::{Vec3, Vec4};
+
+    use crate::anim::{Channel, Clip, Interpolation, Property, Wrap};
+    use crate::build::trs;
+    use crate::model::{Material, Scene};
+    use crate::shapes::cuboid;
+
+    /// Three boxes: `mover` slid by a clip, `rider` its child, `still` on its own. The
+    /// mover and its child are animated, the other is not and stays in place; with the
+    /// clip disabled nothing is animated.
+    #[test]
+    fn animated_nodes_are_those_that_move() {
+        let mut s = Scene::default();
+        let m = s.add_material(Material::diffuse("g", Vec3::ONE));
+        let b = s.add_mesh(cuboid("b", Vec3::ONE, m));
+        let place = |x: f32| trs(Vec3::new(x, 0.0, 0.0), Vec3::ZERO, Vec3::ONE);
+        let mover = s.add_object("mover", b, place(0.0));
+        let rider = s.add_object("rider", b, place(1.0));
+        let still = s.add_object("still", b, place(-3.0));
+        let (mn, rn, sn) = (
+            s.objects[mover].node,
+            s.objects[rider].node,
+            s.objects[still].node,
+        );
+        s.roots.retain(|&r| r != rn);
+        s.nodes[rn].parent = Some(mn);
+        s.nodes[mn].children.push(rn);
+        s.clips.push(Clip {
+            name: "slide".into(),
+            channels: vec![Channel {
+                node: mn,
+                property: Property::Translation,
+                interpolation: Interpolation::Linear,
+                times: vec![0.0, 1.0],
+                values: vec![Vec4::ZERO, Vec4::new(0.0, 0.0, 2.0, 0.0)],
+            }],
+            enabled: true,
+            wrap: Wrap::Clamp,
+            start: 0.0,
+            speed: 1.0,
+        });
+        let animated = s.animated_nodes();
+        assert!(
+            animated[mn] && animated[rn] && !animated[sn],
+            "{animated:?}"
+        );
+        let (w0, w1) = (s.world_transforms_at(0.0), s.world_transforms_at(0.5));
+        assert_ne!(w0[rn], w1[rn], "the child moves with its parent");
+        assert_eq!(w0[sn], w1[sn]);
+        s.clips[0].enabled = false;
+        assert!(s.animated_nodes().iter().all(|&a| !a));
+    }
 }

@@ -1,8 +1,10 @@
 //! Ray-query and path-tracing throughput: Mrays/s for primary, diffuse-bounce and shadow
 //! rays, samples/s of the full integrator, on one and two threads, plus BVH build time
 //! and memory — on the conference room (331k triangles), the Cornell box and the
-//! built-in office, for each backend (the 4-wide BVH and `obvhs`'s, in one run). Run with `cargo bench -p attend-trace --bench trace`; prints a
-//! Markdown table (scenes under ../shared/scenes are skipped, with a note, when absent).
+//! built-in office, for each backend in one run (the 8-wide BVH as it chooses, with every
+//! instance in the top level, always with its static world, and `obvhs`'s). Run with `cargo bench -p attend-trace --bench trace`;
+//! prints a Markdown table (scenes under ../shared/scenes are skipped, with a note,
+//! when absent).
 
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -171,9 +173,14 @@ fn bench_scene(name: &str, shot: &Shot, backend: Backend, rows: &mut Vec<String>
         ));
     }
     println!(
-        "{name}, {backend:?}: {} triangles, {} instances; BVH build {:.1} ms (meshes) + {:.2} ms (instances); BVH memory {:.1} MiB",
+        "{name}, {backend:?}: {} triangles, {} instances, static world {}; BVH build {:.1} ms (meshes) + {:.2} ms (instances); BVH memory {:.1} MiB",
         meshes.triangles(),
         bvh.instances(),
+        if bvh.flattened() {
+            format!("used ({} triangles)", meshes.static_triangles())
+        } else {
+            "not used".to_string()
+        },
         blas_s * 1e3,
         tlas_s * 1e3,
         meshes.memory_bytes() as f64 / (1 << 20) as f64
@@ -191,7 +198,12 @@ fn main() {
         "|---|---|---|---|---|---|---|---|".to_string(),
     ];
     let all = |name: &str, shot: &Shot, rows: &mut Vec<String>| {
-        for backend in [Backend::Wide, Backend::Obvhs] {
+        for backend in [
+            Backend::Wide,
+            Backend::WideInstanced,
+            Backend::WideFlattened,
+            Backend::Obvhs,
+        ] {
             bench_scene(name, shot, backend, rows);
         }
     };

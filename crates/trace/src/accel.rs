@@ -17,15 +17,23 @@ use obvhs::cwbvh::builder::{build_cwbvh, build_cwbvh_from_tris};
 use obvhs::ray::{Ray, RayHit};
 use obvhs::triangle::Triangle;
 
-use crate::wide::{BoxBvh, BoxRay, MeshBvh};
+use crate::sampler::SampleKey;
+use crate::wide::{BoxBvh, BoxRay, MeshBvh, Work};
 use crate::{Hit, RayQuery};
 
 /// Which BVH answers the ray queries.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub enum Backend {
-    /// The 8-wide BVH of [`crate::wide`].
+    /// The 8-wide BVH of [`crate::wide`], the instances that never move flattened into
+    /// one world-space BVH.
     #[default]
     Wide,
+    /// The same with every instance in the top level (what the static world is
+    /// measured and tested against).
+    WideInstanced,
+    /// The same with the static world wherever there is one, whatever the probe rays
+    /// find.
+    WideFlattened,
     /// `obvhs`'s compressed-wide BVH (the reference).
     Obvhs,
 }
@@ -102,11 +110,209 @@ enum Blases {
     Obvhs(Vec<CwMesh>),
 }
 
-/// The per-mesh BVHs of a scene, built once and shared by every frame.
+/// Most placements of one mesh copied into the static world ([`MeshBvhs`]): a mesh
+/// placed by more instances that never move stays instanced, since its copies would
+/// multiply the memory its triangles take (the demo's office, whose chairs and books
+/// are one mesh each placed many times, took 5 MiB more at 8 copies and ran no faster).
+pub const MAX_FLATTENED_COPIES: usize = 1;
+
+/// The instances that never move, with their triangles in world space in one BVH: a ray
+/// among them crosses no instance boundary (no transform into object space, no second
+/// traversal where instance boxes overlap, as a room's furniture overlaps its floor).
+struct StaticWorld {
+    bvh: MeshBvh,
+    /// Per world triangle: its instance (index into `SceneAt::instances`) and its index
+    /// in the instance's mesh.
+    ids: Vec<(u32, u32)>,
+    /// The instances flattened, each with the mesh and transform it was placed with: a
+    /// frame uses the static world only where its instances match these bit for bit.
+    placements: Vec<(usize, usize, glam::Mat4)>,
+    bounds: Aabb,
+}
+
+impl StaticWorld {
+    /// The world of `scene`'s objects that no enabled clip moves, or `None` if there
+    /// are fewer than two (one instance gains nothing from flattening).
+    fn build(scene: &Scene, meshes: &[(Aabb, usize)]) -> Option<Self> {
+        let animated = scene.animated_nodes();
+        let at = scene.at(0.0, 0.0);
+        let mut copies = vec![0usize; scene.meshes.len()];
+        let still: Vec<usize> = (0..at.instances.len())
+            .filter(|&i| {
+                let inst = &at.instances[i];
+                !animated[scene.objects[inst.object].node]
+                    && meshes[inst.mesh].1 > 0
+                    && placement(inst.transform).is_some()
+            })
+            .collect();
+        for &i in &still {
+            copies[at.instances[i].mesh] += 1;
+        }
+        let placements: Vec<(usize, usize, glam::Mat4)> = still
+            .into_iter()
+            .filter(|&i| copies[at.instances[i].mesh] <= MAX_FLATTENED_COPIES)
+            .map(|i| (i, at.instances[i].mesh, at.instances[i].transform))
+            .collect();
+        if placements.len() < 2 {
+            return None;
+        }
+        let mut tris = Vec::new();
+        let mut ids = Vec::new();
+        for &(i, mesh, transform) in &placements {
+            let m = &scene.meshes[mesh];
+            for (k, t) in m.triangles.iter().enumerate() {
+                // The same arithmetic as the tracer's surface points, so that a hit's
+                // barycentrics place it where the ray met the triangle.
+                let [v0, v1, v2] =
+                    t.map(|v| Vec3A::from(transform.transform_point3(m.positions[v as usize])));
+                tris.push(Triangle { v0, v1, v2 });
+                ids.push((i as u32, k as u32));
+            }
+        }
+        let bounds = tris.iter().fold(Aabb::empty(), |b, t| b.union(&t.aabb()));
+        Some(Self {
+            bvh: MeshBvh::build(&tris),
+            ids,
+            placements,
+            bounds,
+        })
+    }
+
+    /// Whether probe rays find the static world clearly cheaper to query than its
+    /// instances over their mesh BVHs `blas` ([`FLATTEN_BELOW`]).
+    fn pays(&self, meshes: &[(Aabb, usize)], blas: &[MeshBvh]) -> bool {
+        self.probe_cost(meshes, blas) < FLATTEN_BELOW
+    }
+
+    /// The work of [`PROBE_RAYS`] closest-hit queries through the static world over
+    /// their work through its instances (a top level over them and their mesh BVHs),
+    /// each weighed by [`NODE_COST`], [`PACK_COST`] and [`INSTANCE_COST`]. Counted, not
+    /// timed, so the choice is the same on every run and machine. The rays start at
+    /// points spread through the world's box, in directions spread over the sphere,
+    /// as a path's bounces do.
+    fn probe_cost(&self, meshes: &[(Aabb, usize)], blas: &[MeshBvh]) -> f64 {
+        let placed: Vec<(usize, Affine3A)> = self
+            .placements
+            .iter()
+            .filter_map(|&(_, mesh, transform)| Some((mesh, placement(transform)?.1)))
+            .collect();
+        let boxes: Vec<Aabb> = self
+            .placements
+            .iter()
+            .map(|&(_, mesh, transform)| placed_box(meshes[mesh].0, Affine3A::from_mat4(transform)))
+            .collect();
+        let top = BoxBvh::build(&boxes);
+        let (mut flat, mut top_work, mut below, mut entered) =
+            (Work::default(), Work::default(), Work::default(), 0u64);
+        let (lo, size) = (self.bounds.min, self.bounds.max - self.bounds.min);
+        for k in 0..PROBE_RAYS {
+            let mut s = SampleKey {
+                seed: PROBE_SEED,
+                frame: 0,
+                pixel: k,
+                index: 0,
+            }
+            .stream();
+            let mut direction = || {
+                let (u1, u2) = s.next_2d();
+                let z = 1.0 - 2.0 * u1;
+                let r = (1.0 - z * z).max(0.0).sqrt();
+                let (sin, cos) = (std::f32::consts::TAU * u2).sin_cos();
+                Vec3A::new(r * cos, r * sin, z)
+            };
+            // A surface point, found from a point of the box, and a ray leaving it.
+            let (a, b) = (k as f32 / PROBE_RAYS as f32, (k as f32 * 0.618_034).fract());
+            let start = lo + size * Vec3A::new(a, b, (k as f32 * 0.754_877_7).fract());
+            let towards = direction();
+            let Some(h) = self
+                .bvh
+                .closest(&BoxRay::new(start, towards, 0.0), &mut { f32::INFINITY })
+            else {
+                continue;
+            };
+            let o = start + towards * (h.t * (1.0 - 1e-3));
+            let d = direction();
+            let ray = BoxRay::new(o, d, 0.0);
+            self.bvh
+                .closest_tallied(&ray, &mut { f32::INFINITY }, &mut flat);
+            let mut t_max = f32::INFINITY;
+            top.traverse_tallied(&ray, &mut t_max, &mut top_work, |i, t_max| {
+                let (mesh, world_to_object) = placed[i];
+                let local = BoxRay::new(
+                    world_to_object.transform_point3a(o),
+                    world_to_object.transform_vector3a(d),
+                    0.0,
+                );
+                entered += 1;
+                blas[mesh].closest_tallied(&local, t_max, &mut below);
+                false
+            });
+        }
+        let cost = |w: Work| w.nodes as f64 * NODE_COST + w.packs as f64 * PACK_COST;
+        let instanced = cost(top_work) + cost(below) + entered as f64 * INSTANCE_COST;
+        cost(flat) / instanced.max(f64::MIN_POSITIVE)
+    }
+
+    /// Whether `at` places the flattened instances as they were flattened.
+    fn matches(&self, at: &SceneAt) -> bool {
+        self.placements.iter().all(|&(i, mesh, transform)| {
+            at.instances
+                .get(i)
+                .is_some_and(|inst| inst.mesh == mesh && inst.transform == transform)
+        })
+    }
+}
+
+/// The world-space box around object-space box `b` placed by `m`.
+fn placed_box(b: Aabb, m: Affine3A) -> Aabb {
+    let (lo, hi) = (b.min, b.max);
+    let mut out = Aabb::empty();
+    for c in 0..8 {
+        let p = Vec3A::new(
+            if c & 1 == 0 { lo.x } else { hi.x },
+            if c & 2 == 0 { lo.y } else { hi.y },
+            if c & 4 == 0 { lo.z } else { hi.z },
+        );
+        out.extend(m.transform_point3a(p));
+    }
+    out
+}
+
+/// The static world is used where its probe cost ([`StaticWorld::probe_cost`]) is below
+/// this share of the instances': the cost model is rough, and close to 1 it is wrong
+/// as often as right. Measured in instructions per path (BENCHMARKS.md, session 15): the
+/// Cornell box, probed at 0.67, ran 8 % more with the static world; the demo, at 0.64,
+/// the same; the conference room, at 0.33, 40 % fewer.
+pub const FLATTEN_BELOW: f64 = 0.5;
+
+/// Rays [`StaticWorld::probe_cost`] traces through both structures.
+pub const PROBE_RAYS: u32 = 4096;
+/// Seed of the probe rays.
+const PROBE_SEED: u64 = 0x0005_EED0_FA11;
+/// The probe's cost of testing a ray against one node's boxes: its unit.
+pub const NODE_COST: f64 = 1.0;
+/// The probe's cost of testing a ray against one triangle pack: the same eight-lane
+/// arithmetic as a node's boxes, and about as many operations.
+pub const PACK_COST: f64 = 1.0;
+/// The probe's cost of entering an instance: the ray's transform into object space and
+/// the reciprocals of its direction, about the operations of one node test.
+pub const INSTANCE_COST: f64 = 1.0;
+
+/// An instance's object-to-world transform and its inverse, or `None` for a collapsed
+/// instance (scale 0, or not finite), which holds no visible surface.
+fn placement(transform: glam::Mat4) -> Option<(Affine3A, Affine3A)> {
+    let m = Affine3A::from_mat4(transform);
+    let inv = m.inverse();
+    (m.is_finite() && inv.is_finite() && m.matrix3.determinant().abs() >= 1e-30).then_some((m, inv))
+}
+
+/// The per-mesh BVHs of a scene, built once and shared by every frame; with the wide
+/// backend, also one BVH of the instances that never move ([`StaticWorld`]).
 pub struct MeshBvhs {
     blas: Blases,
     /// Per mesh: its box in object space and its triangle count.
     meshes: Vec<(Aabb, usize)>,
+    world: Option<StaticWorld>,
 }
 
 impl MeshBvhs {
@@ -119,18 +325,39 @@ impl MeshBvhs {
     pub fn build_with(scene: &Scene, backend: Backend) -> Self {
         use rayon::prelude::*;
         let tris: Vec<Vec<Triangle>> = scene.meshes.par_iter().map(triangles).collect();
-        let meshes = tris
+        let meshes: Vec<(Aabb, usize)> = tris
             .iter()
             .map(|t| {
                 let bounds = t.iter().fold(Aabb::empty(), |b, t| b.union(&t.aabb()));
                 (bounds, t.len())
             })
             .collect();
-        let blas = match backend {
-            Backend::Wide => Blases::Wide(tris.par_iter().map(|t| MeshBvh::build(t)).collect()),
-            Backend::Obvhs => Blases::Obvhs(tris.par_iter().map(|t| CwMesh::build(t)).collect()),
+        let (blas, world) = match backend {
+            Backend::Wide | Backend::WideFlattened => {
+                let blas: Vec<MeshBvh> = tris.par_iter().map(|t| MeshBvh::build(t)).collect();
+                let world = StaticWorld::build(scene, &meshes)
+                    .filter(|w| backend == Backend::WideFlattened || w.pays(&meshes, &blas));
+                (Blases::Wide(blas), world)
+            }
+            Backend::WideInstanced => (
+                Blases::Wide(tris.par_iter().map(|t| MeshBvh::build(t)).collect()),
+                None,
+            ),
+            Backend::Obvhs => (
+                Blases::Obvhs(tris.par_iter().map(|t| CwMesh::build(t)).collect()),
+                None,
+            ),
         };
-        Self { blas, meshes }
+        Self {
+            blas,
+            meshes,
+            world,
+        }
+    }
+
+    /// Triangles in the BVH of the instances that never move (0 where there is none).
+    pub fn static_triangles(&self) -> usize {
+        self.world.as_ref().map_or(0, |w| w.ids.len())
     }
 
     /// Total triangles.
@@ -140,10 +367,15 @@ impl MeshBvhs {
 
     /// Approximate memory held, in bytes.
     pub fn memory_bytes(&self) -> usize {
-        match &self.blas {
-            Blases::Wide(b) => b.iter().map(MeshBvh::memory_bytes).sum(),
-            Blases::Obvhs(b) => b.iter().map(CwMesh::memory_bytes).sum(),
-        }
+        let world = self
+            .world
+            .as_ref()
+            .map_or(0, |w| w.bvh.memory_bytes() + w.ids.len() * 8);
+        world
+            + match &self.blas {
+                Blases::Wide(b) => b.iter().map(MeshBvh::memory_bytes).sum::<usize>(),
+                Blases::Obvhs(b) => b.iter().map(CwMesh::memory_bytes).sum(),
+            }
     }
 }
 
@@ -178,10 +410,15 @@ impl PlacedInstance {
     }
 }
 
-/// The top level of one backend over its meshes' BVHs.
+/// What the top level's entry `STATIC_WORLD` stands for: the static world's BVH, in
+/// world space, in place of an instance.
+const STATIC_WORLD: u32 = u32::MAX;
+
+/// The top level of one backend over its meshes' BVHs (and the wide backend's static
+/// world, where this frame uses it).
 #[derive(Clone)]
 enum Levels<'a> {
-    Wide(BoxBvh, &'a [MeshBvh]),
+    Wide(BoxBvh, &'a [MeshBvh], Option<&'a StaticWorld>),
     Obvhs(CwBvh, &'a [CwMesh]),
 }
 
@@ -197,31 +434,38 @@ pub struct SceneBvh<'a> {
 }
 
 impl<'a> SceneBvh<'a> {
-    /// Places the instances of `at` over `meshes` (builds the top level).
+    /// Places the instances of `at` over `meshes` (builds the top level). Instances of
+    /// the static world that `at` places as it was built are answered by its BVH.
     pub fn new(meshes: &'a MeshBvhs, at: &SceneAt) -> Self {
+        let world = match &meshes.blas {
+            Blases::Wide(_) => meshes.world.as_ref().filter(|w| w.matches(at)),
+            Blases::Obvhs(_) => None,
+        };
+        let mut flattened = vec![false; at.instances.len()];
+        for &(i, _, _) in world.iter().flat_map(|w| &w.placements) {
+            flattened[i] = true;
+        }
         let mut boxes = Vec::new();
         let mut placed = Vec::new();
+        if let Some(w) = world {
+            boxes.push(w.bounds);
+            placed.push((
+                STATIC_WORLD,
+                PlacedInstance {
+                    mesh: usize::MAX,
+                    world_to_object: Affine3A::IDENTITY,
+                },
+            ));
+        }
         for (i, inst) in at.instances.iter().enumerate() {
             let (bounds, count) = meshes.meshes[inst.mesh];
-            if count == 0 {
+            if count == 0 || flattened[i] {
                 continue;
             }
-            let m = Affine3A::from_mat4(inst.transform);
-            let inv = m.inverse();
-            if !m.is_finite() || !inv.is_finite() || m.matrix3.determinant().abs() < 1e-30 {
-                continue; // A collapsed instance (scale 0) holds no visible surface.
-            }
-            let (lo, hi) = (bounds.min, bounds.max);
-            let mut b = Aabb::empty();
-            for c in 0..8 {
-                let p = Vec3A::new(
-                    if c & 1 == 0 { lo.x } else { hi.x },
-                    if c & 2 == 0 { lo.y } else { hi.y },
-                    if c & 4 == 0 { lo.z } else { hi.z },
-                );
-                b.extend(m.transform_point3a(p));
-            }
-            boxes.push(b);
+            let Some((m, inv)) = placement(inst.transform) else {
+                continue;
+            };
+            boxes.push(placed_box(bounds, m));
             placed.push((
                 i as u32,
                 PlacedInstance {
@@ -231,7 +475,7 @@ impl<'a> SceneBvh<'a> {
             ));
         }
         let levels = match &meshes.blas {
-            Blases::Wide(blas) => Levels::Wide(BoxBvh::build(&boxes), blas),
+            Blases::Wide(blas) => Levels::Wide(BoxBvh::build(&boxes), blas, world),
             Blases::Obvhs(blas) => {
                 let tlas = if boxes.is_empty() {
                     CwBvh::default()
@@ -263,9 +507,13 @@ impl<'a> SceneBvh<'a> {
         }
     }
 
-    /// Number of instances in the top level.
+    /// Number of instances the queries answer for (those of the static world among
+    /// them; collapsed and empty ones are left out).
     pub fn instances(&self) -> usize {
-        self.placed.len()
+        match self.levels {
+            Levels::Wide(_, _, Some(w)) => self.placed.len() - 1 + w.placements.len(),
+            _ => self.placed.len(),
+        }
     }
 
     /// The instructions the wide BVH's queries run with (the best the CPU has, unless
@@ -274,12 +522,23 @@ impl<'a> SceneBvh<'a> {
         self.isa
     }
 
+    /// Whether this frame's static instances are answered by the static world's BVH.
+    pub fn flattened(&self) -> bool {
+        matches!(self.levels, Levels::Wide(_, _, Some(_)))
+    }
+
     /// The wide queries over this scene's instances.
-    fn wide<'s>(&'s self, tlas: &'s BoxBvh, blas: &'s [MeshBvh]) -> Wide<'s> {
+    fn wide<'s>(
+        &'s self,
+        tlas: &'s BoxBvh,
+        blas: &'s [MeshBvh],
+        world: Option<&'s StaticWorld>,
+    ) -> Wide<'s> {
         Wide {
             placed: &self.placed,
             tlas,
             blas,
+            world,
             isa: self.isa,
         }
     }
@@ -398,6 +657,7 @@ struct Wide<'s> {
     placed: &'s [(u32, PlacedInstance)],
     tlas: &'s BoxBvh,
     blas: &'s [MeshBvh],
+    world: Option<&'s StaticWorld>,
     isa: Isa,
 }
 
@@ -410,6 +670,19 @@ macro_rules! closest_wide {
         let mut best = None;
         w.tlas.traverse(&ray, &mut t_max, |i, t_max| {
             let (index, inst) = &w.placed[i];
+            if let (STATIC_WORLD, Some(world)) = (*index, w.world) {
+                if let Some(h) = world.bvh.closest(&ray, t_max) {
+                    let (instance, triangle) = world.ids[h.triangle as usize];
+                    best = Some(Hit {
+                        t: h.t,
+                        instance,
+                        triangle,
+                        u: h.u,
+                        v: h.v,
+                    });
+                }
+                return false;
+            }
             let (lo, ld) = inst.to_object(o, d);
             let local = BoxRay::new(lo, ld, t_min);
             if let Some(h) = w.blas[inst.mesh].closest(&local, t_max) {
@@ -435,7 +708,11 @@ macro_rules! occluded_wide {
         let mut t_max = t_max;
         let mut blocked = false;
         w.tlas.traverse(&ray, &mut t_max, |i, t_max| {
-            let inst = &w.placed[i].1;
+            let (index, inst) = &w.placed[i];
+            if let (STATIC_WORLD, Some(world)) = (*index, w.world) {
+                blocked = world.bvh.occluded(&ray, *t_max);
+                return blocked;
+            }
             let (lo, ld) = inst.to_object(o, d);
             let local = BoxRay::new(lo, ld, t_min);
             blocked = w.blas[inst.mesh].occluded(&local, *t_max);
@@ -486,8 +763,8 @@ impl RayQuery for SceneBvh<'_> {
             return None;
         }
         match &self.levels {
-            Levels::Wide(tlas, blas) => {
-                self.wide(tlas, blas)
+            Levels::Wide(tlas, blas, world) => {
+                self.wide(tlas, blas, *world)
                     .closest((origin.into(), dir.into(), t_min, t_max))
             }
             Levels::Obvhs(t, b) => self.closest_obvhs(t, b, origin, dir, t_min, t_max),
@@ -499,8 +776,8 @@ impl RayQuery for SceneBvh<'_> {
             return false;
         }
         match &self.levels {
-            Levels::Wide(tlas, blas) => {
-                self.wide(tlas, blas)
+            Levels::Wide(tlas, blas, world) => {
+                self.wide(tlas, blas, *world)
                     .occluded((origin.into(), dir.into(), t_min, t_max))
             }
             Levels::Obvhs(t, b) => self.occluded_obvhs(t, b, origin, dir, t_min, t_max),
@@ -553,9 +830,54 @@ mod tests {
     fn closest_hit_through_instances() {
         let mut s = scene();
         s.objects.pop();
-        let meshes = MeshBvhs::build(&s);
-        let at = s.at(0.0, 0.0);
+        for backend in [
+            Backend::Wide,
+            Backend::WideInstanced,
+            Backend::WideFlattened,
+            Backend::Obvhs,
+        ] {
+            let meshes = MeshBvhs::build_with(&s, backend);
+            let at = s.at(0.0, 0.0);
+            let bvh = SceneBvh::new(&meshes, &at);
+            if backend != Backend::Wide {
+                assert_eq!(bvh.flattened(), backend == Backend::WideFlattened);
+            }
+            hits_through_instances(&s, &at, &bvh);
+        }
+        // The static world holds the wall's 2 triangles and the box's 12, not the
+        // collapsed instance's.
+        let meshes = MeshBvhs::build_with(&s, Backend::WideFlattened);
+        assert_eq!(meshes.static_triangles(), 14);
+    }
+
+    /// A static instance placed elsewhere than it was flattened with: the frame answers
+    /// from the instances, where they are now.
+    #[test]
+    fn moved_static_instances_are_found_where_they_are() {
+        let mut s = scene();
+        s.objects.pop();
+        let meshes = MeshBvhs::build_with(&s, Backend::WideFlattened);
+        let mut at = s.at(0.0, 0.0);
+        assert!(SceneBvh::new(&meshes, &at).flattened());
+        // The box moved from z = −2 to z = −3.
+        at.instances[1].transform =
+            glam::Mat4::from_translation(Vec3::new(0.0, 0.0, -1.0)) * at.instances[1].transform;
         let bvh = SceneBvh::new(&meshes, &at);
+        assert!(!bvh.flattened());
+        let h = bvh
+            .closest(Vec3::ZERO, Vec3::NEG_Z, 0.0, f32::INFINITY)
+            .unwrap();
+        assert_eq!(h.instance, 1);
+        assert!((h.t - (3.0 - 0.25 * 2f32.sqrt())).abs() < 1e-4, "{}", h.t);
+        // The wall moved by one ulp is not where it was flattened either.
+        let mut at = s.at(0.0, 0.0);
+        let w = &mut at.instances[0].transform.w_axis.z;
+        *w = f32::from_bits(w.to_bits() + 1);
+        assert!(!SceneBvh::new(&meshes, &at).flattened());
+    }
+
+    /// The queries of `closest_hit_through_instances` on one backend.
+    fn hits_through_instances(s: &Scene, at: &SceneAt, bvh: &SceneBvh) {
         assert_eq!(bvh.instances(), 2, "the zero-scale instance is skipped");
         // Box of half-size 0.25 rotated 45° about Y at z = −2: its front edge at
         // z = −2 + 0.25·√2.

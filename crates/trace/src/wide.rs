@@ -36,6 +36,11 @@ pub const MESH_BUILD: BvhBuildParams = {
     p
 };
 
+/// Build parameters of the static world ([`crate::accel`]): built once, over every
+/// placed triangle of a scene whose large ones (walls, floors) overlap its small ones,
+/// so `obvhs`'s slow preset, which splits large triangles' boxes before building.
+pub const WORLD_BUILD: BvhBuildParams = BvhBuildParams::slow_build();
+
 /// Build parameters of the top level: rebuilt every frame over a few instances, so the
 /// fast preset; one instance per leaf (instances overlap; each is entered on its own).
 pub const INSTANCE_BUILD: BvhBuildParams = {
@@ -43,6 +48,41 @@ pub const INSTANCE_BUILD: BvhBuildParams = {
     p.max_prims_per_leaf = 1;
     p
 };
+
+/// What a traversal did, for weighing one structure against another by the work its
+/// queries do (counted, not timed, so that the choice is the same on every run).
+pub trait Tally {
+    /// A node's boxes were tested.
+    fn node(&mut self);
+    /// `n` triangle packs were tested.
+    fn packs(&mut self, n: usize);
+}
+
+/// Counting nothing: what the renderer's queries pass (compiled away).
+impl Tally for () {
+    #[inline(always)]
+    fn node(&mut self) {}
+    #[inline(always)]
+    fn packs(&mut self, _: usize) {}
+}
+
+/// Nodes and packs tested.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct Work {
+    /// Nodes whose boxes were tested.
+    pub nodes: u64,
+    /// Triangle packs tested.
+    pub packs: u64,
+}
+
+impl Tally for Work {
+    fn node(&mut self) {
+        self.nodes += 1;
+    }
+    fn packs(&mut self, n: usize) {
+        self.packs += n as u64;
+    }
+}
 
 /// A child reference: an inner node's index, or (top bit set) a leaf's first item and
 /// item count.
@@ -283,6 +323,7 @@ impl WideBvh {
         &self,
         ray: &BoxRay,
         t_max: &mut f32,
+        tally: &mut impl Tally,
         mut visit: impl FnMut(usize, usize, &mut f32) -> bool,
     ) {
         let Some(root) = self.root else { return };
@@ -305,6 +346,7 @@ impl WideBvh {
                 }
             } else {
                 let node = &self.nodes[current.0 as usize];
+                tally.node();
                 let t = ray.enter(node, *t_max);
                 // The children entered, nearest last: the nearest is visited next, the
                 // others wait on the stack, farthest deepest.
@@ -451,10 +493,19 @@ pub struct MeshHit {
 impl MeshBvh {
     /// Builds the BVH of `tris` (their order is the triangles' indices).
     pub fn build(tris: &[Triangle]) -> Self {
+        Self::build_with(tris, MESH_BUILD)
+    }
+
+    /// Builds the BVH of `tris` with `params` (leaves of at most [`WIDTH`] triangles).
+    pub fn build_with(tris: &[Triangle], params: BvhBuildParams) -> Self {
         if tris.is_empty() {
             return Self::default();
         }
-        let bvh2 = build_bvh2_from_tris(tris, MESH_BUILD, &mut Duration::default());
+        let params = BvhBuildParams {
+            max_prims_per_leaf: params.max_prims_per_leaf.min(WIDTH as u32),
+            ..params
+        };
+        let bvh2 = build_bvh2_from_tris(tris, params, &mut Duration::default());
         let mut packs = Vec::new();
         let bvh = WideBvh::collapse(&bvh2, |prims| {
             let first = packs.len();
@@ -474,8 +525,21 @@ impl MeshBvh {
     /// The closest hit of `ray` before `*t_max`, lowering `*t_max` to it.
     #[inline(always)]
     pub fn closest(&self, ray: &BoxRay, t_max: &mut f32) -> Option<MeshHit> {
+        self.closest_tallied(ray, t_max, &mut ())
+    }
+
+    /// [`MeshBvh::closest`], counting its work in `tally`.
+    #[inline(always)]
+    pub fn closest_tallied(
+        &self,
+        ray: &BoxRay,
+        t_max: &mut f32,
+        tally: &mut impl Tally,
+    ) -> Option<MeshHit> {
         let mut best = None;
-        self.bvh.traverse(ray, t_max, |first, count, t_max| {
+        let mut packs = 0;
+        self.bvh.traverse(ray, t_max, tally, |first, count, t_max| {
+            packs += count;
             for p in &self.packs[first..first + count] {
                 let (t, u, v) = p.intersect(ray.origin, ray.dir, ray.t_min, *t_max);
                 for k in 0..WIDTH {
@@ -492,6 +556,7 @@ impl MeshBvh {
             }
             false
         });
+        tally.packs(packs);
         best
     }
 
@@ -500,13 +565,14 @@ impl MeshBvh {
     pub fn occluded(&self, ray: &BoxRay, t_max: f32) -> bool {
         let mut blocked = false;
         let mut t_max = t_max;
-        self.bvh.traverse(ray, &mut t_max, |first, count, t_max| {
-            blocked = self.packs[first..first + count].iter().any(|p| {
-                let (t, _, _) = p.intersect(ray.origin, ray.dir, ray.t_min, *t_max);
-                t.iter().any(|&t| t < f32::INFINITY)
+        self.bvh
+            .traverse(ray, &mut t_max, &mut (), |first, count, t_max| {
+                blocked = self.packs[first..first + count].iter().any(|p| {
+                    let (t, _, _) = p.intersect(ray.origin, ray.dir, ray.t_min, *t_max);
+                    t.iter().any(|&t| t < f32::INFINITY)
+                });
+                blocked
             });
-            blocked
-        });
         blocked
     }
 }
@@ -542,9 +608,21 @@ impl BoxBvh {
         &self,
         ray: &BoxRay,
         t_max: &mut f32,
+        visit: impl FnMut(usize, &mut f32) -> bool,
+    ) {
+        self.traverse_tallied(ray, t_max, &mut (), visit);
+    }
+
+    /// [`BoxBvh::traverse`], counting its work in `tally`.
+    #[inline(always)]
+    pub fn traverse_tallied(
+        &self,
+        ray: &BoxRay,
+        t_max: &mut f32,
+        tally: &mut impl Tally,
         mut visit: impl FnMut(usize, &mut f32) -> bool,
     ) {
-        self.bvh.traverse(ray, t_max, |first, count, t_max| {
+        self.bvh.traverse(ray, t_max, tally, |first, count, t_max| {
             self.order[first..first + count]
                 .iter()
                 .any(|&i| visit(i as usize, t_max))

@@ -5,14 +5,20 @@
 //! (331k triangles).
 //!
 //! Both backends run the same Möller–Trumbore arithmetic on the same triangles, so a
-//! closest hit agrees in distance to rounding (1e-5 relative, as issue #17 asks). Which
+//! closest hit agrees in distance to rounding (1e-5 relative, as issue #17 asks). The
+//! static world's triangles are the same ones placed in world space, whose rounding
+//! moves a plane by an ulp of its coordinates: a ray meeting it at a grazing angle
+//! (cosine c) then moves its hit by that over c along the ray, so there the distances
+//! agree where the two points lie within 1e-5 (relative) of one plane. Which
 //! triangle is reported may differ where two are hit at the same distance (a shared
 //! edge; the demo's coplanar faces): every hit the wide BVH reports is checked to be a
 //! point of its triangle on the ray. An occlusion answer may differ only where the
 //! blocker lies at the ray's end: counted, and it must stay rare.
 //!
-//! The wide BVH's AVX2 version (where the CPU has it) and its baseline version must
-//! agree bit for bit.
+//! The wide BVH is compared as it runs by default (the instances that never move
+//! flattened into one world-space BVH where that pays), with every instance in the top
+//! level, and always flattened. Its
+//! AVX2 version (where the CPU has it) and its baseline version must agree bit for bit.
 //!
 //! The rays start at `t_min` = 10⁻³: the reference enters no box before t = 10⁻⁴
 //! whatever the ray's `t_min` (`obvhs`'s `cwbvh::node::EPSILON`), so it misses surfaces
@@ -56,10 +62,17 @@ fn same_t(a: &Hit, b: &Hit) -> bool {
     (a.t - b.t).abs() <= 1e-5 * a.t.abs().max(1.0)
 }
 
-fn compare(shot: &Shot, time: f32, size: [u32; 2], tally: &mut Tally) {
+/// Whether the points at `ta` and `tb` along a ray (origin `o`, direction `d`) lie within
+/// 1e-5 (relative to their coordinates) of one plane of normal `n`.
+fn same_plane(o: Vec3, d: Vec3, n: Vec3, ta: f32, tb: f32) -> bool {
+    let p = o + d * ta;
+    (ta - tb).abs() * d.dot(n.normalize()).abs() <= 1e-5 * p.abs().max_element().max(1.0)
+}
+
+fn compare(shot: &Shot, backend: Backend, time: f32, size: [u32; 2], tally: &mut Tally) {
     let scene = &shot.scene;
     let at = scene.at(time, 0.0);
-    let wide_meshes = MeshBvhs::build_with(scene, Backend::Wide);
+    let wide_meshes = MeshBvhs::build_with(scene, backend);
     let reference_meshes = MeshBvhs::build_with(scene, Backend::Obvhs);
     let wide = SceneBvh::new(&wide_meshes, &at);
     let baseline = wide
@@ -71,16 +84,30 @@ fn compare(shot: &Shot, time: f32, size: [u32; 2], tally: &mut Tally) {
     }
     let reference = SceneBvh::new(&reference_meshes, &at);
     assert_eq!(wide.instances(), reference.instances());
+    if backend != Backend::Wide {
+        assert_eq!(wide.flattened(), backend == Backend::WideFlattened);
+    }
     let camera = Camera::new(shot.camera_at(time).expect("a camera"), size);
     let mut rng = Rng(0x9E37_79B9_7F4A_7C15 ^ u64::from(time.to_bits()));
     const T_MIN: f32 = 1e-3;
-    // The hit's point, from its triangle's vertices and barycentrics, lies on the ray.
-    let on_its_triangle = |h: &Hit, o: Vec3, d: Vec3| {
+    // The hit's point, from its triangle's vertices and barycentrics.
+    let point = |h: &Hit| {
         let inst = &at.instances[h.instance as usize];
         let mesh = &scene.meshes[inst.mesh];
         let [p0, p1, p2] = mesh.triangles[h.triangle as usize]
             .map(|i| inst.transform.transform_point3(mesh.positions[i as usize]));
-        let p = p0 * (1.0 - h.u - h.v) + p1 * h.u + p2 * h.v;
+        p0 * (1.0 - h.u - h.v) + p1 * h.u + p2 * h.v
+    };
+    let normal = |h: &Hit| {
+        let inst = &at.instances[h.instance as usize];
+        let mesh = &scene.meshes[inst.mesh];
+        let [p0, p1, p2] = mesh.triangles[h.triangle as usize]
+            .map(|i| inst.transform.transform_point3(mesh.positions[i as usize]));
+        (p1 - p0).cross(p2 - p0)
+    };
+    // It lies on the ray.
+    let on_its_triangle = |h: &Hit, o: Vec3, d: Vec3| {
+        let p = point(h);
         let q = o + d * h.t;
         let scale = q.abs().max_element().max(1.0);
         assert!(
@@ -104,14 +131,20 @@ fn compare(shot: &Shot, time: f32, size: [u32; 2], tally: &mut Tally) {
         match (a, b) {
             (None, None) => {}
             (Some(a), Some(b)) => {
-                assert!(same_t(&a, &b), "ray {o} {d}: wide {a:?}, reference {b:?}");
+                assert!(
+                    same_t(&a, &b) || wide.flattened() && same_plane(o, d, normal(&a), a.t, b.t),
+                    "ray {o} {d}: wide {a:?}, reference {b:?}"
+                );
                 on_its_triangle(&a, o, d);
                 if (a.instance, a.triangle) != (b.instance, b.triangle) {
                     tally.other_triangle += 1;
                 } else {
+                    // The same point of the triangle (to rounding: the static world
+                    // meets world-space triangles, the reference object-space ones).
+                    let (pa, pb) = (point(&a), point(&b));
                     assert!(
-                        (a.u - b.u).abs() < 1e-4 && (a.v - b.v).abs() < 1e-4,
-                        "ray {o} {d}: wide {a:?}, reference {b:?}"
+                        (pa - pb).length() < 1e-4 * pa.abs().max_element().max(1.0),
+                        "ray {o} {d}: wide {a:?} at {pa}, reference {b:?} at {pb}"
                     );
                 }
             }
@@ -150,11 +183,17 @@ fn assert_rare(tally: &Tally) {
 #[test]
 fn wide_bvh_answers_the_demo_as_the_reference_does() {
     let shot = demo_shot();
-    let mut tally = Tally::default();
-    for time in [0.0, 1.5] {
-        compare(&shot, time, [96, 72], &mut tally);
+    for backend in [
+        Backend::Wide,
+        Backend::WideInstanced,
+        Backend::WideFlattened,
+    ] {
+        let mut tally = Tally::default();
+        for time in [0.0, 1.5] {
+            compare(&shot, backend, time, [96, 72], &mut tally);
+        }
+        assert_rare(&tally);
     }
-    assert_rare(&tally);
 }
 
 #[test]
@@ -163,7 +202,13 @@ fn wide_bvh_answers_the_conference_room_as_the_reference_does() {
         return;
     };
     let shot = load_shot(&dir.join("conference_gltf.zip")).unwrap();
-    let mut tally = Tally::default();
-    compare(&shot, 0.0, [80, 60], &mut tally);
-    assert_rare(&tally);
+    for backend in [
+        Backend::Wide,
+        Backend::WideInstanced,
+        Backend::WideFlattened,
+    ] {
+        let mut tally = Tally::default();
+        compare(&shot, backend, 0.0, [80, 60], &mut tally);
+        assert_rare(&tally);
+    }
 }
