@@ -397,16 +397,37 @@ fn triangles(mesh: &attend_scene::Mesh) -> Vec<Triangle> {
 #[derive(Clone)]
 struct PlacedInstance {
     mesh: usize,
-    world_to_object: Affine3A,
+    /// `None` where the instance's object space is the world's (its transform the
+    /// identity: every mesh of a file without node transforms).
+    world_to_object: Option<Affine3A>,
 }
 
 impl PlacedInstance {
+    fn new(mesh: usize, transform: glam::Mat4, world_to_object: Affine3A) -> Self {
+        Self {
+            mesh,
+            world_to_object: (transform != glam::Mat4::IDENTITY).then_some(world_to_object),
+        }
+    }
+
     /// A world-space ray's origin and direction in the instance's object space (the
     /// direction not renormalised: distances along it stay the world's).
     #[inline(always)]
     fn to_object(&self, o: Vec3A, d: Vec3A) -> (Vec3A, Vec3A) {
-        let m = &self.world_to_object;
-        (m.transform_point3a(o), m.transform_vector3a(d))
+        match &self.world_to_object {
+            Some(m) => (m.transform_point3a(o), m.transform_vector3a(d)),
+            None => (o, d),
+        }
+    }
+
+    /// `world` (the ray `o + t·d`, `t ≥ t_min`) in the instance's object space: itself,
+    /// reciprocals and all, where that is the world's.
+    #[inline(always)]
+    fn local_ray(&self, world: &BoxRay, o: Vec3A, d: Vec3A, t_min: f32) -> BoxRay {
+        match &self.world_to_object {
+            Some(m) => BoxRay::new(m.transform_point3a(o), m.transform_vector3a(d), t_min),
+            None => *world,
+        }
     }
 }
 
@@ -453,7 +474,7 @@ impl<'a> SceneBvh<'a> {
                 STATIC_WORLD,
                 PlacedInstance {
                     mesh: usize::MAX,
-                    world_to_object: Affine3A::IDENTITY,
+                    world_to_object: None,
                 },
             ));
         }
@@ -468,10 +489,7 @@ impl<'a> SceneBvh<'a> {
             boxes.push(placed_box(bounds, m));
             placed.push((
                 i as u32,
-                PlacedInstance {
-                    mesh: inst.mesh,
-                    world_to_object: inv,
-                },
+                PlacedInstance::new(inst.mesh, inst.transform, inv),
             ));
         }
         let levels = match &meshes.blas {
@@ -683,8 +701,7 @@ macro_rules! closest_wide {
                 }
                 return false;
             }
-            let (lo, ld) = inst.to_object(o, d);
-            let local = BoxRay::new(lo, ld, t_min);
+            let local = inst.local_ray(&ray, o, d, t_min);
             if let Some(h) = w.blas[inst.mesh].closest(&local, t_max) {
                 best = Some(Hit {
                     t: h.t,
@@ -713,8 +730,7 @@ macro_rules! occluded_wide {
                 blocked = world.bvh.occluded(&ray, *t_max);
                 return blocked;
             }
-            let (lo, ld) = inst.to_object(o, d);
-            let local = BoxRay::new(lo, ld, t_min);
+            let local = inst.local_ray(&ray, o, d, t_min);
             blocked = w.blas[inst.mesh].occluded(&local, *t_max);
             blocked
         });
