@@ -281,8 +281,8 @@ fn placed_box(b: Aabb, m: Affine3A) -> Aabb {
 /// The static world is used where its probe cost ([`StaticWorld::probe_cost`]) is below
 /// this share of the instances': the cost model is rough, and close to 1 it is wrong
 /// as often as right. Measured in instructions per path (BENCHMARKS.md, session 15): the
-/// Cornell box, probed at 0.67, ran 8 % more with the static world; the demo, at 0.64,
-/// the same; the conference room, at 0.33, 40 % fewer.
+/// Cornell box, probed at 0.67, ran 8 % more with the static world; the demo's office,
+/// at 0.50–0.53, the same either way; the conference rooms, at 0.33, 40 % fewer.
 pub const FLATTEN_BELOW: f64 = 0.5;
 
 /// Rays [`StaticWorld::probe_cost`] traces through both structures.
