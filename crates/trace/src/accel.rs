@@ -2,6 +2,16 @@
 //! small top-level BVH over the instances (TLAS), rebuilt whenever instances move (every
 //! frame of an animation: it holds only instances).
 //!
+//! The *static world*: the instances no animation clip moves (each of a mesh placed
+//! only once) can be placed in world space once and their triangles put in one BVH,
+//! which then stands in the top level for all of them — no transform into object space
+//! and no second traversal where their boxes overlap (a room's shell contains every
+//! ray's origin, so each ray entered it and every piece of furniture it passed). Where
+//! their boxes barely overlap (the Cornell box's thin walls) the instances are as fast,
+//! so [`Backend::Wide`] uses the static world only where [`PROBE_RAYS`] counted probe
+//! rays find it under [`FLATTEN_BELOW`] of the instances' work. A frame whose instances
+//! are not where they were flattened answers from its instances.
+//!
 //! Two backends: [`Backend::Wide`], our 8-wide BVH ([`crate::wide`]), the default; and
 //! [`Backend::Obvhs`], `obvhs`'s compressed-wide BVH, kept as the reference the wide one
 //! is tested against ray for ray.
@@ -278,14 +288,17 @@ fn placed_box(b: Aabb, m: Affine3A) -> Aabb {
     out
 }
 
-/// The static world is used where its probe cost ([`StaticWorld::probe_cost`]) is below
-/// this share of the instances': the cost model is rough, and close to 1 it is wrong
+/// The static world (see the module documentation) is used where its probe cost — the
+/// work of [`PROBE_RAYS`] closest-hit queries through it — is below this share of their
+/// work through its instances: the cost model is rough, and close to 1 it is wrong
 /// as often as right. Measured in instructions per path (BENCHMARKS.md, session 15): the
 /// Cornell box, probed at 0.67, ran 8 % more with the static world; the demo's office,
 /// at 0.50–0.53, the same either way; the conference rooms, at 0.33, 40 % fewer.
 pub const FLATTEN_BELOW: f64 = 0.5;
 
-/// Rays [`StaticWorld::probe_cost`] traces through both structures.
+/// Probe rays traced through both the static world and its instances to choose between
+/// them (their work: nodes tested × [`NODE_COST`] + triangle packs tested ×
+/// [`PACK_COST`] + instances entered × [`INSTANCE_COST`]; counted, not timed).
 pub const PROBE_RAYS: u32 = 4096;
 /// Seed of the probe rays.
 const PROBE_SEED: u64 = 0x0005_EED0_FA11;
@@ -307,7 +320,8 @@ fn placement(transform: glam::Mat4) -> Option<(Affine3A, Affine3A)> {
 }
 
 /// The per-mesh BVHs of a scene, built once and shared by every frame; with the wide
-/// backend, also one BVH of the instances that never move ([`StaticWorld`]).
+/// backend, also one BVH of the instances that never move (the static world, see the
+/// module documentation).
 pub struct MeshBvhs {
     blas: Blases,
     /// Per mesh: its box in object space and its triangle count.
