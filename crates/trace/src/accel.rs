@@ -28,6 +28,7 @@ use obvhs::ray::{Ray, RayHit};
 use obvhs::triangle::Triangle;
 
 use crate::sampler::SampleKey;
+pub use crate::wide::Isa;
 use crate::wide::{BoxBvh, BoxRay, MeshBvh, Work};
 use crate::{Hit, RayQuery};
 
@@ -655,34 +656,6 @@ impl<'a> SceneBvh<'a> {
 /// A ray: origin, direction, `t_min`, `t_max`.
 type RaySpan = (Vec3A, Vec3A, f32, f32);
 
-/// Which instructions the wide BVH's queries run with. Both give the same answers, bit
-/// for bit (the same IEEE operations, lane by lane; tested in `tests/all/backends.rs`),
-/// so frames do not depend on the machine.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum Isa {
-    /// The target's baseline (SSE2 on x86-64): a node's eight boxes in two registers.
-    Baseline,
-    /// AVX2 (x86-64): eight lanes in one instruction (what it gains: BENCHMARKS.md,
-    /// session 14).
-    Avx2,
-}
-
-impl Isa {
-    /// The best this CPU runs.
-    pub fn detect() -> Self {
-        #[cfg(target_arch = "x86_64")]
-        if std::arch::is_x86_feature_detected!("avx2") {
-            return Self::Avx2;
-        }
-        Self::Baseline
-    }
-
-    /// Whether this CPU runs it.
-    pub fn supported(self) -> bool {
-        self == Self::Baseline || Self::detect() == Self::Avx2
-    }
-}
-
 /// What the wide queries read: the instances in box order, the top level, the meshes,
 /// and the instructions to run them with.
 struct Wide<'s> {
@@ -703,7 +676,7 @@ macro_rules! closest_wide {
         w.tlas.traverse(&ray, &mut t_max, |i, t_max| {
             let (index, inst) = &w.placed[i];
             if let (STATIC_WORLD, Some(world)) = (*index, w.world) {
-                if let Some(h) = world.bvh.closest(&ray, t_max) {
+                if let Some(h) = world.bvh.closest_with(&ray, t_max, &mut (), w.isa) {
                     let (instance, triangle) = world.ids[h.triangle as usize];
                     best = Some(Hit {
                         t: h.t,
@@ -716,7 +689,7 @@ macro_rules! closest_wide {
                 return false;
             }
             let local = inst.local_ray(&ray, o, d, t_min);
-            if let Some(h) = w.blas[inst.mesh].closest(&local, t_max) {
+            if let Some(h) = w.blas[inst.mesh].closest_with(&local, t_max, &mut (), w.isa) {
                 best = Some(Hit {
                     t: h.t,
                     instance: *index,
@@ -741,11 +714,11 @@ macro_rules! occluded_wide {
         w.tlas.traverse(&ray, &mut t_max, |i, t_max| {
             let (index, inst) = &w.placed[i];
             if let (STATIC_WORLD, Some(world)) = (*index, w.world) {
-                blocked = world.bvh.occluded(&ray, *t_max);
+                blocked = world.bvh.occluded_with(&ray, *t_max, w.isa);
                 return blocked;
             }
             let local = inst.local_ray(&ray, o, d, t_min);
-            blocked = w.blas[inst.mesh].occluded(&local, *t_max);
+            blocked = w.blas[inst.mesh].occluded_with(&local, *t_max, w.isa);
             blocked
         });
         blocked

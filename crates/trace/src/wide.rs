@@ -525,34 +525,39 @@ impl MeshBvh {
     /// The closest hit of `ray` before `*t_max`, lowering `*t_max` to it.
     #[inline(always)]
     pub fn closest(&self, ray: &BoxRay, t_max: &mut f32) -> Option<MeshHit> {
-        self.closest_tallied(ray, t_max, &mut ())
+        self.closest_with(ray, t_max, &mut (), Isa::Baseline)
     }
 
     /// [`MeshBvh::closest`], counting its work in `tally`.
-    #[inline(always)]
     pub fn closest_tallied(
         &self,
         ray: &BoxRay,
         t_max: &mut f32,
         tally: &mut impl Tally,
     ) -> Option<MeshHit> {
+        self.closest_with(ray, t_max, tally, Isa::Baseline)
+    }
+
+    /// [`MeshBvh::closest`] with the leaves tested in `isa`'s instructions (the same
+    /// answer, bit for bit), which the caller's CPU must have.
+    #[inline(always)]
+    pub fn closest_with(
+        &self,
+        ray: &BoxRay,
+        t_max: &mut f32,
+        tally: &mut impl Tally,
+        isa: Isa,
+    ) -> Option<MeshHit> {
         let mut best = None;
         let mut packs = 0;
         self.bvh.traverse(ray, t_max, tally, |first, count, t_max| {
             packs += count;
-            for p in &self.packs[first..first + count] {
-                let (t, u, v) = p.intersect(ray.origin, ray.dir, ray.t_min, *t_max);
-                for k in 0..WIDTH {
-                    if t[k] < *t_max {
-                        *t_max = t[k];
-                        best = Some(MeshHit {
-                            t: t[k],
-                            triangle: p.ids[k],
-                            u: u[k],
-                            v: v[k],
-                        });
-                    }
-                }
+            let leaf = &self.packs[first..first + count];
+            match isa {
+                #[cfg(target_arch = "x86_64")]
+                // SAFETY: the caller runs `Isa::Avx2` only where the CPU has AVX2.
+                Isa::Avx2 => unsafe { closest_in_avx2(leaf, ray, t_max, &mut best) },
+                _ => closest_in(leaf, ray, t_max, &mut best),
             }
             false
         });
@@ -563,17 +568,99 @@ impl MeshBvh {
     /// Whether anything lies along `ray` before `t_max`.
     #[inline(always)]
     pub fn occluded(&self, ray: &BoxRay, t_max: f32) -> bool {
+        self.occluded_with(ray, t_max, Isa::Baseline)
+    }
+
+    /// [`MeshBvh::occluded`] with the leaves tested in `isa`'s instructions, which the
+    /// caller's CPU must have.
+    #[inline(always)]
+    pub fn occluded_with(&self, ray: &BoxRay, t_max: f32, isa: Isa) -> bool {
         let mut blocked = false;
         let mut t_max = t_max;
         self.bvh
             .traverse(ray, &mut t_max, &mut (), |first, count, t_max| {
-                blocked = self.packs[first..first + count].iter().any(|p| {
-                    let (t, _, _) = p.intersect(ray.origin, ray.dir, ray.t_min, *t_max);
-                    t.iter().any(|&t| t < f32::INFINITY)
-                });
+                let leaf = &self.packs[first..first + count];
+                blocked = match isa {
+                    #[cfg(target_arch = "x86_64")]
+                    // SAFETY: as in `closest_with`.
+                    Isa::Avx2 => unsafe { blocks_avx2(leaf, ray, *t_max) },
+                    _ => blocks(leaf, ray, *t_max),
+                };
                 blocked
             });
         blocked
+    }
+}
+
+/// The closest hit in `packs` before `*t_max`, lowering `*t_max` to it and keeping it in
+/// `best`.
+#[inline(always)]
+fn closest_in(packs: &[TriPack], ray: &BoxRay, t_max: &mut f32, best: &mut Option<MeshHit>) {
+    for p in packs {
+        let (t, u, v) = p.intersect(ray.origin, ray.dir, ray.t_min, *t_max);
+        for k in 0..WIDTH {
+            if t[k] < *t_max {
+                *t_max = t[k];
+                *best = Some(MeshHit {
+                    t: t[k],
+                    triangle: p.ids[k],
+                    u: u[k],
+                    v: v[k],
+                });
+            }
+        }
+    }
+}
+
+/// Whether a triangle of `packs` lies along `ray` before `t_max`.
+#[inline(always)]
+fn blocks(packs: &[TriPack], ray: &BoxRay, t_max: f32) -> bool {
+    packs.iter().any(|p| {
+        let (t, _, _) = p.intersect(ray.origin, ray.dir, ray.t_min, t_max);
+        t.iter().any(|&t| t < f32::INFINITY)
+    })
+}
+
+// The leaf tests compiled for AVX2: a pack's eight lanes in one register. They are
+// called, not inlined, from the traversal (a leaf's tests are worth a call; inlining
+// them into the traversal made it slower, BENCHMARKS.md session 14).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn closest_in_avx2(packs: &[TriPack], ray: &BoxRay, t_max: &mut f32, best: &mut Option<MeshHit>) {
+    closest_in(packs, ray, t_max, best);
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn blocks_avx2(packs: &[TriPack], ray: &BoxRay, t_max: f32) -> bool {
+    blocks(packs, ray, t_max)
+}
+
+/// Which instructions the wide BVH's queries run with. Both give the same answers, bit
+/// for bit (the same IEEE operations, lane by lane; tested in `tests/all/backends.rs`),
+/// so frames do not depend on the machine.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Isa {
+    /// The target's baseline (SSE2 on x86-64): a node's eight boxes in two registers.
+    Baseline,
+    /// AVX2 (x86-64): eight lanes in one instruction (what it gains: BENCHMARKS.md,
+    /// sessions 14 and 15).
+    Avx2,
+}
+
+impl Isa {
+    /// The best this CPU runs.
+    pub fn detect() -> Self {
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx2") {
+            return Self::Avx2;
+        }
+        Self::Baseline
+    }
+
+    /// Whether this CPU runs it.
+    pub fn supported(self) -> bool {
+        self == Self::Baseline || Self::detect() == Self::Avx2
     }
 }
 
