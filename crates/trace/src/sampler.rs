@@ -42,17 +42,35 @@ const GOLDEN: u64 = 0x9E37_79B9_7F4A_7C15;
 /// A hash-based Owen scramble of a 32-bit binary fraction (bit 31 the first digit):
 /// every digit is flipped by a pseudo-random function of the digits before it (Burley
 /// 2020, §3: bit-reversal around Laine & Karras's permutation, with his constants), so
-/// the scrambled points keep every stratification of the unscrambled ones.
-#[inline(always)]
+/// the scrambled points keep every stratification of the unscrambled ones. The draws
+/// compute it through [`laine_karras`] and [`owen_of_reversed`]; the identities they
+/// rest on are tested against this definition.
+#[cfg(test)]
 fn owen(x: u32, seed: u32) -> u32 {
-    let mut v = x.reverse_bits().wrapping_add(seed);
+    laine_karras(x.reverse_bits(), seed).reverse_bits()
+}
+
+/// The Owen scramble on the bit-reversed fraction (bit 0 the first digit): x86
+/// has no instruction to reverse bits, so the draws keep their numbers reversed where
+/// they can and reverse once at the end.
+#[inline(always)]
+fn laine_karras(mut v: u32, seed: u32) -> u32 {
+    v = v.wrapping_add(seed);
     // Multiplying by an even constant moves each bit only toward the more significant
-    // end, so every bit depends on those below it: of `x`, on the digits before it.
+    // end, so every bit depends on those below it: of the fraction, on the digits before
+    // it.
     v ^= v.wrapping_mul(0x6c50_b47c);
     v ^= v.wrapping_mul(0xb82f_1e52);
     v ^= v.wrapping_mul(0xc7af_e638);
     v ^= v.wrapping_mul(0x8d22_f6e6);
-    v.reverse_bits()
+    v
+}
+
+/// The Owen scramble (`owen` in the tests) of the number whose bit reversal is
+/// `x_reversed`.
+#[inline(always)]
+fn owen_of_reversed(x_reversed: u32, seed: u32) -> u32 {
+    laine_karras(x_reversed, seed).reverse_bits()
 }
 
 /// Sobol's second dimension of the bits of `i`: direction numbers v₁ = ½,
@@ -93,9 +111,35 @@ const SOBOL_SECOND_BYTES: [[u32; 256]; 4] = {
 };
 
 /// Sobol's second dimension at index `i`, as a 32-bit binary fraction.
-#[inline(always)]
+#[cfg(test)]
 fn sobol_second(i: u32) -> u32 {
     let t = &SOBOL_SECOND_BYTES;
+    t[0][(i & 0xff) as usize]
+        ^ t[1][(i >> 8 & 0xff) as usize]
+        ^ t[2][(i >> 16 & 0xff) as usize]
+        ^ t[3][(i >> 24) as usize]
+}
+
+/// [`SOBOL_SECOND_BYTES`] with each entry's bits reversed.
+const SOBOL_SECOND_BYTES_REVERSED: [[u32; 256]; 4] = {
+    let mut t = SOBOL_SECOND_BYTES;
+    let mut b = 0;
+    while b < 4 {
+        let mut v = 0;
+        while v < 256 {
+            t[b][v] = t[b][v].reverse_bits();
+            v += 1;
+        }
+        b += 1;
+    }
+    t
+};
+
+/// Sobol's second dimension at index `i`, bit-reversed (the reversal distributes over
+/// the exclusive or of the bytes' entries).
+#[inline(always)]
+fn sobol_second_reversed(i: u32) -> u32 {
+    let t = &SOBOL_SECOND_BYTES_REVERSED;
     t[0][(i & 0xff) as usize]
         ^ t[1][(i >> 8 & 0xff) as usize]
         ^ t[2][(i >> 16 & 0xff) as usize]
@@ -115,7 +159,7 @@ impl SampleKey {
         let a = fmix64(self.seed ^ GOLDEN);
         SampleStream {
             base: fmix64(a ^ ((self.frame as u64) << 32 | self.pixel as u64)),
-            index: self.index,
+            index_reversed: self.index.reverse_bits(),
             dim: 0,
         }
     }
@@ -134,8 +178,8 @@ impl SampleKey {
 pub struct SampleStream {
     /// Hash of (seed, frame, pixel): the pixel's scrambles.
     base: u64,
-    /// The sample's number within its pixel.
-    index: u32,
+    /// The sample's number within its pixel, bit-reversed.
+    index_reversed: u32,
     dim: u32,
 }
 
@@ -152,8 +196,10 @@ impl SampleStream {
     pub fn next_1d(&mut self) -> f32 {
         let h = self.seeds();
         self.dim += 1;
-        let i = owen(self.index, h as u32);
-        unit(owen(i.reverse_bits(), (h >> 32) as u32))
+        // The shuffled index i = owen(index), and the van der Corput point of i, owen-
+        // scrambled: owen(reverse(i)) = reverse(laine_karras(i)).
+        let i = owen_of_reversed(self.index_reversed, h as u32);
+        unit(laine_karras(i, (h >> 32) as u32).reverse_bits())
     }
 
     /// Two numbers, stratified together (a 2-D Sobol point): for a pixel position, a
@@ -163,10 +209,10 @@ impl SampleStream {
         let h = self.seeds();
         let g = fmix64(h ^ GOLDEN);
         self.dim += 2;
-        let i = owen(self.index, h as u32);
+        let i = owen_of_reversed(self.index_reversed, h as u32);
         (
-            unit(owen(i.reverse_bits(), (h >> 32) as u32)),
-            unit(owen(sobol_second(i), g as u32)),
+            unit(laine_karras(i, (h >> 32) as u32).reverse_bits()),
+            unit(laine_karras(sobol_second_reversed(i), g as u32).reverse_bits()),
         )
     }
 
@@ -282,6 +328,23 @@ mod tests {
                     }
                 }
             }
+        }
+    }
+
+    /// The shortcuts the draws take: owen(reverse(i)) = reverse(laine_karras(i)), owen
+    /// of a reversed number, and the reversed Sobol tables.
+    #[test]
+    fn reversal_shortcuts_equal_the_definitions() {
+        let mut x = 0x1234_5678u32;
+        for _ in 0..10_000 {
+            x = x.wrapping_mul(0x9E37_79B9).wrapping_add(0x7F4A_7C15);
+            let seed = x.rotate_left(13) ^ 0xdead_beef;
+            assert_eq!(
+                owen(x.reverse_bits(), seed),
+                laine_karras(x, seed).reverse_bits()
+            );
+            assert_eq!(owen(x, seed), owen_of_reversed(x.reverse_bits(), seed));
+            assert_eq!(sobol_second(x).reverse_bits(), sobol_second_reversed(x));
         }
     }
 
