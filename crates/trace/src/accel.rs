@@ -198,20 +198,20 @@ impl StaticWorld {
     /// The work of [`PROBE_RAYS`] closest-hit queries through the static world over
     /// their work through its instances (a top level over them and their mesh BVHs),
     /// each weighed by [`NODE_COST`], [`PACK_COST`] and [`INSTANCE_COST`]. Counted, not
-    /// timed, so the choice is the same on every run and machine. The rays start at
-    /// points spread through the world's box, in directions spread over the sphere,
-    /// as a path's bounces do.
+    /// timed, so the choice is the same on every run and machine. The rays leave
+    /// surface points in directions spread over the sphere, as a path's bounces do;
+    /// the points are where rays from points spread through the world's box (a
+    /// Kronecker lattice) first meet a surface.
     fn probe_cost(&self, meshes: &[(Aabb, usize)], blas: &[MeshBvh]) -> f64 {
-        let placed: Vec<(usize, Affine3A)> = self
+        // Every placement was checked by `placement` when the world was built.
+        let (placed, boxes): (Vec<(usize, Affine3A)>, Vec<Aabb>) = self
             .placements
             .iter()
-            .filter_map(|&(_, mesh, transform)| Some((mesh, placement(transform)?.1)))
-            .collect();
-        let boxes: Vec<Aabb> = self
-            .placements
-            .iter()
-            .map(|&(_, mesh, transform)| placed_box(meshes[mesh].0, Affine3A::from_mat4(transform)))
-            .collect();
+            .filter_map(|&(_, mesh, transform)| {
+                let (m, inv) = placement(transform)?;
+                Some(((mesh, inv), placed_box(meshes[mesh].0, m)))
+            })
+            .unzip();
         let top = BoxBvh::build(&boxes);
         let (mut flat, mut top_work, mut below, mut entered) =
             (Work::default(), Work::default(), Work::default(), 0u64);
@@ -231,7 +231,9 @@ impl StaticWorld {
                 let (sin, cos) = (std::f32::consts::TAU * u2).sin_cos();
                 Vec3A::new(r * cos, r * sin, z)
             };
-            // A surface point, found from a point of the box, and a ray leaving it.
+            // A surface point, found from a point of the box, and a ray leaving it. The
+            // box's points: k/N on one axis, the fractional parts of k/φ and k/ψ (the
+            // golden and plastic ratios' reciprocals) on the others.
             let (a, b) = (k as f32 / PROBE_RAYS as f32, (k as f32 * 0.618_034).fract());
             let start = lo + size * Vec3A::new(a, b, (k as f32 * 0.754_877_7).fract());
             let towards = direction();
