@@ -2,9 +2,9 @@
 //! rays, samples/s of the full integrator, on one and two threads, plus BVH build time
 //! and memory — on the conference room (331k triangles), the Cornell box and the
 //! built-in office, for each backend in one run (the 8-wide BVH as it chooses, with every
-//! instance in the top level, always with its static world, and `obvhs`'s). Run with `cargo bench -p attend-trace --bench trace`;
-//! prints a Markdown table (scenes under ../shared/scenes are skipped, with a note,
-//! when absent).
+//! instance in the top level, always with its static world, and `obvhs`'s). Run with
+//! `cargo bench -p attend-trace --bench trace`; prints a Markdown table (scenes under
+//! ../shared/scenes are skipped, with a note, when absent).
 
 use std::path::{Path, PathBuf};
 use std::time::Instant;

@@ -36,7 +36,8 @@ use crate::{Hit, RayQuery};
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub enum Backend {
     /// The 8-wide BVH of [`crate::wide`], the instances that never move flattened into
-    /// one world-space BVH.
+    /// one world-space BVH where probe rays find that it pays (see the module
+    /// documentation).
     #[default]
     Wide,
     /// The same with every instance in the top level (what the static world is
@@ -204,12 +205,15 @@ impl StaticWorld {
     /// Kronecker lattice) first meet a surface.
     fn probe_cost(&self, meshes: &[(Aabb, usize)], blas: &[MeshBvh]) -> f64 {
         // Every placement was checked by `placement` when the world was built.
-        let (placed, boxes): (Vec<(usize, Affine3A)>, Vec<Aabb>) = self
+        let (placed, boxes): (Vec<PlacedInstance>, Vec<Aabb>) = self
             .placements
             .iter()
             .filter_map(|&(_, mesh, transform)| {
                 let (m, inv) = placement(transform)?;
-                Some(((mesh, inv), placed_box(meshes[mesh].0, m)))
+                Some((
+                    PlacedInstance::new(mesh, transform, inv),
+                    placed_box(meshes[mesh].0, m),
+                ))
             })
             .unzip();
         let top = BoxBvh::build(&boxes);
@@ -250,14 +254,13 @@ impl StaticWorld {
                 .closest_tallied(&ray, &mut { f32::INFINITY }, &mut flat);
             let mut t_max = f32::INFINITY;
             top.traverse_tallied(&ray, &mut t_max, &mut top_work, |i, t_max| {
-                let (mesh, world_to_object) = placed[i];
-                let local = BoxRay::new(
-                    world_to_object.transform_point3a(o),
-                    world_to_object.transform_vector3a(d),
-                    0.0,
-                );
+                let inst = &placed[i];
                 entered += 1;
-                blas[mesh].closest_tallied(&local, t_max, &mut below);
+                blas[inst.mesh].closest_tallied(
+                    &inst.local_ray(&ray, o, d, 0.0),
+                    t_max,
+                    &mut below,
+                );
                 false
             });
         }
@@ -349,21 +352,17 @@ impl MeshBvhs {
                 (bounds, t.len())
             })
             .collect();
-        let (blas, world) = match backend {
-            Backend::Wide | Backend::WideFlattened => {
-                let blas: Vec<MeshBvh> = tris.par_iter().map(|t| MeshBvh::build(t)).collect();
-                let world = StaticWorld::build(scene, &meshes)
-                    .filter(|w| backend == Backend::WideFlattened || w.pays(&meshes, &blas));
-                (Blases::Wide(blas), world)
-            }
-            Backend::WideInstanced => (
-                Blases::Wide(tris.par_iter().map(|t| MeshBvh::build(t)).collect()),
-                None,
-            ),
-            Backend::Obvhs => (
-                Blases::Obvhs(tris.par_iter().map(|t| CwMesh::build(t)).collect()),
-                None,
-            ),
+        let (blas, world) = if backend == Backend::Obvhs {
+            let blas = tris.par_iter().map(|t| CwMesh::build(t)).collect();
+            (Blases::Obvhs(blas), None)
+        } else {
+            let blas: Vec<MeshBvh> = tris.par_iter().map(|t| MeshBvh::build(t)).collect();
+            let world = match backend {
+                Backend::WideInstanced => None,
+                _ => StaticWorld::build(scene, &meshes)
+                    .filter(|w| backend == Backend::WideFlattened || w.pays(&meshes, &blas)),
+            };
+            (Blases::Wide(blas), world)
         };
         Self {
             blas,
@@ -487,6 +486,7 @@ impl<'a> SceneBvh<'a> {
         let mut placed = Vec::new();
         if let Some(w) = world {
             boxes.push(w.bounds);
+            // Its instance part is never read: `Wide::entry` answers it from the world.
             placed.push((
                 STATIC_WORLD,
                 PlacedInstance {
@@ -655,6 +655,20 @@ impl<'a> SceneBvh<'a> {
     }
 }
 
+impl Hit {
+    /// The hit `h` of a wide BVH, on `triangle` of `instance`.
+    #[inline(always)]
+    fn on(h: crate::wide::MeshHit, instance: u32, triangle: u32) -> Self {
+        Self {
+            t: h.t,
+            instance,
+            triangle,
+            u: h.u,
+            v: h.v,
+        }
+    }
+}
+
 /// A ray: origin, direction, `t_min`, `t_max`.
 type RaySpan = (Vec3A, Vec3A, f32, f32);
 
@@ -677,28 +691,18 @@ macro_rules! closest_wide {
         let mut best = None;
         w.tlas.traverse(&ray, &mut t_max, |i, t_max| {
             let (index, inst) = &w.placed[i];
+            // The static world and an instance each get their own copy of the traversal:
+            // one shared copy behind a choice of BVH and ray ran 1 % more instructions.
             if let (STATIC_WORLD, Some(world)) = (*index, w.world) {
                 if let Some(h) = world.bvh.closest_with(&ray, t_max, &mut (), w.isa) {
                     let (instance, triangle) = world.ids[h.triangle as usize];
-                    best = Some(Hit {
-                        t: h.t,
-                        instance,
-                        triangle,
-                        u: h.u,
-                        v: h.v,
-                    });
+                    best = Some(Hit::on(h, instance, triangle));
                 }
                 return false;
             }
             let local = inst.local_ray(&ray, o, d, t_min);
             if let Some(h) = w.blas[inst.mesh].closest_with(&local, t_max, &mut (), w.isa) {
-                best = Some(Hit {
-                    t: h.t,
-                    instance: *index,
-                    triangle: h.triangle,
-                    u: h.u,
-                    v: h.v,
-                });
+                best = Some(Hit::on(h, *index, h.triangle));
             }
             false
         });

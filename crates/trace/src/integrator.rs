@@ -381,12 +381,7 @@ impl<'a> PathTracer<'a> {
             let (bsdf, wo) = (at.bsdf, at.wo);
             let p = surf.p;
             // Next-event estimation: one area light, every punctual light, the environment.
-            let u = if self.lights.chooses_group() {
-                s.next_1d()
-            } else {
-                s.skip(1);
-                0.0
-            };
+            let u = s.next_1d_if(self.lights.chooses_group());
             let (u1, u2) = s.next_2d();
             if let Some(ls) = self
                 .lights
@@ -408,12 +403,7 @@ impl<'a> PathTracer<'a> {
                 s.skip(2);
             }
             // Continue the path by sampling the BSDF.
-            let ul = if bsdf.chooses_lobe() {
-                s.next_1d()
-            } else {
-                s.skip(1);
-                0.0
-            };
+            let ul = s.next_1d_if(bsdf.chooses_lobe());
             let (ua, ub) = s.next_2d();
             let Some(bs) = bsdf.sample(wo, ul, ua, ub) else {
                 break;

@@ -94,15 +94,17 @@ const fn sobol_second_bits(mut i: u32, shift: u32) -> u32 {
     x
 }
 
-/// [`sobol_second_bits`] of every byte in each of the four byte positions: a shuffled
-/// index has high bits set, so a bit-by-bit loop would run 32 rounds a draw.
-const SOBOL_SECOND_BYTES: [[u32; 256]; 4] = {
+/// [`sobol_second_bits`] of every byte in each of the four byte positions, bit-reversed
+/// (the draws keep it reversed, and reversal distributes over the exclusive or of the
+/// bytes' entries): a shuffled index has high bits set, so a bit-by-bit loop would run
+/// 32 rounds a draw.
+const SOBOL_SECOND_BYTES_REVERSED: [[u32; 256]; 4] = {
     let mut t = [[0u32; 256]; 4];
     let mut b = 0;
     while b < 4 {
         let mut v = 0;
         while v < 256 {
-            t[b][v] = sobol_second_bits(v as u32, 8 * b as u32);
+            t[b][v] = sobol_second_bits(v as u32, 8 * b as u32).reverse_bits();
             v += 1;
         }
         b += 1;
@@ -110,33 +112,7 @@ const SOBOL_SECOND_BYTES: [[u32; 256]; 4] = {
     t
 };
 
-/// Sobol's second dimension at index `i`, as a 32-bit binary fraction.
-#[cfg(test)]
-fn sobol_second(i: u32) -> u32 {
-    let t = &SOBOL_SECOND_BYTES;
-    t[0][(i & 0xff) as usize]
-        ^ t[1][(i >> 8 & 0xff) as usize]
-        ^ t[2][(i >> 16 & 0xff) as usize]
-        ^ t[3][(i >> 24) as usize]
-}
-
-/// [`SOBOL_SECOND_BYTES`] with each entry's bits reversed.
-const SOBOL_SECOND_BYTES_REVERSED: [[u32; 256]; 4] = {
-    let mut t = SOBOL_SECOND_BYTES;
-    let mut b = 0;
-    while b < 4 {
-        let mut v = 0;
-        while v < 256 {
-            t[b][v] = t[b][v].reverse_bits();
-            v += 1;
-        }
-        b += 1;
-    }
-    t
-};
-
-/// Sobol's second dimension at index `i`, bit-reversed (the reversal distributes over
-/// the exclusive or of the bytes' entries).
+/// Sobol's second dimension at index `i`, bit-reversed.
 #[inline(always)]
 fn sobol_second_reversed(i: u32) -> u32 {
     let t = &SOBOL_SECOND_BYTES_REVERSED;
@@ -144,6 +120,12 @@ fn sobol_second_reversed(i: u32) -> u32 {
         ^ t[1][(i >> 8 & 0xff) as usize]
         ^ t[2][(i >> 16 & 0xff) as usize]
         ^ t[3][(i >> 24) as usize]
+}
+
+/// Sobol's second dimension at index `i`, as a 32-bit binary fraction.
+#[cfg(test)]
+fn sobol_second(i: u32) -> u32 {
+    sobol_second_reversed(i).reverse_bits()
 }
 
 /// A 32-bit binary fraction as an `f32` in [0, 1) (24 bits kept, so never 1.0).
@@ -214,6 +196,18 @@ impl SampleStream {
             unit(laine_karras(i, (h >> 32) as u32).reverse_bits()),
             unit(laine_karras(sobol_second_reversed(i), g as u32).reverse_bits()),
         )
+    }
+
+    /// The next number in [0, 1) where `used`; else 0, its dimension passed over
+    /// without drawing it (see [`SampleStream::skip`]).
+    #[inline]
+    pub fn next_1d_if(&mut self, used: bool) -> f32 {
+        if used {
+            self.next_1d()
+        } else {
+            self.skip(1);
+            0.0
+        }
     }
 
     /// Passes over `n` dimensions without drawing them (a draw the caller does not need
@@ -332,7 +326,8 @@ mod tests {
     }
 
     /// The shortcuts the draws take: owen(reverse(i)) = reverse(laine_karras(i)), owen
-    /// of a reversed number, and the reversed Sobol tables.
+    /// of a reversed number, and the reversed Sobol tables against the bit-by-bit
+    /// definition.
     #[test]
     fn reversal_shortcuts_equal_the_definitions() {
         let mut x = 0x1234_5678u32;
@@ -344,7 +339,10 @@ mod tests {
                 laine_karras(x, seed).reverse_bits()
             );
             assert_eq!(owen(x, seed), owen_of_reversed(x.reverse_bits(), seed));
-            assert_eq!(sobol_second(x).reverse_bits(), sobol_second_reversed(x));
+            assert_eq!(
+                sobol_second_bits(x, 0).reverse_bits(),
+                sobol_second_reversed(x)
+            );
         }
     }
 
