@@ -172,15 +172,18 @@ fn bench_scene(name: &str, shot: &Shot, backend: Backend, rows: &mut Vec<String>
             img.rays as f64 / path_s / 1e6,
         ));
     }
+    let world = if bvh.flattened() {
+        format!("used, {} triangles", meshes.static_triangles())
+    } else {
+        "not used".to_string()
+    };
+    let probe = meshes
+        .static_world_probe()
+        .map_or("—".to_string(), |p| format!("{p:.2}"));
     println!(
-        "{name}, {backend:?}: {} triangles, {} instances, static world {}; BVH build {:.1} ms (meshes) + {:.2} ms (instances); BVH memory {:.1} MiB",
+        "{name}, {backend:?}: {} triangles, {} instances, static world {world} (probe {probe}); BVH build {:.1} ms (meshes) + {:.2} ms (instances); BVH memory {:.1} MiB",
         meshes.triangles(),
         bvh.instances(),
-        if bvh.flattened() {
-            format!("used ({} triangles)", meshes.static_triangles())
-        } else {
-            "not used".to_string()
-        },
         blas_s * 1e3,
         tlas_s * 1e3,
         meshes.memory_bytes() as f64 / (1 << 20) as f64

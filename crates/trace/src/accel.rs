@@ -190,12 +190,6 @@ impl StaticWorld {
         })
     }
 
-    /// Whether probe rays find the static world clearly cheaper to query than its
-    /// instances over their mesh BVHs `blas` ([`FLATTEN_BELOW`]).
-    fn pays(&self, meshes: &[(Aabb, usize)], blas: &[MeshBvh]) -> bool {
-        self.probe_cost(meshes, blas) < FLATTEN_BELOW
-    }
-
     /// The work of [`PROBE_RAYS`] closest-hit queries through the static world over
     /// their work through its instances (a top level over them and their mesh BVHs),
     /// each weighed by [`NODE_COST`], [`PACK_COST`] and [`INSTANCE_COST`]. Counted, not
@@ -333,6 +327,8 @@ pub struct MeshBvhs {
     /// Per mesh: its box in object space and its triangle count.
     meshes: Vec<(Aabb, usize)>,
     world: Option<StaticWorld>,
+    /// What [`MeshBvhs::static_world_probe`] reports.
+    probe: Option<f64>,
 }
 
 impl MeshBvhs {
@@ -352,23 +348,32 @@ impl MeshBvhs {
                 (bounds, t.len())
             })
             .collect();
-        let (blas, world) = if backend == Backend::Obvhs {
+        let (blas, world, probe) = if backend == Backend::Obvhs {
             let blas = tris.par_iter().map(|t| CwMesh::build(t)).collect();
-            (Blases::Obvhs(blas), None)
+            (Blases::Obvhs(blas), None, None)
         } else {
             let blas: Vec<MeshBvh> = tris.par_iter().map(|t| MeshBvh::build(t)).collect();
             let world = match backend {
                 Backend::WideInstanced => None,
-                _ => StaticWorld::build(scene, &meshes)
-                    .filter(|w| backend == Backend::WideFlattened || w.pays(&meshes, &blas)),
+                _ => StaticWorld::build(scene, &meshes),
             };
-            (Blases::Wide(blas), world)
+            let probe = world.as_ref().map(|w| w.probe_cost(&meshes, &blas));
+            let used =
+                backend == Backend::WideFlattened || probe.is_some_and(|p| p < FLATTEN_BELOW);
+            (Blases::Wide(blas), world.filter(|_| used), probe)
         };
         Self {
             blas,
             meshes,
             world,
+            probe,
         }
+    }
+
+    /// The probe's cost of the static world over its instances' (used below
+    /// [`FLATTEN_BELOW`]), where the scene has a static world to probe.
+    pub fn static_world_probe(&self) -> Option<f64> {
+        self.probe
     }
 
     /// Triangles in the BVH of the instances that never move (0 where there is none).
@@ -857,6 +862,12 @@ mod tests {
         // collapsed instance's.
         let meshes = MeshBvhs::build_with(&s, Backend::WideFlattened);
         assert_eq!(meshes.static_triangles(), 14);
+        let probe = meshes
+            .static_world_probe()
+            .expect("a static world was probed");
+        assert!(probe > 0.0 && probe.is_finite(), "{probe}");
+        let instanced = MeshBvhs::build_with(&s, Backend::WideInstanced);
+        assert_eq!(instanced.static_world_probe(), None);
     }
 
     /// A static instance placed elsewhere than it was flattened with: the frame answers
