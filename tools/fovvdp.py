@@ -12,7 +12,9 @@ reference). FIX_X, FIX_Y: the fixation point in pixels (the task object's centre
 With --video, each folder's frame_NNNN.exr (those of REF_DIR, in order) are one video at
 FPS frames a second, judged as a whole (flicker included): one JOD per TEST_DIR.
 
-Needs `pip install pyfvvdp==1.2.2 openexr` (pyfvvdp brings PyTorch; it runs on the CPU).
+Needs pyfvvdp 1.2.2 and OpenEXR; it runs on the CPU. `bash tools/setup_fovvdp.sh VENV` sets
+them up from Debian's CPU build of PyTorch (PyPI's wheels bring CUDA's libraries); then run
+this with VENV/bin/python.
 """
 import math
 import pathlib

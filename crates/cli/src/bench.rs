@@ -9,7 +9,10 @@
 //! The equal-spp curve — every pixel the same samples, as `attend still` renders them —
 //! is followed up to where its task-region error falls below the task mode's; the
 //! matching budget, interpolated log-linearly, is confirmed by a uniform render at it.
-//! The saving is that budget over the task mode's.
+//! The saving is that budget over the task mode's. The curve renders only the pixels the
+//! task region's (motion-blurred) values depend on — each pixel's samples depend on that
+//! pixel alone, so its scores are those of whole frames, at a fraction of their cost; the
+//! confirmation renders whole frames, whose scores outside the region it prints.
 //!
 //! Over a sequence of frames (`--frames`) each mode renders them in order with reuse
 //! from frame to frame, plain rendering renders each on its own, and the scores are
@@ -132,8 +135,13 @@ pub fn mean_sd(xs: &[f64]) -> (f64, f64) {
 /// Equal samples per pixel, accumulated seed by seed in sample order: the image at s spp
 /// holds each pixel's samples 0..s, so one pass to the largest budget gives every smaller
 /// one on the way (what `attend still --spp s` renders).
+///
+/// A tracer may be given the pixels to render (the rest stay black): each pixel's samples
+/// depend on that pixel alone, so the pixels rendered are exactly those of a whole frame.
 struct EqualSpp<'a> {
     tracers: Vec<TracedFrame<'a>>,
+    /// Per tracer, the pixels rendered (all where `None`).
+    only: Vec<Option<Vec<bool>>>,
     sums: Vec<Vec<[f64; 3]>>,
     spp: u32,
     seconds: f64,
@@ -141,6 +149,12 @@ struct EqualSpp<'a> {
 
 impl<'a> EqualSpp<'a> {
     fn new(tracers: Vec<TracedFrame<'a>>) -> Self {
+        let only = vec![None; tracers.len()];
+        Self::only(tracers, only)
+    }
+
+    /// Renders, for each tracer, only the pixels its mask marks (all where `None`).
+    fn only(tracers: Vec<TracedFrame<'a>>, only: Vec<Option<Vec<bool>>>) -> Self {
         let n = tracers.first().map_or(0, |t| {
             let [w, h] = t.size();
             (w * h) as usize
@@ -148,6 +162,7 @@ impl<'a> EqualSpp<'a> {
         Self {
             sums: vec![vec![[0.0; 3]; n]; tracers.len()],
             tracers,
+            only,
             spp: 0,
             seconds: 0.0,
         }
@@ -156,9 +171,12 @@ impl<'a> EqualSpp<'a> {
     fn extend_to(&mut self, spp: u32) {
         let t = Instant::now();
         let from = self.spp;
-        for (tracer, sums) in self.tracers.iter().zip(&mut self.sums) {
+        for ((tracer, sums), only) in self.tracers.iter().zip(&mut self.sums).zip(&self.only) {
             let w = tracer.size()[0] as usize;
             sums.par_iter_mut().enumerate().for_each(|(i, acc)| {
+                if only.as_ref().is_some_and(|m| !m[i]) {
+                    return;
+                }
                 for k in from..spp {
                     let c = tracer
                         .shade((i % w) as u32, (i / w) as u32, k, Quality::Full)
@@ -260,6 +278,9 @@ struct Judged {
     importance: Vec<f32>,
     maps: attend_framework::Maps,
     regions: Regions,
+    /// The pixels the task region's blurred values depend on: all the equal-spp curve
+    /// renders ([`attend_framework::blur::sources`]).
+    curve_pixels: Vec<bool>,
     reference: Vec<[f32; 3]>,
 }
 
@@ -364,11 +385,13 @@ pub fn speedup(job: &SpeedupJob, report: &mut dyn std::io::Write) -> Result<()> 
         if matches!(job.reference, Reference::Spp(_)) {
             reference = attend_framework::blur::motion_blur(&reference, &maps, shutter);
         }
+        let curve_pixels = attend_framework::blur::sources(&maps, shutter, &regions.task);
         judged.push(Judged {
             frame: f,
             importance,
             maps,
             regions,
+            curve_pixels,
             reference,
         });
     }
@@ -394,6 +417,16 @@ pub fn speedup(job: &SpeedupJob, report: &mut dyn std::io::Write) -> Result<()> 
         100.0 * task_px / n as f64,
         ppd,
         job.seeds
+    );
+    let curve_px = judged
+        .iter()
+        .map(|j| j.curve_pixels.iter().filter(|&&t| t).count())
+        .sum::<usize>() as f64
+        / judged.len() as f64;
+    let _ = writeln!(
+        report,
+        "the equal-spp curve renders the {curve_px:.0} px ({:.1} %) the task region's values depend on; its confirmation renders whole frames",
+        100.0 * curve_px / n as f64
     );
     if shutter > attend_framework::blur::MIN_SHUTTER {
         let _ = writeln!(
@@ -456,13 +489,18 @@ pub fn speedup(job: &SpeedupJob, report: &mut dyn std::io::Write) -> Result<()> 
     }
     modes.push(("task", Mode::Task, true));
     for &spp in &job.budgets {
-        // Equal spp per (frame, seed), frame-major.
-        let mut curve = EqualSpp::new(
+        // Equal spp per (frame, seed), frame-major; the curve is judged on the task
+        // region alone, so only the pixels its blurred values depend on are rendered.
+        let mut curve = EqualSpp::only(
             judged
                 .iter()
                 .flat_map(|j| seeds.iter().map(move |&s| (j.frame, s)))
                 .map(|(f, s)| traced_frame(shot, &meshes, f, s))
                 .collect::<attend_scene::Result<Vec<_>>>()?,
+            judged
+                .iter()
+                .flat_map(|j| seeds.iter().map(|_| Some(j.curve_pixels.clone())))
+                .collect(),
         );
         let budget = (spp * n as f64).round() as u64;
         let _ = writeln!(report, "\nbudget {spp} spp ({budget} samples a frame):");

@@ -412,6 +412,71 @@ fn motion_blur_preserves_energy_and_leaves_still_images_alone() {
     );
 }
 
+/// `blur::sources` names every pixel a region's blurred values depend on: with every
+/// other pixel made NaN, the region's pixels come out bit for bit as from the whole
+/// image (any dependence missed would turn one into NaN). The motion varies from pixel
+/// to pixel, streaks leave the image and some pixels have no known motion.
+#[test]
+fn motion_blur_sources_are_all_a_region_depends_on() {
+    use attend_framework::Maps;
+    use attend_framework::blur::{motion_blur, sources};
+    let (w, h) = (48usize, 36usize);
+    let n = w * h;
+    let mut maps = Maps {
+        width: w,
+        height: h,
+        object: vec![0; n],
+        depth: vec![1.0; n],
+        motion: vec![[0.0; 2]; n],
+        motion_known: vec![true; n],
+        previous_depth: vec![Some(1.0); n],
+        task: vec![1.0; n],
+        boundary: vec![false; n],
+    };
+    let hash = |i: usize, k: u64| {
+        let mut z = (i as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ k;
+        z = (z ^ (z >> 31)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        ((z ^ (z >> 29)) >> 40) as f32 / (1u64 << 24) as f32
+    };
+    for i in 0..n {
+        maps.motion[i] = [30.0 * hash(i, 1) - 15.0, 20.0 * hash(i, 2) - 10.0];
+        maps.motion_known[i] = hash(i, 3) > 0.1;
+    }
+    let px: Vec<[f32; 3]> = (0..n)
+        .map(|i| [hash(i, 4), hash(i, 5), 2.0 * hash(i, 6)])
+        .collect();
+    let region: Vec<bool> = (0..n)
+        .map(|i| (18..26).contains(&(i % w)) && (12..20).contains(&(i / w)))
+        .collect();
+    for shutter in [0.0f32, 0.3, 1.0] {
+        let needed = sources(&maps, shutter, &region);
+        assert!(region.iter().zip(&needed).all(|(&r, &s)| !r || s));
+        let count = needed.iter().filter(|&&s| s).count();
+        if shutter > 0.0 {
+            assert!(
+                count > 64 && count < n / 2,
+                "{count} sources at shutter {shutter}"
+            );
+        }
+        let masked: Vec<[f32; 3]> = px
+            .iter()
+            .zip(&needed)
+            .map(|(&c, &s)| if s { c } else { [f32::NAN; 3] })
+            .collect();
+        let (whole, part) = (
+            motion_blur(&px, &maps, shutter),
+            motion_blur(&masked, &maps, shutter),
+        );
+        for i in (0..n).filter(|&i| region[i]) {
+            assert_eq!(
+                whole[i].map(f32::to_bits),
+                part[i].map(f32::to_bits),
+                "pixel {i} at shutter {shutter}"
+            );
+        }
+    }
+}
+
 /// The paper estimator's error estimates and EC map a frame ends with — kept up to date
 /// incrementally, round after round — are exactly what a full recomputation from its
 /// final samples gives.
