@@ -592,9 +592,11 @@ mod tests {
     /// each. A finished participant who joined as long ago still counts.
     #[test]
     fn abandoned_participants_release_their_condition() {
-        let dir = std::env::temp_dir().join(format!("attend-db-balance-{}", std::process::id()));
-        let _ = std::fs::remove_dir_all(&dir);
-        std::fs::create_dir_all(&dir).unwrap();
+        let tmp = tempfile::Builder::new()
+            .prefix("attend-db-balance-")
+            .tempdir()
+            .unwrap();
+        let dir = tmp.path();
         let study = Study::parse(
             "title = \"t\"\nconditions = [\"HQ/HQ\", \"HQ/LQ\"]\n[[scenes]]\nname = \"a\"\nshot = \"a.toml\"\n",
         )

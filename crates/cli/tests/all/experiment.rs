@@ -23,11 +23,8 @@ const ATTEND: &str = env!("CARGO_BIN_EXE_attend");
 /// frames at 60 Hz, for a loaded 2-core CI machine.
 const DISPLAY_TOLERANCE_MS: f64 = 250.0;
 
-fn temp_dir(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("attend-exp-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
+fn temp_dir(name: &str) -> common::Temp {
+    common::temp_in("exp", name)
 }
 
 fn prepare(dir: &Path) -> PathBuf {
@@ -351,5 +348,4 @@ fn prepare_with_a_bad_shot_writes_nothing() {
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(!o.status.success() && err.contains("missing.toml"), "{err}");
     assert!(!out.exists(), "a refused prepare left {}", out.display());
-    std::fs::remove_dir_all(&dir).unwrap();
 }

@@ -4,7 +4,7 @@
 //! and layer and shows the task mask. `attend render --report`: the flipbook's slider
 //! and map switches show the frame and map asked for.
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::Command;
 
 use serde_json::json;
@@ -14,11 +14,8 @@ use common::{Driver, browser};
 
 const ATTEND: &str = env!("CARGO_BIN_EXE_attend");
 
-fn temp_dir(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("attend-sweep-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
+fn temp_dir(name: &str) -> common::Temp {
+    common::temp_in("sweep", name)
 }
 
 /// Runs a sweep of three modes at 1 and 2 spp (uniform also at 4), two seeds, into `out`.

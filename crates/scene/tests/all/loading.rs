@@ -19,10 +19,12 @@ fn names_unique(s: &Scene) {
     assert_eq!(before, n.len(), "object names must be unique");
 }
 
-fn temp_dir(tag: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("attend-scene-test-{tag}-{}", std::process::id()));
-    std::fs::create_dir_all(&d).unwrap();
-    d
+/// An empty temporary folder, removed when the guard drops.
+fn temp_dir(tag: &str) -> tempfile::TempDir {
+    tempfile::Builder::new()
+        .prefix(&format!("attend-scene-test-{tag}-"))
+        .tempdir()
+        .unwrap()
 }
 
 /// The warnings each shared file is documented to give (everything else must load clean).
@@ -74,7 +76,8 @@ fn conference_room_loads_with_its_groups() {
         return;
     };
     let zip = std::fs::File::open(root.join("obj/conference/conference.zip")).unwrap();
-    let dir = temp_dir("conference");
+    let tmp = temp_dir("conference");
+    let dir = tmp.path();
     zip::ZipArchive::new(zip).unwrap().extract(&dir).unwrap();
     let s = load_scene(&dir.join("conference.obj")).unwrap();
     let tris: usize = s
@@ -285,7 +288,8 @@ fn malformed_gltf_gives_errors() {
         "b.gltf",
     );
     // Missing external buffer.
-    let dir = temp_dir("missing-buffer");
+    let tmp = temp_dir("missing-buffer");
+    let dir = tmp.path();
     let gltf = r#"{"asset":{"version":"2.0"},"buffers":[{"uri":"nowhere.bin","byteLength":12}]}"#;
     let path = write(&dir, "m.gltf", gltf.as_bytes());
     expect_malformed(load_scene(&path), "m.gltf");
@@ -297,7 +301,8 @@ fn malformed_gltf_gives_errors() {
 
 #[test]
 fn obj_features_crlf_negative_indices_polygons() {
-    let dir = temp_dir("obj");
+    let tmp = temp_dir("obj");
+    let dir = tmp.path();
     let obj = "mtllib m.mtl\r\nv 0 0 0\r\nv 1 0 0\r\nv 1 1 0\r\nv 0 1 0\r\nv 0.5 1.5 0\r\n\
                o quad\r\nusemtl red\r\nf 1 2 3 4\r\no pent\r\nusemtl glow\r\nf -5 -4 -3 -1 -2\r\n";
     let mtl = "newmtl red\r\nKd 0.8 0.1 0.1\r\nKs 0 0 0\r\nnewmtl glow\r\nKd 0 0 0\r\nKe 5 5 5\r\nNs 98\r\nKs 0.04 0.04 0.04\r\n";
@@ -375,7 +380,8 @@ fn write_zip(path: &std::path::Path, files: &[(&str, &str)]) {
 
 #[test]
 fn a_zip_archive_loads_as_the_scene_inside_it() {
-    let dir = temp_dir("zip");
+    let tmp = temp_dir("zip");
+    let dir = tmp.path();
     let obj = "mtllib box.mtl\nv 0 0 0\nv 1 0 0\nv 0 1 0\ng tri\nusemtl red\nf 1 2 3\n";
     let mtl = "newmtl red\nKd 0.8 0.1 0.1\n";
     let good = dir.join("scene.zip");

@@ -7,10 +7,12 @@ use std::path::{Path, PathBuf};
 use attend_scene::{CameraRig, Shot, ViewingSpec, load_shot};
 use glam::Vec3;
 
-fn dir(tag: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("attend-shot-test-{tag}-{}", std::process::id()));
-    std::fs::create_dir_all(&d).unwrap();
-    d
+/// An empty temporary folder, removed when the guard drops.
+fn dir(tag: &str) -> tempfile::TempDir {
+    tempfile::Builder::new()
+        .prefix(&format!("attend-shot-test-{tag}-"))
+        .tempdir()
+        .unwrap()
 }
 
 fn shot(text: &str) -> Result<Shot, String> {
@@ -240,7 +242,8 @@ fn shot_beside_a_real_scene_file() {
     let Some(root) = common::shared_scenes("shot_beside_a_real_scene_file") else {
         return;
     };
-    let d = dir("real");
+    let tmp = dir("real");
+    let d = tmp.path();
     let cornell = root.join("obj/cornell/CornellBox-Original.obj");
     let text = format!(
         r#"

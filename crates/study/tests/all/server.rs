@@ -3,16 +3,20 @@
 
 use std::io::{Read, Write};
 use std::net::{SocketAddr, TcpStream};
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 use attend_study::config::Study;
 use attend_study::manifest::{Image, MANIFEST_FILE, MANIFEST_VERSION, Manifest, image_file_name};
 use attend_study::server::{self, MAX_BODY_BYTES};
 use serde_json::{Value, json};
 
-fn fixture(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("attend-server-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
+/// A study folder in a temporary folder removed when the guard drops.
+fn fixture(name: &str) -> tempfile::TempDir {
+    let tmp = tempfile::Builder::new()
+        .prefix(&format!("attend-server-{name}-"))
+        .tempdir()
+        .unwrap();
+    let dir = tmp.path();
     std::fs::create_dir_all(dir.join("images")).unwrap();
     let study = Study::parse(
         "title = \"t\"\ndisplay_seconds = 0.5\n[[scenes]]\nname = \"a\"\nshot = \"a.toml\"\n[[scenes]]\nname = \"b\"\nshot = \"b.toml\"\n",
@@ -44,7 +48,7 @@ fn fixture(name: &str) -> PathBuf {
         images,
     };
     std::fs::write(dir.join(MANIFEST_FILE), manifest.to_json()).unwrap();
-    dir
+    tmp
 }
 
 fn start(dir: &Path) -> server::Running {
@@ -123,7 +127,8 @@ fn questionnaire() -> Value {
 
 #[test]
 fn a_participant_goes_through_in_order_and_answers_are_final() {
-    let dir = fixture("order");
+    let tmp = fixture("order");
+    let dir = tmp.path();
     let running = start(&dir);
     let c = Client::new(running.addr());
     let (s, info) = c.get("/api/study");
@@ -212,7 +217,8 @@ fn a_participant_goes_through_in_order_and_answers_are_final() {
 /// file's pixels.
 #[test]
 fn the_condition_does_not_leak() {
-    let dir = fixture("leak");
+    let tmp = fixture("leak");
+    let dir = tmp.path();
     let running = start(&dir);
     let c = Client::new(running.addr());
     let fetch = |url: &str| c.get_bytes(url);
@@ -285,7 +291,8 @@ fn the_condition_does_not_leak() {
 /// that it is told 429 with the reason, while its participants go on.
 #[test]
 fn creating_participants_is_rate_limited_per_address() {
-    let dir = fixture("rate");
+    let tmp = fixture("rate");
+    let dir = tmp.path();
     let running = start(&dir);
     let c = Client::new(running.addr());
     let ids: Vec<String> = (0..server::MAX_JOINS_PER_ADDRESS)
@@ -301,7 +308,8 @@ fn creating_participants_is_rate_limited_per_address() {
 
 #[test]
 fn bad_input_is_refused_with_a_reason() {
-    let dir = fixture("bad");
+    let tmp = fixture("bad");
+    let dir = tmp.path();
     let running = start(&dir);
     let c = Client::new(running.addr());
     assert_eq!(
@@ -457,7 +465,8 @@ fn bad_input_is_refused_with_a_reason() {
 
 #[test]
 fn no_file_outside_the_served_set_can_be_read() {
-    let dir = fixture("traversal");
+    let tmp = fixture("traversal");
+    let dir = tmp.path();
     let running = start(&dir);
     let addr = running.addr();
     let attempts = [
@@ -499,7 +508,8 @@ fn no_file_outside_the_served_set_can_be_read() {
 
 #[test]
 fn a_participant_resumes_after_a_server_restart() {
-    let dir = fixture("resume");
+    let tmp = fixture("resume");
+    let dir = tmp.path();
     let running = start(&dir);
     let c = Client::new(running.addr());
     let id = c.participant();
@@ -543,7 +553,8 @@ fn a_participant_resumes_after_a_server_restart() {
 
 #[test]
 fn conditions_are_balanced_across_participants() {
-    let dir = fixture("balance");
+    let tmp = fixture("balance");
+    let dir = tmp.path();
     let running = start(&dir);
     let c = Client::new(running.addr());
     for _ in 0..12 {
@@ -621,7 +632,8 @@ fn second_participant_is_served(addr: SocketAddr) {
 /// u64 is a clean 400; many of them in a row leave every worker alive.
 #[test]
 fn huge_declared_lengths_neither_allocate_nor_kill() {
-    let dir = fixture("lengths");
+    let tmp = fixture("lengths");
+    let dir = tmp.path();
     let running = start(&dir);
     let addr = running.addr();
     for _ in 0..3 * server::WORKERS {
@@ -659,7 +671,8 @@ fn huge_declared_lengths_neither_allocate_nor_kill() {
 /// (or answered 408) within its timeout.
 #[test]
 fn stalled_connections_do_not_freeze_others() {
-    let dir = fixture("stalled");
+    let tmp = fixture("stalled");
+    let dir = tmp.path();
     let running = start(&dir);
     let addr = running.addr();
     let wait = server::BODY_TIMEOUT_S.max(server::HEADER_TIMEOUT_S) + 5;
@@ -715,7 +728,8 @@ fn stalled_connections_do_not_freeze_others() {
 /// close; many idle connections add no threads.
 #[test]
 fn header_and_connection_limits_hold() {
-    let dir = fixture("limits");
+    let tmp = fixture("limits");
+    let dir = tmp.path();
     let running = start(&dir);
     let addr = running.addr();
     let long = format!(
@@ -785,7 +799,8 @@ fn header_and_connection_limits_hold() {
 /// connection; `Expect: 100-continue` within the limit gets its 100 and then its answer.
 #[test]
 fn odd_but_valid_requests_are_answered() {
-    let dir = fixture("odd");
+    let tmp = fixture("odd");
+    let dir = tmp.path();
     let running = start(&dir);
     let addr = running.addr();
     let body = r#"{"consent":true}"#;
