@@ -659,7 +659,11 @@ impl FrameState<'_> {
     /// with the fewest samples gets one more (at most as many as the share allows, chosen
     /// by a fixed scatter), as plain rendering would — the paper's first full pass carried
     /// on, so that the rest of the frame keeps that share of its plain quality whatever
-    /// the task asks. Not with the invisible-error stop, which must be free to stop.
+    /// the task asks. Under a sample budget they stop as soon as every such pixel's
+    /// estimate is worth that share of plain rendering's samples a pixel: a pixel reused
+    /// from the previous frame counts what its prior is worth, so over an animation the
+    /// samples reuse makes unneeded go where the task is. Not with the invisible-error
+    /// stop, which must be free to stop.
     pub fn equal_passes(&mut self) {
         let s = self.settings;
         if s.mode == Mode::Uniform || s.until_invisible || s.equal_share <= 0.0 {
@@ -667,6 +671,9 @@ impl FrameState<'_> {
         }
         let n = self.samples.count.len();
         let explicit = s.samples < n as u64 * MAX_SAMPLES_PER_PIXEL;
+        // The worth every open pixel is brought to: the share of what plain rendering
+        // gives a pixel.
+        let level = s.equal_share * s.samples as f64 / n.max(1) as f64;
         use rayon::prelude::*;
         while let Some(allowed) = self.budget.equal_passes_allow(s.equal_share, explicit) {
             // (The paper's estimator says which pixels are exact once it has estimated.)
@@ -682,6 +689,9 @@ impl FrameState<'_> {
             else {
                 break;
             };
+            if explicit && f64::from(least) >= level {
+                break;
+            }
             let mut list: Vec<usize> = (0..n)
                 .into_par_iter()
                 .filter(|&i| open(i) && samples.worth(i) < least + 1.0)
