@@ -742,3 +742,68 @@ fn what_the_equal_passes_leave_goes_to_the_task() {
     );
     assert_eq!(f.stats.samples, settings.samples);
 }
+
+/// Over an animation the equal passes count what reuse brings: a pixel reused from the
+/// previous frame is worth its prior's samples, and where that is already the equal
+/// share of plain rendering's samples it takes no fresh ones, so what the passes would
+/// have spent there goes to the task. (Spending the share whatever reuse gave, the far
+/// part of the ordinary object took 5.2 fresh samples a pixel in the second frame, more
+/// than the 3.0 of the first.)
+#[test]
+fn equal_passes_count_what_reuse_brings() {
+    // The ordinary object's noise stays below what a viewer sees, so that away from the
+    // important object only the equal passes give it samples.
+    let r = Bands {
+        sigma: [0.3, 0.002],
+        ..bands(0.3)
+    };
+    // An equal share below what a reused pixel is worth (IBR degrades a reused estimate).
+    let settings = FrameSettings {
+        samples: 96 * 64 * 8,
+        equal_share: 0.3,
+        ..FrameSettings::default()
+    };
+    let importance = [3.0, 1.0];
+    let first = render_frame(&r, &importance, &settings, None);
+    let second = render_frame(
+        &r,
+        &importance,
+        &settings,
+        Some(&first.clone().into_previous()),
+    );
+    assert!(
+        second.stats.reused_share > 0.5,
+        "{}",
+        second.stats.reused_share
+    );
+    assert_eq!(second.stats.samples, settings.samples);
+    // The ordinary object beyond 20 pixels of the important one (its 1° surround is 15).
+    let far: Vec<usize> = (0..96 * 64)
+        .filter(|&i| (52..64).contains(&(i % 96)))
+        .collect();
+    let mean =
+        |f: &Frame| far.iter().map(|&i| f.samples.count[i] as f64).sum::<f64>() / far.len() as f64;
+    let (before, after) = (mean(&first), mean(&second));
+    assert!(
+        after < 0.6 * before,
+        "far from the task: {after:.2} fresh samples a pixel with reuse, {before:.2} without"
+    );
+    let level = (settings.equal_share * 8.0) as f32;
+    for &i in &far {
+        let w = second.samples.worth(i);
+        assert!(w >= level - 1.0, "pixel {i} is worth only {w} samples");
+    }
+    // What the far part no longer takes goes to the task: the important object and its
+    // surround.
+    let near = |f: &Frame| {
+        (0..96 * 64)
+            .filter(|&i| i % 96 < 47)
+            .map(|i| f.samples.count[i] as f64)
+            .sum::<f64>()
+    };
+    let (n1, n2) = (near(&first), near(&second));
+    assert!(
+        n2 > n1,
+        "near the task: {n2} fresh samples with reuse, {n1} without"
+    );
+}
