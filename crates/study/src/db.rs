@@ -643,6 +643,5 @@ mod tests {
             .create_participant(&study, "p6", 6 * 7919, "test", &screen)
             .unwrap();
         assert_ne!(p.condition, left);
-        let _ = std::fs::remove_dir_all(&dir);
     }
 }

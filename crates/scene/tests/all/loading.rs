@@ -78,7 +78,7 @@ fn conference_room_loads_with_its_groups() {
     let zip = std::fs::File::open(root.join("obj/conference/conference.zip")).unwrap();
     let tmp = temp_dir("conference");
     let dir = tmp.path();
-    zip::ZipArchive::new(zip).unwrap().extract(&dir).unwrap();
+    zip::ZipArchive::new(zip).unwrap().extract(dir).unwrap();
     let s = load_scene(&dir.join("conference.obj")).unwrap();
     let tris: usize = s
         .objects
@@ -291,7 +291,7 @@ fn malformed_gltf_gives_errors() {
     let tmp = temp_dir("missing-buffer");
     let dir = tmp.path();
     let gltf = r#"{"asset":{"version":"2.0"},"buffers":[{"uri":"nowhere.bin","byteLength":12}]}"#;
-    let path = write(&dir, "m.gltf", gltf.as_bytes());
+    let path = write(dir, "m.gltf", gltf.as_bytes());
     expect_malformed(load_scene(&path), "m.gltf");
     // Missing file.
     expect_malformed(load_scene(&dir.join("absent.glb")), "absent.glb");
@@ -306,8 +306,8 @@ fn obj_features_crlf_negative_indices_polygons() {
     let obj = "mtllib m.mtl\r\nv 0 0 0\r\nv 1 0 0\r\nv 1 1 0\r\nv 0 1 0\r\nv 0.5 1.5 0\r\n\
                o quad\r\nusemtl red\r\nf 1 2 3 4\r\no pent\r\nusemtl glow\r\nf -5 -4 -3 -1 -2\r\n";
     let mtl = "newmtl red\r\nKd 0.8 0.1 0.1\r\nKs 0 0 0\r\nnewmtl glow\r\nKd 0 0 0\r\nKe 5 5 5\r\nNs 98\r\nKs 0.04 0.04 0.04\r\n";
-    write(&dir, "m.mtl", mtl.as_bytes());
-    let p = write(&dir, "x.obj", obj.as_bytes());
+    write(dir, "m.mtl", mtl.as_bytes());
+    let p = write(dir, "x.obj", obj.as_bytes());
     let s = load_scene(&p).unwrap();
     let names: Vec<&str> = s.objects.iter().map(|o| o.name.as_str()).collect();
     assert_eq!(names, ["quad", "pent"]);
@@ -330,7 +330,7 @@ fn obj_features_crlf_negative_indices_polygons() {
 
     // Missing MTL: a warning, the geometry still loads.
     let p2 = write(
-        &dir,
+        dir,
         "nomtl.obj",
         b"mtllib gone.mtl\nv 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n",
     );
@@ -342,7 +342,7 @@ fn obj_features_crlf_negative_indices_polygons() {
         s2.warnings
     );
     // A face referring to a vertex that does not exist.
-    let p3 = write(&dir, "bad.obj", b"v 0 0 0\nv 1 0 0\nf 1 2 9\n");
+    let p3 = write(dir, "bad.obj", b"v 0 0 0\nv 1 0 0\nf 1 2 9\n");
     assert!(load_scene(&p3).is_err());
 }
 

@@ -129,7 +129,7 @@ fn questionnaire() -> Value {
 fn a_participant_goes_through_in_order_and_answers_are_final() {
     let tmp = fixture("order");
     let dir = tmp.path();
-    let running = start(&dir);
+    let running = start(dir);
     let c = Client::new(running.addr());
     let (s, info) = c.get("/api/study");
     assert_eq!(s, 200);
@@ -219,7 +219,7 @@ fn a_participant_goes_through_in_order_and_answers_are_final() {
 fn the_condition_does_not_leak() {
     let tmp = fixture("leak");
     let dir = tmp.path();
-    let running = start(&dir);
+    let running = start(dir);
     let c = Client::new(running.addr());
     let fetch = |url: &str| c.get_bytes(url);
     let mut lengths = std::collections::BTreeSet::new();
@@ -293,7 +293,7 @@ fn the_condition_does_not_leak() {
 fn creating_participants_is_rate_limited_per_address() {
     let tmp = fixture("rate");
     let dir = tmp.path();
-    let running = start(&dir);
+    let running = start(dir);
     let c = Client::new(running.addr());
     let ids: Vec<String> = (0..server::MAX_JOINS_PER_ADDRESS)
         .map(|_| c.participant())
@@ -310,7 +310,7 @@ fn creating_participants_is_rate_limited_per_address() {
 fn bad_input_is_refused_with_a_reason() {
     let tmp = fixture("bad");
     let dir = tmp.path();
-    let running = start(&dir);
+    let running = start(dir);
     let c = Client::new(running.addr());
     assert_eq!(
         c.post("/api/participants", json!({ "consent": false })).0,
@@ -467,7 +467,7 @@ fn bad_input_is_refused_with_a_reason() {
 fn no_file_outside_the_served_set_can_be_read() {
     let tmp = fixture("traversal");
     let dir = tmp.path();
-    let running = start(&dir);
+    let running = start(dir);
     let addr = running.addr();
     let attempts = [
         "/images/../secret.txt",
@@ -510,7 +510,7 @@ fn no_file_outside_the_served_set_can_be_read() {
 fn a_participant_resumes_after_a_server_restart() {
     let tmp = fixture("resume");
     let dir = tmp.path();
-    let running = start(&dir);
+    let running = start(dir);
     let c = Client::new(running.addr());
     let id = c.participant();
     c.post(&format!("/api/participants/{id}/exposures/1"), json!({}));
@@ -523,7 +523,7 @@ fn a_participant_resumes_after_a_server_restart() {
     c.post(&format!("/api/participants/{id}/exposures/2"), json!({}));
     running.shutdown().unwrap();
 
-    let running = start(&dir);
+    let running = start(dir);
     let c = Client::new(running.addr());
     let (s, state) = c.get(&format!("/api/participants/{id}"));
     assert_eq!(s, 200);
@@ -555,7 +555,7 @@ fn a_participant_resumes_after_a_server_restart() {
 fn conditions_are_balanced_across_participants() {
     let tmp = fixture("balance");
     let dir = tmp.path();
-    let running = start(&dir);
+    let running = start(dir);
     let c = Client::new(running.addr());
     for _ in 0..12 {
         c.participant();
@@ -634,7 +634,7 @@ fn second_participant_is_served(addr: SocketAddr) {
 fn huge_declared_lengths_neither_allocate_nor_kill() {
     let tmp = fixture("lengths");
     let dir = tmp.path();
-    let running = start(&dir);
+    let running = start(dir);
     let addr = running.addr();
     for _ in 0..3 * server::WORKERS {
         for (request, wanted) in [
@@ -673,7 +673,7 @@ fn huge_declared_lengths_neither_allocate_nor_kill() {
 fn stalled_connections_do_not_freeze_others() {
     let tmp = fixture("stalled");
     let dir = tmp.path();
-    let running = start(&dir);
+    let running = start(dir);
     let addr = running.addr();
     let wait = server::BODY_TIMEOUT_S.max(server::HEADER_TIMEOUT_S) + 5;
     let json = "Content-Type: application/json";
@@ -730,7 +730,7 @@ fn stalled_connections_do_not_freeze_others() {
 fn header_and_connection_limits_hold() {
     let tmp = fixture("limits");
     let dir = tmp.path();
-    let running = start(&dir);
+    let running = start(dir);
     let addr = running.addr();
     let long = format!(
         "GET / HTTP/1.1\r\nHost: x\r\nX-Long: {}\r\n\r\n",
@@ -801,7 +801,7 @@ fn header_and_connection_limits_hold() {
 fn odd_but_valid_requests_are_answered() {
     let tmp = fixture("odd");
     let dir = tmp.path();
-    let running = start(&dir);
+    let running = start(dir);
     let addr = running.addr();
     let body = r#"{"consent":true}"#;
     let mut s = connect(addr, 5);
