@@ -117,13 +117,16 @@ pub enum Estimator {
 /// (Neyman allocation), β → ∞ the paper's ranking by EC level.
 pub const POOLING_EXPONENT: f64 = 4.0;
 
-/// Share of a frame's budget the task and adaptive modes first spend on equal passes
-/// ([`FrameSettings::equal_share`]). The rest of the frame then keeps at least this share
-/// of plain rendering's samples whatever the task asks, which bounds what the periphery
-/// loses: measured with FovVideoVDP (foveated, fixating the task object) on the demo and
-/// the conference room, 0.8 keeps the task frame within 0.25 JOD of plain rendering on
-/// both at 4 and 16 spp, 0.75 not on the demo at 16 spp (BENCHMARKS.md). 0 lets the
-/// model spend everything after the paper's first full pass.
+/// Share of plain rendering's samples a pixel that the task and adaptive modes' equal
+/// passes first bring every pixel to ([`FrameSettings::equal_share`]; at most this share
+/// of the budget, and a pixel reused from the previous frame counts what its estimate is
+/// worth). The rest of the frame then keeps at least this share of plain rendering's
+/// samples whatever the task asks, which bounds what the periphery loses: measured with
+/// FovVideoVDP (foveated, fixating the task object), 0.8 keeps animations of the demo
+/// and the conference shot within 0.25 JOD of plain rendering at 4 and 16 spp, and single
+/// frames of the conference room; a single demo frame at 4 spp falls 0.30 below, and
+/// 0.75 puts its 16-spp frame 0.28 below (BENCHMARKS.md). 0 lets the model spend
+/// everything after the paper's first full pass.
 pub const EQUAL_SHARE: f64 = 0.8;
 
 /// How the default estimator ranks pixels by their error (task and adaptive modes).
@@ -162,8 +165,8 @@ pub struct FrameSettings {
     pub ranking: Ranking,
     /// β of [`Ranking::Gain`]'s pooling in task mode (≥ 1).
     pub pooling: f64,
-    /// Share of the budget spent on equal passes before the model ranks (0..1; see
-    /// [`EQUAL_SHARE`]).
+    /// Share of plain rendering's samples the equal passes bring every pixel to before
+    /// the model ranks (0..1; see [`EQUAL_SHARE`]).
     pub equal_share: f64,
     /// First-order pattern.
     pub first_order: FirstOrderDensity,

@@ -297,7 +297,8 @@ pub struct ModelSpec {
     pub ranking: Option<RankingSpec>,
     /// β of the pooled visible error Σ EC^β (≥ 1).
     pub pooling: Option<f64>,
-    /// Share of the budget spent on equal passes first, in [0, 1).
+    /// Share of plain rendering's samples the equal passes first bring every pixel to, in
+    /// [0, 1).
     pub equal_share: Option<f64>,
     /// The eccentricity model.
     pub eccentricity: Option<EccentricitySpec>,
