@@ -5,7 +5,7 @@
 
 use std::time::{Duration, Instant};
 
-use attend_perception::{Accuracy, EcMap, PixelMask};
+use attend_perception::{Accuracy, EcMap, Fixation, PixelMask};
 
 use crate::estimate::{Run, Samples};
 use crate::maps::Maps;
@@ -13,8 +13,9 @@ use crate::paper::Paper;
 use crate::pilot::Pilot;
 use crate::renderer::{Quality, Renderer, Request, Shaded};
 use crate::{
-    Attention, Estimator, Frame, FrameSettings, FrameStats, MAX_SAMPLES_PER_PIXEL, Mode, Progress,
-    REFINE_FRACTION, STAGES, Stop, attention, blur, fill, ibr, schedule,
+    Attention, EQUAL_FALLOFF_FREQUENCY, Estimator, Frame, FrameSettings, FrameStats,
+    MAX_SAMPLES_PER_PIXEL, Mode, Progress, REFINE_FRACTION, STAGES, Stop, attention, blur, fill,
+    ibr, schedule,
 };
 
 /// The stages a frame's time is booked to, in the order of [`STAGES`].
@@ -402,6 +403,9 @@ pub(crate) struct FrameState<'a> {
     /// has a sample).
     candidates: Option<PixelMask>,
     pool: schedule::Pool,
+    /// Per pixel, the share of the equal passes' level it is brought to
+    /// ([`FrameSettings::equal_falloff`]; `None`: all of it).
+    equal_falloff: Option<Vec<f32>>,
 }
 
 impl FrameState<'_> {
@@ -522,8 +526,25 @@ impl<'a> FirstOrder<'a> {
                 fixations.as_deref(),
             ))),
         };
-        clock.lap(Stage::Error);
         let (w, h) = (maps.width, maps.height);
+        let equal_falloff = (task && settings.equal_falloff)
+            .then(|| {
+                let ppd = settings.viewing.ppd;
+                fixations
+                    .as_deref()
+                    .and_then(|p| Fixation::at_points(p, w, h, ppd))
+                    .or_else(|| Fixation::new(&maps.task, w, h, ppd))
+            })
+            .flatten()
+            .map(|f| {
+                let rho = EQUAL_FALLOFF_FREQUENCY * settings.viewing.ppd;
+                let ecc = settings.ec.eccentricity;
+                f.eccentricity_deg
+                    .iter()
+                    .map(|&e| ecc.factor(rho, e as f64) as f32)
+                    .collect()
+            });
+        clock.lap(Stage::Error);
         FrameState {
             renderer,
             settings,
@@ -538,6 +559,7 @@ impl<'a> FirstOrder<'a> {
             stop: None,
             candidates: None,
             pool: schedule::Pool::default(),
+            equal_falloff,
             maps,
         }
     }
@@ -680,7 +702,12 @@ impl FrameState<'_> {
             self.estimates
                 .evaluate(&self.samples, &self.maps, &mut self.clock);
             let (samples, estimates) = (&self.samples, &self.estimates);
-            let open = |i: usize| !estimates.is_exact(i);
+            let falloff = self.equal_falloff.as_deref();
+            // With the fall-off a pixel is done at its own share of the level.
+            let open = |i: usize| {
+                !estimates.is_exact(i)
+                    && falloff.is_none_or(|f| f64::from(samples.worth(i)) < level * f64::from(f[i]))
+            };
             let Some(least) = (0..n)
                 .into_par_iter()
                 .filter(|&i| open(i))

@@ -129,6 +129,11 @@ pub const POOLING_EXPONENT: f64 = 4.0;
 /// everything after the paper's first full pass.
 pub const EQUAL_SHARE: f64 = 0.8;
 
+/// Spatial frequency at which [`FrameSettings::equal_falloff`] reads the eccentricity
+/// fall-off, as a share of the display's pixels per degree: ½, the Nyquist frequency of
+/// the display, where uncorrelated pixel noise has the most of its contrast.
+pub const EQUAL_FALLOFF_FREQUENCY: f64 = 0.5;
+
 /// How the default estimator ranks pixels by their error (task and adaptive modes).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
 pub enum Ranking {
@@ -168,6 +173,10 @@ pub struct FrameSettings {
     /// Share of plain rendering's samples the equal passes bring every pixel to before
     /// the model ranks (0..1; see [`EQUAL_SHARE`]).
     pub equal_share: f64,
+    /// Task mode: the equal passes' share falls with eccentricity from where the viewer
+    /// looks, as the model's sensitivity does at the frequency of pixel noise
+    /// ([`EQUAL_FALLOFF_FREQUENCY`]); off, every pixel is brought to the same share.
+    pub equal_falloff: bool,
     /// First-order pattern.
     pub first_order: FirstOrderDensity,
     /// Samples per first-order pixel (at least 2 for the pilot estimator).
@@ -195,6 +204,7 @@ impl Default for FrameSettings {
             ranking: Ranking::Gain,
             pooling: POOLING_EXPONENT,
             equal_share: EQUAL_SHARE,
+            equal_falloff: false,
             first_order: FirstOrderDensity::default(),
             pilot_samples: PILOT_SAMPLES,
             viewing: Viewing::paper(640),

@@ -39,6 +39,7 @@ pub fn frame_settings(shot: &Shot, shutter: f32, jnd: f64) -> FrameSettings {
     }
     s.pooling = m.pooling.unwrap_or(s.pooling);
     s.equal_share = m.equal_share.unwrap_or(s.equal_share);
+    s.equal_falloff = m.equal_falloff.unwrap_or(s.equal_falloff);
     use attend_perception::eccentricity as ecc;
     s.ec.eccentricity = match m.eccentricity {
         None => s.ec.eccentricity,

@@ -300,6 +300,8 @@ pub struct ModelSpec {
     /// Share of plain rendering's samples the equal passes first bring every pixel to, in
     /// [0, 1).
     pub equal_share: Option<f64>,
+    /// Whether that share falls with eccentricity from the task objects (task mode).
+    pub equal_falloff: Option<bool>,
     /// The eccentricity model.
     pub eccentricity: Option<EccentricitySpec>,
     /// Geisler & Perry's α (> 0).

@@ -807,3 +807,55 @@ fn equal_passes_count_what_reuse_brings() {
         "near the task: {n2} fresh samples with reuse, {n1} without"
     );
 }
+
+/// With `equal_falloff` the equal passes' share falls with eccentricity from the task
+/// object as the model's sensitivity does (at the display's Nyquist frequency): the
+/// ordinary object's far side, 25–32 pixels away, takes fewer samples than with one
+/// share everywhere, and each pixel still reaches its own share of the level.
+#[test]
+fn equal_falloff_lowers_the_floor_away_from_the_task() {
+    let r = Bands {
+        sigma: [0.3, 0.002],
+        ..bands(0.3)
+    };
+    let plain = FrameSettings {
+        samples: 96 * 64 * 8,
+        ..FrameSettings::default()
+    };
+    let falloff = FrameSettings {
+        equal_falloff: true,
+        ..plain
+    };
+    let importance = [3.0, 1.0];
+    let a = render_frame(&r, &importance, &plain, None);
+    let b = render_frame(&r, &importance, &falloff, None);
+    assert_eq!(b.stats.samples, falloff.samples);
+    let far: Vec<usize> = (0..96 * 64)
+        .filter(|&i| (56..64).contains(&(i % 96)))
+        .collect();
+    let mean =
+        |f: &Frame| far.iter().map(|&i| f.samples.count[i] as f64).sum::<f64>() / far.len() as f64;
+    let (with, without) = (mean(&b), mean(&a));
+    assert!(
+        with < 0.7 * without,
+        "far from the task: {with:.2} samples a pixel with the fall-off, {without:.2} without"
+    );
+    // The default fall-off (cortical magnification, c = 0.1, q = 0.72) at half the
+    // pixels per degree, 32 pixels away: 1/(1 + c·e·ρ^q).
+    let ppd = plain.viewing.ppd;
+    let share = 1.0 / (1.0 + 0.1 * (32.0 / ppd) * (0.5 * ppd).powf(0.72));
+    let floor = (falloff.equal_share * 8.0 * share) as f32 - 1.0;
+    for &i in &far {
+        assert!(
+            b.samples.worth(i) >= floor,
+            "pixel {i}: {} samples",
+            b.samples.worth(i)
+        );
+    }
+    let [a0, _] = per_object_spp(&a, &r);
+    let [b0, _] = per_object_spp(&b, &r);
+    assert!(
+        b0 > a0,
+        "the task object: {b0:.2} spp with the fall-off, {a0:.2} without"
+    );
+}

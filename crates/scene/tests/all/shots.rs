@@ -310,7 +310,7 @@ fn model_section_selects_the_paper_or_any_term() {
     let s = shot(base).unwrap();
     assert_eq!(s.model, attend_scene::ModelSpec::default());
     let s = shot(&format!(
-        "{base}[model]\npreset = \"paper\"\neccentricity = \"geisler-perry\"\neccentricity_e2_deg = 3.0\npursuit = \"saliency\"\nfirst_order = \"1/16\"\ncell_deg = 1.0\nequal_share = 0.5\n"
+        "{base}[model]\npreset = \"paper\"\neccentricity = \"geisler-perry\"\neccentricity_e2_deg = 3.0\npursuit = \"saliency\"\nfirst_order = \"1/16\"\ncell_deg = 1.0\nequal_share = 0.5\nequal_falloff = true\n"
     ))
     .unwrap();
     assert_eq!(s.model.preset, ModelPreset::Paper);
@@ -319,8 +319,8 @@ fn model_section_selects_the_paper_or_any_term() {
     assert_eq!(s.model.pursuit, Some(PursuitSpec::Saliency));
     assert_eq!(s.model.first_order, Some(FirstOrderSpec::OneInSixteen));
     assert_eq!(
-        (s.model.cell_deg, s.model.equal_share),
-        (Some(1.0), Some(0.5))
+        (s.model.cell_deg, s.model.equal_share, s.model.equal_falloff),
+        (Some(1.0), Some(0.5), Some(true))
     );
     let s = shot(&format!(
         "{base}[model]\nestimator = \"paper\"\npilot_samples = 1\n"
@@ -331,6 +331,7 @@ fn model_section_selects_the_paper_or_any_term() {
         ("[model]\nestimatr = \"pilot\"\n", "estimatr"),
         ("[model]\neccentricity = \"steep\"\n", "steep"),
         ("[model]\nequal_share = 1.0\n", "equal_share = 1"),
+        ("[model]\nequal_falloff = 1\n", "equal_falloff"),
         ("[model]\npooling = 0.5\n", "pooling = 0.5"),
         ("[model]\ncell_deg = -2\n", "cell_deg = -2"),
         ("[model]\npilot_samples = 1\n", "pilot estimator"),
