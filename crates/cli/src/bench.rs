@@ -67,6 +67,10 @@ pub struct SpeedupJob<'a> {
     pub seeds: u32,
     /// The frame settings of the shot (viewing, model); budgets and mode are set here.
     pub settings: FrameSettings,
+    /// Whether to measure error-driven adaptive sampling.
+    pub adaptive: bool,
+    /// Whether to measure the task mode without reuse (over several frames).
+    pub no_reuse: bool,
 }
 
 /// The pixels a score is taken over.
@@ -480,11 +484,11 @@ pub fn speedup(job: &SpeedupJob, report: &mut dyn std::io::Write) -> Result<()> 
         let (m, sd) = summary(xs, pick);
         format!("{m:.5} ± {sd:.5}")
     };
-    let mut modes = vec![
-        ("uniform", Mode::Uniform, false),
-        ("adaptive", Mode::Adaptive, true),
-    ];
-    if judged.len() > 1 {
+    let mut modes = vec![("uniform", Mode::Uniform, false)];
+    if job.adaptive {
+        modes.push(("adaptive", Mode::Adaptive, true));
+    }
+    if judged.len() > 1 && job.no_reuse {
         modes.push(("task, no reuse", Mode::Task, false));
     }
     modes.push(("task", Mode::Task, true));

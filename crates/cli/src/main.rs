@@ -249,6 +249,10 @@ enum Command {
         /// frame_NNNN.exr). frame-time: frames A..B (default 0..12).
         #[arg(long, value_parser = parse_range)]
         frames: Option<std::ops::Range<u32>>,
+        /// speedup: rows to leave out, comma-separated (plain rendering and the task
+        /// mode are always measured: the saving is between them).
+        #[arg(long, value_enum, value_delimiter = ',')]
+        skip: Vec<SkipArg>,
     },
     /// Perceptual judges against a reference from any renderer: relMSE, FLIP and
     /// ColorVideoVDP on the whole frame, the task objects dilated by 1° and the rest.
@@ -330,6 +334,15 @@ enum BenchArg {
     Speedup,
     /// The spread of frame times under --seconds-per-frame over --frames.
     FrameTime,
+}
+
+/// `bench speedup --skip`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+enum SkipArg {
+    /// Error-driven adaptive sampling.
+    Adaptive,
+    /// The task mode without reuse from frame to frame (measured over --frames only).
+    NoReuse,
 }
 
 /// `--mode`.
@@ -1124,8 +1137,12 @@ fn run(cli: Cli) -> Result<()> {
             size,
             seconds_per_frame,
             frames,
+            skip,
         } => {
             if which == BenchArg::FrameTime {
+                if !skip.is_empty() {
+                    bail!("--skip is speedup's: frame-time measures one mode");
+                }
                 let shot = match shot {
                     Some(f) => open(&f)?,
                     None => demo_shot(),
@@ -1173,6 +1190,8 @@ fn run(cli: Cli) -> Result<()> {
                 save_reference,
                 seeds,
                 settings,
+                adaptive: !skip.contains(&SkipArg::Adaptive),
+                no_reuse: !skip.contains(&SkipArg::NoReuse),
             };
             bench::speedup(&job, &mut std::io::stdout())?;
         }

@@ -640,8 +640,8 @@ fn speedup_bench_measures_every_mode_against_plain_rendering() {
 
 /// `bench speedup --frames`: a sequence, each mode rendering it with reuse from frame to
 /// frame and a task mode without reuse beside; the reference is a folder of frames, saved
-/// and read back to the same errors; a single reference image for several frames, or a
-/// range past the shot, is refused.
+/// and read back to the same errors (with `--skip`, without the rows it names); a single
+/// reference image for several frames, or a range past the shot, is refused.
 #[test]
 fn speedup_bench_over_a_sequence_measures_reuse_apart() {
     let d = temp("speedup_frames");
@@ -675,10 +675,23 @@ fn speedup_bench_over_a_sequence_measures_reuse_apart() {
         assert!(folder.join(format!("frame_{f:04}.exr")).is_file());
     }
     let mut again = base.to_vec();
-    again.extend(["--reference", r]);
+    again.extend(["--reference", r, "--skip", "adaptive,no-reuse"]);
     let (ok, out2, err) = attend(&again);
     assert!(ok, "{err}");
     assert_eq!(row(&out, "equal spp"), row(&out2, "equal spp"));
+    let errors = |line: String| {
+        line.split_whitespace()
+            .take(10)
+            .collect::<Vec<_>>()
+            .join(" ")
+    };
+    assert_eq!(errors(row(&out, "task  ")), errors(row(&out2, "task  ")));
+    for skipped in ["adaptive", "task, no reuse"] {
+        assert!(
+            !out2.lines().any(|l| l.trim_start().starts_with(skipped)),
+            "{skipped} measured in\n{out2}"
+        );
+    }
     let one = folder.join("frame_0003.exr");
     for (bad, needle) in [
         (
@@ -700,6 +713,11 @@ fn speedup_bench_over_a_sequence_measures_reuse_apart() {
             vec!["bench", "speedup", "--frames", "1..3", "--frame", "2"],
             "cannot be used with",
         ),
+        (
+            vec!["bench", "frame-time", "--skip", "adaptive"],
+            "--skip is speedup's",
+        ),
+        (vec!["bench", "speedup", "--skip", "task"], "invalid value"),
     ] {
         let (ok, _, err) = attend(&bad);
         assert!(!ok && err.contains(needle), "{bad:?}: {err}");
