@@ -527,17 +527,12 @@ impl<'a> FirstOrder<'a> {
             ))),
         };
         let (w, h) = (maps.width, maps.height);
+        let ppd = settings.viewing.ppd;
         let equal_falloff = (task && settings.equal_falloff)
-            .then(|| {
-                let ppd = settings.viewing.ppd;
-                fixations
-                    .as_deref()
-                    .and_then(|p| Fixation::at_points(p, w, h, ppd))
-                    .or_else(|| Fixation::new(&maps.task, w, h, ppd))
-            })
+            .then(|| Fixation::of_viewer(fixations.as_deref(), &maps.task, w, h, ppd))
             .flatten()
             .map(|f| {
-                let rho = EQUAL_FALLOFF_FREQUENCY * settings.viewing.ppd;
+                let rho = EQUAL_FALLOFF_FREQUENCY * ppd;
                 let ecc = settings.ec.eccentricity;
                 f.eccentricity_deg
                     .iter()
@@ -684,8 +679,9 @@ impl FrameState<'_> {
     /// the task asks. Under a sample budget they stop as soon as every such pixel's
     /// estimate is worth that share of plain rendering's samples a pixel: a pixel reused
     /// from the previous frame counts what its prior is worth, so over an animation the
-    /// samples reuse makes unneeded go where the task is. Not with the invisible-error
-    /// stop, which must be free to stop.
+    /// samples reuse makes unneeded go where the task is. With
+    /// [`FrameSettings::equal_falloff`] each pixel's share falls with its eccentricity.
+    /// Not with the invisible-error stop, which must be free to stop.
     pub fn equal_passes(&mut self) {
         let s = self.settings;
         if s.mode == Mode::Uniform || s.until_invisible || s.equal_share <= 0.0 {

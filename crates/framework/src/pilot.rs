@@ -102,11 +102,7 @@ impl Pilot {
         // The viewer looks where recorded gaze says, else at the nearest task object, and
         // follows what is there.
         let fixation = task
-            .then(|| {
-                fixations
-                    .and_then(|p| Fixation::at_points(p, w, h, viewing.ppd))
-                    .or_else(|| Fixation::new(&maps.task, w, h, viewing.ppd))
-            })
+            .then(|| Fixation::of_viewer(fixations, &maps.task, w, h, viewing.ppd))
             .flatten();
         let pursuit: Option<Vec<[f32; 2]>> = fixation
             .as_ref()

@@ -126,6 +126,20 @@ impl Fixation {
         any.then(|| Self::from_seeds(&seeds, width, height, ppd))
     }
 
+    /// Where the viewer looks: at `points` where they are given and one falls in the
+    /// frame, else at the nearest task object of `importance`.
+    pub fn of_viewer(
+        points: Option<&[[f32; 2]]>,
+        importance: &[f32],
+        width: usize,
+        height: usize,
+        ppd: f64,
+    ) -> Option<Self> {
+        points
+            .and_then(|p| Self::at_points(p, width, height, ppd))
+            .or_else(|| Self::new(importance, width, height, ppd))
+    }
+
     fn from_seeds(seeds: &[bool], width: usize, height: usize, ppd: f64) -> Self {
         let (d2, nearest) = nearest_seed(seeds, width, height);
         Self {
