@@ -145,7 +145,7 @@ pub fn mean_sd(xs: &[f64]) -> (f64, f64) {
 struct EqualSpp<'a> {
     tracers: Vec<TracedFrame<'a>>,
     /// Per tracer, the pixels rendered (all where `None`).
-    only: Vec<Option<Vec<bool>>>,
+    only: Vec<Option<&'a [bool]>>,
     sums: Vec<Vec<[f64; 3]>>,
     spp: u32,
     seconds: f64,
@@ -158,7 +158,7 @@ impl<'a> EqualSpp<'a> {
     }
 
     /// Renders, for each tracer, only the pixels its mask marks (all where `None`).
-    fn only(tracers: Vec<TracedFrame<'a>>, only: Vec<Option<Vec<bool>>>) -> Self {
+    fn only(tracers: Vec<TracedFrame<'a>>, only: Vec<Option<&'a [bool]>>) -> Self {
         let n = tracers.first().map_or(0, |t| {
             let [w, h] = t.size();
             (w * h) as usize
@@ -178,7 +178,7 @@ impl<'a> EqualSpp<'a> {
         for ((tracer, sums), only) in self.tracers.iter().zip(&mut self.sums).zip(&self.only) {
             let w = tracer.size()[0] as usize;
             sums.par_iter_mut().enumerate().for_each(|(i, acc)| {
-                if only.as_ref().is_some_and(|m| !m[i]) {
+                if only.is_some_and(|m| !m[i]) {
                     return;
                 }
                 for k in from..spp {
@@ -503,7 +503,7 @@ pub fn speedup(job: &SpeedupJob, report: &mut dyn std::io::Write) -> Result<()> 
                 .collect::<attend_scene::Result<Vec<_>>>()?,
             judged
                 .iter()
-                .flat_map(|j| seeds.iter().map(|_| Some(j.curve_pixels.clone())))
+                .flat_map(|j| seeds.iter().map(|_| Some(&j.curve_pixels[..])))
                 .collect(),
         );
         let budget = (spp * n as f64).round() as u64;

@@ -92,11 +92,10 @@ impl Maps {
     }
 }
 
-#[cfg(test)]
 impl Maps {
-    /// Maps for unit tests: `object` ids on a still surface at depth 1, every pixel's
-    /// motion known and zero, importance 1, no boundaries.
-    pub(crate) fn flat(width: usize, height: usize, object: Vec<u32>) -> Self {
+    /// Maps of a still frame: `object` ids on a surface at depth 1, every pixel's motion
+    /// known and zero, importance 1, no boundaries (for tests and synthetic inputs).
+    pub fn flat(width: usize, height: usize, object: Vec<u32>) -> Self {
         let n = width * height;
         Self {
             width,

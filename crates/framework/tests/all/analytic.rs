@@ -347,17 +347,7 @@ fn motion_blur_keeps_a_plain_frame_plain() {
     use attend_framework::blur::motion_blur;
     let (w, h) = (40usize, 30usize);
     let n = w * h;
-    let mut maps = Maps {
-        width: w,
-        height: h,
-        object: vec![0; n],
-        depth: vec![1.0; n],
-        motion: vec![[0.0; 2]; n],
-        motion_known: vec![true; n],
-        previous_depth: vec![Some(1.0); n],
-        task: vec![1.0; n],
-        boundary: vec![false; n],
-    };
+    let mut maps = Maps::flat(w, h, vec![0; n]);
     // A block moving fast to the right over a still background.
     for y in 10..20 {
         for x in 5..15 {
@@ -378,17 +368,7 @@ fn motion_blur_preserves_energy_and_leaves_still_images_alone() {
     use attend_framework::Maps;
     use attend_framework::blur::motion_blur;
     let (w, h) = (40usize, 30usize);
-    let mut maps = Maps {
-        width: w,
-        height: h,
-        object: vec![0; w * h],
-        depth: vec![1.0; w * h],
-        motion: vec![[0.0; 2]; w * h],
-        motion_known: vec![true; w * h],
-        previous_depth: vec![Some(1.0); w * h],
-        task: vec![1.0; w * h],
-        boundary: vec![false; w * h],
-    };
+    let mut maps = Maps::flat(w, h, vec![0; w * h]);
     let mut px = vec![[0.1f32; 3]; w * h];
     px[15 * w + 20] = [5.0, 4.0, 3.0];
     assert_eq!(motion_blur(&px, &maps, 1.0), px, "no motion, no blur");
@@ -422,17 +402,7 @@ fn motion_blur_sources_are_all_a_region_depends_on() {
     use attend_framework::blur::{motion_blur, sources};
     let (w, h) = (48usize, 36usize);
     let n = w * h;
-    let mut maps = Maps {
-        width: w,
-        height: h,
-        object: vec![0; n],
-        depth: vec![1.0; n],
-        motion: vec![[0.0; 2]; n],
-        motion_known: vec![true; n],
-        previous_depth: vec![Some(1.0); n],
-        task: vec![1.0; n],
-        boundary: vec![false; n],
-    };
+    let mut maps = Maps::flat(w, h, vec![0; n]);
     let hash = |i: usize, k: u64| {
         let mut z = (i as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ k;
         z = (z ^ (z >> 31)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
