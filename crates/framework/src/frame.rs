@@ -814,8 +814,14 @@ impl FrameState<'_> {
         self.round += 1;
         self.pool.recycle(list);
         if self.budget.used == before {
-            // A round that takes no sample would be followed by the same round forever.
-            self.stop = Some(Stop::Exhausted);
+            // A round that takes no sample would be followed by the same round forever —
+            // unless a limit was reached since the round began (a deadline passing while
+            // it chose its samples), which is then why the frame stops.
+            if self.budget.left() > 0 {
+                self.stop = Some(Stop::Exhausted);
+            } else {
+                self.stop = self.budget.spent;
+            }
             return false;
         }
         true
