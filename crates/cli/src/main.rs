@@ -120,6 +120,10 @@ enum Command {
         /// Clamp each sample's luminance (fireflies); off by default.
         #[arg(long, allow_hyphen_values = true)]
         clamp: Option<f32>,
+        /// How the path's numbers are drawn: owen (every pixel independent, white-noise
+        /// error) or blue-noise (neighbouring pixels' samples apart: a finer grain).
+        #[arg(long, value_enum, default_value_t = SamplerArg::Owen)]
+        sampler: SamplerArg,
     },
     /// Render a shot's frames with the perceptual framework (task map + CSF driving the
     /// path tracer's refinement), or with `--mode uniform` as the baseline.
@@ -288,6 +292,24 @@ enum Command {
         #[arg(long, visible_alias = "output", default_value = "preview.png")]
         out: PathBuf,
     },
+}
+
+/// `still --sampler`.
+#[derive(Clone, Copy, clap::ValueEnum)]
+enum SamplerArg {
+    /// Blue-noise error across pixels.
+    BlueNoise,
+    /// Independent pixels (the default).
+    Owen,
+}
+
+impl From<SamplerArg> for attend_trace::Sampler {
+    fn from(s: SamplerArg) -> Self {
+        match s {
+            SamplerArg::BlueNoise => Self::BlueNoise,
+            SamplerArg::Owen => Self::Owen,
+        }
+    }
 }
 
 /// `still --stimuli`.
@@ -702,6 +724,7 @@ fn run(cli: Cli) -> Result<()> {
             exposure,
             max_depth,
             clamp,
+            sampler,
         } => {
             if maps && quality.as_deref() != Some("sq") {
                 bail!("--maps writes the SQ mask: it needs --quality sq");
@@ -746,6 +769,7 @@ fn run(cli: Cli) -> Result<()> {
                 seed,
                 max_depth,
                 clamp,
+                sampler: sampler.into(),
                 ..TraceSettings::default()
             };
             let start = Instant::now();

@@ -10,7 +10,7 @@ use rayon::prelude::*;
 use crate::accel::{MeshBvhs, SceneBvh};
 use crate::bsdf::{Bsdf, Frame};
 use crate::lights::{AreaLight, Lights};
-use crate::sampler::{SampleKey, SampleStream};
+use crate::sampler::{SampleKey, SampleStream, Sampler};
 use crate::{Camera, Hit, RayQuery};
 
 /// Longest path, in segments including the camera ray (Mitsuba's `max_depth`); the
@@ -32,6 +32,11 @@ pub const SHADOW_EPSILON: f32 = 1e-4;
 const DIMS_PER_VERTEX: u32 = 9;
 /// Dimensions used by the camera (subpixel position).
 const CAMERA_DIMS: u32 = 2;
+/// Dimensions drawn as blue noise under [`Sampler::BlueNoise`]: the camera's and the
+/// first two vertices' (direct light where the camera ray lands, the bounce from there,
+/// and direct light where it lands), which make most of a path's variance in a lit
+/// interior; later vertices add little, and what they add would stay white anyway.
+pub const BLUE_NOISE_DIMS: u32 = CAMERA_DIMS + 2 * DIMS_PER_VERTEX;
 
 /// How paths are traced.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -44,6 +49,8 @@ pub struct TraceSettings {
     pub rr_depth: u32,
     /// Clamp each sample's radiance to this luminance (fireflies); `None` = no clamp.
     pub clamp: Option<f32>,
+    /// How the numbers are drawn.
+    pub sampler: Sampler,
 }
 
 impl Default for TraceSettings {
@@ -53,6 +60,7 @@ impl Default for TraceSettings {
             max_depth: DEFAULT_MAX_DEPTH,
             rr_depth: DEFAULT_RR_DEPTH,
             clamp: None,
+            sampler: Sampler::default(),
         }
     }
 }
@@ -298,7 +306,11 @@ impl<'a> PathTracer<'a> {
 
     fn sample_through(&self, x: u32, y: u32, pos: Option<Vec2>, index: u32) -> PixelSample {
         let pixel = y * self.camera.size[0] + x;
-        let mut s = self.key(pixel, index).stream();
+        let key = self.key(pixel, index);
+        let mut s = match self.settings.sampler {
+            Sampler::Owen => key.stream(),
+            Sampler::BlueNoise => key.stream_blue(x, y, BLUE_NOISE_DIMS),
+        };
         let (jx, jy) = s.next_2d();
         let pos = pos.unwrap_or(Vec2::new(x as f32 + jx, y as f32 + jy));
         let (o, d) = self.camera.ray(pos);

@@ -27,6 +27,7 @@
 #![deny(missing_docs)]
 
 pub mod accel;
+pub mod blue_noise;
 pub mod bsdf;
 mod camera;
 pub mod integrator;
@@ -39,6 +40,7 @@ pub use accel::{MeshBvhs, SceneBvh};
 pub use camera::Camera;
 pub use integrator::{PathTracer, PixelSample, PrimaryHit, RenderedImage, TraceSettings};
 pub use preview::preview;
+pub use sampler::Sampler;
 
 use glam::Vec3;
 

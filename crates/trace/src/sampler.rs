@@ -13,6 +13,8 @@
 //! seeds come from a counter-based hash (Murmur3's 64-bit finaliser chained over the
 //! key).
 
+use crate::blue_noise;
+
 /// Identifies one pixel sample.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
 pub struct SampleKey {
@@ -123,8 +125,7 @@ fn sobol_second_reversed(i: u32) -> u32 {
 }
 
 /// Sobol's second dimension at index `i`, as a 32-bit binary fraction.
-#[cfg(test)]
-fn sobol_second(i: u32) -> u32 {
+pub(crate) fn sobol_second_of(i: u32) -> u32 {
     sobol_second_reversed(i).reverse_bits()
 }
 
@@ -134,16 +135,61 @@ fn unit(x: u32) -> f32 {
     (x >> 8) as f32 * (1.0 / (1u32 << 24) as f32)
 }
 
+/// How a path's numbers are drawn.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum Sampler {
+    /// Every pixel its own Owen-scrambled Sobol sequence: pixels independent, so the
+    /// error of few samples is white noise across the image.
+    #[default]
+    Owen,
+    /// The first dimensions (see [`SampleKey::stream_blue`]) share one Owen-scrambled
+    /// Sobol sequence per 64 × 64 tile, each pixel's digitally shifted (its leading
+    /// digits flipped) by its texel of the [`blue_noise`](crate::blue_noise) mask:
+    /// neighbouring pixels then take points far apart, so the error of a few samples a
+    /// pixel moves toward high spatial frequencies, a finer grain to the eye (after
+    /// Georgiev & Fajardo 2016's dithered sampling, which shifts modulo 1). A digital
+    /// shift keeps every stratification of the pixel's own samples, so its variance is
+    /// the same as under [`Sampler::Owen`] (a toroidal shift measured 4–5 % more
+    /// relMSE). Later dimensions are drawn as by [`Sampler::Owen`].
+    BlueNoise,
+}
+
+/// Texels between the mask positions of consecutive blue-noise dimensions: multiples of
+/// (13, 28) up to the 23rd lie at least 11.7 texels apart on the 64-texel torus (found
+/// by search), beyond the few texels over which blue noise is correlated, so that the
+/// draws of one pixel stay independent of each other.
+const DIMENSION_STEP: [u32; 2] = [13, 28];
+
 impl SampleKey {
-    /// A stream of numbers for this sample.
+    /// A stream of numbers for this sample, every dimension drawn as by
+    /// [`Sampler::Owen`].
     #[inline]
     pub fn stream(&self) -> SampleStream {
         let a = fmix64(self.seed ^ GOLDEN);
         SampleStream {
             base: fmix64(a ^ ((self.frame as u64) << 32 | self.pixel as u64)),
+            shared: 0,
+            texel: [0, 0],
+            blue_dims: 0,
             index_reversed: self.index.reverse_bits(),
             dim: 0,
         }
+    }
+
+    /// A stream whose dimensions below `dims` are drawn as by [`Sampler::BlueNoise`], for
+    /// the pixel at column `x` and row `y` (the pixel this key names).
+    #[inline]
+    pub fn stream_blue(&self, x: u32, y: u32, dims: u32) -> SampleStream {
+        let mut s = self.stream();
+        s.shared = fmix64(fmix64(self.seed ^ GOLDEN.rotate_left(17)) ^ self.frame as u64);
+        // The mask's alignment moves with the seed and the frame, so that renders with
+        // other seeds, and consecutive frames, do not repeat one pattern.
+        s.texel = [
+            x.wrapping_add(s.shared as u32 % blue_noise::SIZE as u32),
+            y.wrapping_add((s.shared >> 32) as u32 % blue_noise::SIZE as u32),
+        ];
+        s.blue_dims = dims;
+        s
     }
 
     /// The `dim`-th number of this sample drawn alone (as [`SampleStream::next_1d`]), in
@@ -160,42 +206,69 @@ impl SampleKey {
 pub struct SampleStream {
     /// Hash of (seed, frame, pixel): the pixel's scrambles.
     base: u64,
+    /// Hash of (seed, frame): the scrambles the pixels of a tile share in blue-noise
+    /// dimensions.
+    shared: u64,
+    /// The pixel's position on the mask (before a dimension's own step).
+    texel: [u32; 2],
+    /// Dimensions below this are blue noise.
+    blue_dims: u32,
     /// The sample's number within its pixel, bit-reversed.
     index_reversed: u32,
     dim: u32,
 }
 
 impl SampleStream {
-    /// Hash of the draw at the current dimension: the seeds of its index shuffle (low
-    /// half) and of its first coordinate's scramble (high half).
+    /// Hash of the draw at the current dimension — the seeds of its index shuffle (low
+    /// half) and of its first coordinate's scramble (high half) — and the digits its
+    /// coordinates then flip (exclusive or, 32-bit fractions; none outside blue-noise
+    /// dimensions).
     #[inline(always)]
-    fn seeds(&self) -> u64 {
-        fmix64(self.base ^ (self.dim as u64 + 1).wrapping_mul(GOLDEN))
+    fn seeds(&self) -> (u64, [u32; 2]) {
+        let salt = (self.dim as u64 + 1).wrapping_mul(GOLDEN);
+        if self.dim >= self.blue_dims {
+            return (fmix64(self.base ^ salt), [0, 0]);
+        }
+        let [x, y] =
+            [0, 1].map(|a| self.texel[a].wrapping_add(self.dim.wrapping_mul(DIMENSION_STEP[a])));
+        let size = blue_noise::SIZE as u32;
+        let tile = ((y / size) as u64) << 32 | (x / size) as u64;
+        let [dx, dy] = blue_noise::texel(x, y);
+        // The mask sets the first 16 digits flipped; the rest are the pixel's own, lest
+        // a draw that magnifies part of its interval (a light among many, then a point
+        // on it) read digits the whole tile shares.
+        let own = fmix64(self.base ^ salt);
+        (
+            fmix64(fmix64(self.shared ^ tile) ^ salt),
+            [
+                (dx as u32) << 16 | own as u32 >> 16,
+                (dy as u32) << 16 | (own >> 48) as u32,
+            ],
+        )
     }
 
     /// The next number in [0, 1): one stratified dimension.
     #[inline]
     pub fn next_1d(&mut self) -> f32 {
-        let h = self.seeds();
+        let (h, flip) = self.seeds();
         self.dim += 1;
         // The shuffled index i = owen(index), and the van der Corput point of i, owen-
         // scrambled: owen(reverse(i)) = reverse(laine_karras(i)).
         let i = owen_of_reversed(self.index_reversed, h as u32);
-        unit(laine_karras(i, (h >> 32) as u32).reverse_bits())
+        unit(laine_karras(i, (h >> 32) as u32).reverse_bits() ^ flip[0])
     }
 
     /// Two numbers, stratified together (a 2-D Sobol point): for a pixel position, a
     /// point on a light, a direction.
     #[inline]
     pub fn next_2d(&mut self) -> (f32, f32) {
-        let h = self.seeds();
+        let (h, flip) = self.seeds();
         let g = fmix64(h ^ GOLDEN);
         self.dim += 2;
         let i = owen_of_reversed(self.index_reversed, h as u32);
-        (
-            unit(laine_karras(i, (h >> 32) as u32).reverse_bits()),
-            unit(laine_karras(sobol_second_reversed(i), g as u32).reverse_bits()),
-        )
+        let x = laine_karras(i, (h >> 32) as u32).reverse_bits();
+        let y = laine_karras(sobol_second_reversed(i), g as u32).reverse_bits();
+        (unit(x ^ flip[0]), unit(y ^ flip[1]))
     }
 
     /// The next number in [0, 1) where `used`; else 0, its dimension passed over
@@ -352,11 +425,11 @@ mod tests {
     #[test]
     fn sobol_second_dimension() {
         let first: Vec<f64> = (0..8)
-            .map(|i| sobol_second(i) as f64 / 2f64.powi(32))
+            .map(|i| sobol_second_of(i) as f64 / 2f64.powi(32))
             .collect();
         assert_eq!(first, [0.0, 0.5, 0.75, 0.25, 0.625, 0.125, 0.375, 0.875]);
         for i in (0..1u32 << 16).chain([u32::MAX, 0x8000_0001, 0xdead_beef]) {
-            assert_eq!(sobol_second(i), sobol_second_bits(i, 0), "index {i}");
+            assert_eq!(sobol_second_of(i), sobol_second_bits(i, 0), "index {i}");
         }
     }
 
@@ -381,6 +454,83 @@ mod tests {
                 / n as f64
                 / (1.0 / 12.0);
             assert!(r.abs() < 4.0 / (n as f64).sqrt(), "{a:?} vs {b:?}: r = {r}");
+        }
+    }
+}
+
+#[cfg(test)]
+mod blue_tests {
+    use super::*;
+
+    /// Low-frequency power (radius ≤ n/8) of the phases `v(x, y)` over an n × n grid,
+    /// as a fraction of white noise's.
+    fn low_power(n: usize, v: impl Fn(u32, u32) -> f32) -> f64 {
+        let phases: Vec<f64> = (0..n * n)
+            .map(|t| v((t % n) as u32, (t / n) as u32) as f64)
+            .collect();
+        crate::blue_noise::low_frequency_power(&phases, n, n / 8)
+    }
+
+    fn draw(blue: bool, x: u32, y: u32, index: u32, dim: u32) -> (f32, f32) {
+        let key = SampleKey {
+            seed: 3,
+            frame: 2,
+            pixel: y * 64 + x,
+            index,
+        };
+        let mut s = if blue {
+            key.stream_blue(x, y, 20)
+        } else {
+            key.stream()
+        };
+        s.at(dim);
+        s.next_2d()
+    }
+
+    /// Blue noise: over 64 × 64 pixels, the first coordinate of a blue-noise draw has at
+    /// low frequencies (up to 8 cycles across) a small part of the power that
+    /// independent pixels give (measured: 0.13–0.28 of white noise's, against 0.79–1.29
+    /// for independent pixels), for each of the first samples and several dimensions.
+    #[test]
+    fn blue_noise_draws_are_blue_across_pixels() {
+        for index in 0..4 {
+            for dim in [0u32, 2, 11] {
+                let blue = low_power(64, |x, y| draw(true, x, y, index, dim).0);
+                let white = low_power(64, |x, y| draw(false, x, y, index, dim).0);
+                assert!(
+                    blue < 0.4 && white > 0.5,
+                    "sample {index}, dim {dim}: {blue} against {white}"
+                );
+            }
+        }
+    }
+
+    /// A pixel's blue-noise draws keep every stratification of its own samples (the
+    /// digital shift carries elementary intervals onto elementary intervals), and
+    /// dimensions past the blue ones are drawn exactly as without them.
+    #[test]
+    fn blue_noise_draws_keep_every_stratification() {
+        for (x, y) in [(0u32, 0u32), (17, 5), (63, 40)] {
+            for dim in [0u32, 2, 11] {
+                for k in 0..=8u32 {
+                    let n = 1u32 << k;
+                    let points: Vec<(f32, f32)> =
+                        (0..n).map(|i| draw(true, x, y, i, dim)).collect();
+                    for a in 0..=k {
+                        let (nx, ny) = (1u32 << a, 1u32 << (k - a));
+                        let mut seen = vec![false; n as usize];
+                        for &(u, v) in &points {
+                            let cell =
+                                (v * ny as f32) as usize * nx as usize + (u * nx as f32) as usize;
+                            assert!(!seen[cell], "two of {n} in one {nx}×{ny} box");
+                            seen[cell] = true;
+                        }
+                    }
+                }
+            }
+            for index in 0..8 {
+                assert_eq!(draw(true, x, y, index, 20), draw(false, x, y, index, 20));
+            }
         }
     }
 }
