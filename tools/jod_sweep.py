@@ -7,6 +7,8 @@ FovVideoVDP's JOD fixating the task object (tools/fovvdp.py). Prints means over 
     python3 tools/jod_sweep.py SHOT FRAME REF.exr FIX_X FIX_Y SPP[,SPP...] SEEDS OUT_DIR
 
 SHOT may be builtin:demo. Frames are rendered into OUT_DIR (and reused if there).
+ATTEND names the binary (default: target/release/attend); ATTEND_RENDER_ARGS adds
+arguments to every `attend render`, e.g. "--sampler blue-noise".
 Needs numpy, openexr, and for the JOD the packages of tools/fovvdp.py.
 """
 import os
@@ -19,6 +21,7 @@ import OpenEXR
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 ATTEND = os.environ.get("ATTEND", os.path.join(HERE, "..", "target", "release", "attend"))
+EXTRA = os.environ.get("ATTEND_RENDER_ARGS", "").split()
 RELMSE_EPSILON = 0.01
 
 
@@ -63,7 +66,7 @@ def main():
                 if not os.path.exists(exr):
                     subprocess.run(
                         [ATTEND, "render", shot, "--frames", f"{frame}..{frame + 1}", "--samples-per-frame",
-                         str(round(spp * w * h)), "--mode", mode, "--seed", str(seed), "--maps", "--out", d],
+                         str(round(spp * w * h)), "--mode", mode, "--seed", str(seed), "--maps", "--out", d, *EXTRA],
                         check=True, capture_output=True)
                 maps = os.path.join(d, "maps", f"frame_{frame:04d}.exr")
                 if region is None and mode == "task":

@@ -121,9 +121,10 @@ enum Command {
         #[arg(long, allow_hyphen_values = true)]
         clamp: Option<f32>,
         /// How the path's numbers are drawn: owen (every pixel independent, white-noise
-        /// error) or blue-noise (neighbouring pixels' samples apart: a finer grain).
-        #[arg(long, value_enum, default_value_t = SamplerArg::Owen)]
-        sampler: SamplerArg,
+        /// error) or blue-noise (neighbouring pixels' samples apart: a finer grain);
+        /// replaces the shot's `sampler` (default: owen).
+        #[arg(long, value_enum)]
+        sampler: Option<SamplerArg>,
     },
     /// Render a shot's frames with the perceptual framework (task map + CSF driving the
     /// path tracer's refinement), or with `--mode uniform` as the baseline.
@@ -212,6 +213,10 @@ enum Command {
         /// How --importance combines with the task map: multiply it, or replace it.
         #[arg(long, value_enum, default_value = "multiply", requires = "importance")]
         importance_combine: CombineArg,
+        /// How the path's numbers are drawn (replaces the shot's `sampler`): owen or
+        /// blue-noise.
+        #[arg(long, value_enum)]
+        sampler: Option<SamplerArg>,
     },
     /// Benchmarks. `speedup`: the samples and seconds plain equal-spp rendering needs to
     /// match the task objects' error the task mode reaches, with the uniform, adaptive
@@ -257,6 +262,10 @@ enum Command {
         /// mode are always measured: the saving is between them).
         #[arg(long, value_enum, value_delimiter = ',')]
         skip: Vec<SkipArg>,
+        /// How the path's numbers are drawn, in every mode and the reference (replaces
+        /// the shot's `sampler`): owen or blue-noise.
+        #[arg(long, value_enum)]
+        sampler: Option<SamplerArg>,
     },
     /// Perceptual judges against a reference from any renderer: relMSE, FLIP and
     /// ColorVideoVDP on the whole frame, the task objects dilated by 1° and the rest.
@@ -303,7 +312,7 @@ enum SamplerArg {
     Owen,
 }
 
-impl From<SamplerArg> for attend_trace::Sampler {
+impl From<SamplerArg> for attend_scene::SamplerSpec {
     fn from(s: SamplerArg) -> Self {
         match s {
             SamplerArg::BlueNoise => Self::BlueNoise,
@@ -769,7 +778,7 @@ fn run(cli: Cli) -> Result<()> {
                 seed,
                 max_depth,
                 clamp,
-                sampler: sampler.into(),
+                sampler: attend_pipeline::sampler_of(sampler.map_or(shot.sampler, Into::into)),
                 ..TraceSettings::default()
             };
             let start = Instant::now();
@@ -891,6 +900,7 @@ fn run(cli: Cli) -> Result<()> {
             report,
             importance,
             importance_combine,
+            sampler,
         } => {
             let importance = match importance {
                 Some(path) => Some((
@@ -907,6 +917,9 @@ fn run(cli: Cli) -> Result<()> {
             };
             if let Some(size) = size {
                 shot.resolution = size;
+            }
+            if let Some(s) = sampler {
+                shot.sampler = s.into();
             }
             if keyframe_every.is_some() {
                 shot.budget.keyframe_every = keyframe_every;
@@ -1162,15 +1175,19 @@ fn run(cli: Cli) -> Result<()> {
             seconds_per_frame,
             frames,
             skip,
+            sampler,
         } => {
             if which == BenchArg::FrameTime {
                 if !skip.is_empty() {
                     bail!("--skip is speedup's: frame-time measures one mode");
                 }
-                let shot = match shot {
+                let mut shot = match shot {
                     Some(f) => open(&f)?,
                     None => demo_shot(),
                 };
+                if let Some(s) = sampler {
+                    shot.sampler = s.into();
+                }
                 let job = bench::FrameTimeJob {
                     shot: &shot,
                     frames: frames.unwrap_or(0..12.min(shot.frames.count)),
@@ -1196,6 +1213,9 @@ fn run(cli: Cli) -> Result<()> {
             };
             if let Some(size) = size {
                 shot.resolution = size;
+            }
+            if let Some(s) = sampler {
+                shot.sampler = s.into();
             }
             let frames = match (frame, frames) {
                 (_, Some(frames)) => frames,

@@ -536,6 +536,7 @@ pub fn demo_shot() -> Shot {
         },
         budget: crate::shot::BudgetSpec::default(),
         model: crate::shot::ModelSpec::default(),
+        sampler: crate::shot::SamplerSpec::default(),
     }
 }
 

@@ -103,8 +103,9 @@ impl Scene {
 impl crate::Shot {
     /// Fingerprints of what the shot's frames depend on besides its budget, named as a
     /// message to the user would name them: the scene (with what the shot adds to it),
-    /// the camera, the frames' timing (fps and start), the viewing conditions, the task and the model.
-    pub fn fingerprints(&self) -> [(&'static str, u64); 6] {
+    /// the camera, the frames' timing (fps and start), the viewing conditions, the task, the
+    /// model and the sampler.
+    pub fn fingerprints(&self) -> [(&'static str, u64); 7] {
         let of = |v: &dyn fmt::Debug| {
             let mut f = Fingerprint(FnvHasher::default());
             f.text(v);
@@ -118,6 +119,7 @@ impl crate::Shot {
             ("viewing", of(&self.viewing)),
             ("task", of(&self.task.importance)),
             ("model", of(&self.model)),
+            ("sampler", of(&self.sampler)),
         ]
     }
 }

@@ -41,7 +41,7 @@ use std::path::Path;
 pub use error::{Result, SceneError};
 pub use eval::{CameraView, Emitter, Instance, PlacedLight, SceneAt, luminance};
 pub use model::*;
-pub use shot::{BudgetSpec, CameraRig, Frames, ModelSpec, Shot, ViewingSpec};
+pub use shot::{BudgetSpec, CameraRig, Frames, ModelSpec, SamplerSpec, Shot, ViewingSpec};
 pub use task::{Importance, Task};
 
 /// Loads a scene file (`.gltf`, `.glb` or `.obj`, or a `.zip` holding one), chosen by

@@ -186,6 +186,20 @@ pub struct Shot {
     pub budget: BudgetSpec,
     /// The perceptual model that drives refinement.
     pub model: ModelSpec,
+    /// How the path tracer draws its numbers (`sampler`).
+    pub sampler: SamplerSpec,
+}
+
+/// How the path tracer draws its numbers (`sampler`; the path tracer's `Sampler`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum SamplerSpec {
+    /// Every pixel its own Owen-scrambled Sobol sequence: white-noise error.
+    #[default]
+    Owen,
+    /// Neighbouring pixels' samples kept apart by a blue-noise mask: the error of a few
+    /// samples a pixel moves to high spatial frequencies, a finer grain.
+    BlueNoise,
 }
 
 /// Which model a shot's `[model]` section starts from.
@@ -408,6 +422,7 @@ impl Shot {
             task,
             budget: BudgetSpec::default(),
             model: ModelSpec::default(),
+            sampler: SamplerSpec::default(),
         }
     }
 
@@ -508,6 +523,7 @@ impl Shot {
             task,
             budget,
             model,
+            sampler: raw.sampler.unwrap_or_default(),
         })
     }
 
@@ -712,6 +728,7 @@ struct RawShot {
     task: Option<TaskSpec>,
     budget: Option<RawBudget>,
     model: Option<ModelSpec>,
+    sampler: Option<SamplerSpec>,
 }
 
 #[derive(Deserialize)]

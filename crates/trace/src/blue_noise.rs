@@ -1,11 +1,12 @@
 //! A tileable mask of 2-D blue noise: 64 × 64 texels, each a point of [0, 1)², placed so
-//! that neighbouring texels hold points far apart (Georgiev & Fajardo 2016, "Blue-noise
-//! dithered sampling", SIGGRAPH talk: swaps that lower a Gaussian energy over both
-//! distances). The set of points is a (0, 12, 2)-net (Sobol's first 4096 points), so
-//! every channel is exactly uniform over the mask; only where each point sits is
-//! optimised. The sampler shifts a shared sequence by it (see [`crate::sampler`]), which
-//! moves the error of a few samples per pixel to high spatial frequencies, where the eye
-//! is least sensitive.
+//! that texels holding nearby points lie far apart (after Georgiev & Fajardo 2016,
+//! "Blue-noise dithered sampling", SIGGRAPH talk: swaps that lower a Gaussian energy over
+//! both distances, here with kernels narrow in the points as well, see
+//! [`SIGMA_VALUE`]). The set of points is a (0, 12, 2)-net (Sobol's first 4096 points),
+//! so every channel is exactly uniform over the mask; only where each point sits is
+//! optimised. [`crate::sampler::Sampler::BlueNoise`] flips a shared sequence's leading
+//! digits by it, which moves the error of a few samples per pixel toward high spatial
+//! frequencies, where the eye is least sensitive.
 //!
 //! The mask is generated once ([`generate`], by `cargo run --release -p attend-trace
 //! --example blue_noise_mask`) and stored in `blue_noise_64.bin`: 4096 texels, row by
@@ -187,7 +188,7 @@ mod tests {
             let (nx, ny) = (1usize << a, 1usize << (12 - a));
             let mut seen = vec![false; SIZE * SIZE];
             for v in MASK.iter() {
-                let cell = (v[1] as usize * ny >> 16) * nx + (v[0] as usize * nx >> 16);
+                let cell = ((v[1] as usize * ny) >> 16) * nx + ((v[0] as usize * nx) >> 16);
                 assert!(!seen[cell], "two points in one {nx}×{ny} box");
                 seen[cell] = true;
             }

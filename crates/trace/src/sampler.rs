@@ -12,6 +12,11 @@
 //! of rounds; draws of different dimensions are independent, and so are pixels. The
 //! seeds come from a counter-based hash (Murmur3's 64-bit finaliser chained over the
 //! key).
+//!
+//! [`Sampler::BlueNoise`] keeps all of that for each pixel but makes neighbouring pixels
+//! dependent in the first dimensions ([`SampleKey::stream_blue`]): they share a sequence,
+//! each pixel's digits flipped by its texel of a blue-noise mask, so that the error of a
+//! few samples per pixel is spread toward high spatial frequencies.
 
 use crate::blue_noise;
 

@@ -341,3 +341,29 @@ fn model_section_selects_the_paper_or_any_term() {
         assert!(e.contains(needle) && e.contains("test.toml"), "{body}: {e}");
     }
 }
+
+/// The `sampler` key: owen by default, blue-noise where asked, an error naming the key
+/// and the values it takes otherwise; and a changed sampler changes the shot's
+/// fingerprints (a checkpoint of one must not resume the other).
+#[test]
+fn sampler_key_chooses_the_path_tracers_numbers() {
+    use attend_scene::SamplerSpec;
+    let base = "scene = \"builtin:office\"\n";
+    let owen = shot(base).unwrap();
+    assert_eq!(owen.sampler, SamplerSpec::Owen);
+    let blue = shot(&format!("sampler = \"blue-noise\"\n{base}")).unwrap();
+    assert_eq!(blue.sampler, SamplerSpec::BlueNoise);
+    assert_eq!(
+        shot(&format!("sampler = \"owen\"\n{base}"))
+            .unwrap()
+            .sampler,
+        SamplerSpec::Owen
+    );
+    let named = |s: &attend_scene::Shot| s.fingerprints().into_iter().find(|f| f.0 == "sampler");
+    assert_ne!(named(&owen), named(&blue));
+    let e = err(&format!("sampler = \"sobol\"\n{base}"));
+    assert!(
+        e.contains("sobol") && e.contains("blue-noise") && e.contains("test.toml"),
+        "{e}"
+    );
+}

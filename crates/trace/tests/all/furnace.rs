@@ -2,7 +2,7 @@
 
 use attend_scene::shapes::{cuboid, lathe, quad};
 use attend_scene::{CameraView, Environment, LocalTransform, Material, Scene};
-use attend_trace::{Camera, MeshBvhs, PathTracer, RenderedImage, TraceSettings};
+use attend_trace::{Camera, MeshBvhs, PathTracer, RenderedImage, Sampler, TraceSettings};
 use glam::{Vec2, Vec3};
 
 fn render(
@@ -197,22 +197,26 @@ fn many_lights_chosen_by_place() {
     }
     // Straight down at the origin with a 1-cm footprint.
     let view = CameraView::look_at(Vec3::Y * 0.5, Vec3::ZERO, Vec3::Z, 0.02).unwrap();
-    let img = render(
-        &s,
-        view,
-        [8, 8],
-        256,
-        TraceSettings {
-            max_depth: 2,
-            ..TraceSettings::default()
-        },
-    );
-    let lum: Vec<f32> = img.pixels.iter().map(|c| c.x).collect();
-    let (m, se) = stats(&lum);
-    assert!(
-        (m - expected).abs() < 4.0 * se + 0.005 * expected,
-        "radiance {m} ± {se}, expected {expected}"
-    );
+    // Both samplers: the blue-noise one moves where the error lies, not the mean.
+    for sampler in [Sampler::Owen, Sampler::BlueNoise] {
+        let img = render(
+            &s,
+            view,
+            [8, 8],
+            256,
+            TraceSettings {
+                max_depth: 2,
+                sampler,
+                ..TraceSettings::default()
+            },
+        );
+        let lum: Vec<f32> = img.pixels.iter().map(|c| c.x).collect();
+        let (m, se) = stats(&lum);
+        assert!(
+            (m - expected).abs() < 4.0 * se + 0.005 * expected,
+            "{sampler:?}: radiance {m} ± {se}, expected {expected}"
+        );
+    }
 }
 
 /// Inside a closed box whose walls all emit Le and reflect with albedo a, radiance is
@@ -325,7 +329,7 @@ fn closed_emitting_enclosure() {
 fn bit_identical_for_one_and_two_threads() {
     let shot = attend_scene::demo::demo_shot();
     let view = shot.camera_at(0.5).unwrap();
-    let run = |threads| {
+    let run = |threads, sampler| {
         rayon::ThreadPoolBuilder::new()
             .num_threads(threads)
             .build()
@@ -338,21 +342,28 @@ fn bit_identical_for_one_and_two_threads() {
                     3,
                     TraceSettings {
                         seed: 9,
+                        sampler,
                         ..TraceSettings::default()
                     },
                 )
             })
     };
-    let (one, two) = (run(1), run(2));
     let bits = |img: &RenderedImage| {
         img.pixels
             .iter()
             .flat_map(|c| c.to_array().map(f32::to_bits))
             .collect::<Vec<u32>>()
     };
-    assert_eq!(bits(&one), bits(&two));
-    assert_eq!(one.rays, two.rays);
-    assert!(one.pixels.iter().any(|c| c.max_element() > 0.0));
+    for sampler in [Sampler::Owen, Sampler::BlueNoise] {
+        let (one, two) = (run(1, sampler), run(2, sampler));
+        assert_eq!(bits(&one), bits(&two), "{sampler:?}");
+        assert_eq!(one.rays, two.rays);
+        assert!(one.pixels.iter().any(|c| c.max_element() > 0.0));
+    }
+    assert_ne!(
+        bits(&run(2, Sampler::Owen)),
+        bits(&run(2, Sampler::BlueNoise))
+    );
 }
 
 /// A diffuse sphere under a non-uniform environment map: at the point facing the camera
