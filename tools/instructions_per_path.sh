@@ -6,6 +6,8 @@
 #
 #   tools/instructions_per_path.sh BIN SCENE [W H LO HI]
 #   tools/instructions_per_path.sh target/release/attend ../shared/scenes/reference/cbox/cbox.gltf
+#
+# ATTEND_ARGS adds arguments to `attend still`, e.g. "--sampler blue-noise".
 set -euo pipefail
 bin=$1 scene=$2 w=${3:-160} h=${4:-120} lo=${5:-2} hi=${6:-10}
 out=$(mktemp -d)
@@ -13,7 +15,7 @@ trap 'rm -rf "$out"' EXIT
 count() {
     RAYON_NUM_THREADS=1 valgrind --tool=cachegrind --cache-sim=no \
         --cachegrind-out-file="$out/cg" "$bin" still "$scene" --spp "$1" \
-        --size "${w}x$h" --seed 1 --out "$out/img.exr" 2>&1 |
+        --size "${w}x$h" --seed 1 --out "$out/img.exr" ${ATTEND_ARGS:-} 2>&1 |
         sed -n 's/.*I *refs: *//p' | tr -d ,
 }
 a=$(count "$lo")

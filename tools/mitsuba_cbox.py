@@ -8,6 +8,8 @@ the seconds, paths per second and channel means.
     DRJIT_LIBLLVM_PATH=/usr/lib/x86_64-linux-gnu/libLLVM-19.so MI_VARIANT=llvm_ad_rgb \
         python3 tools/mitsuba_cbox.py SPP independent|multijitter|ldsampler OUT.exr
 
+MI_RR_DEPTH sets where Russian roulette starts (default 5, Mitsuba's; 4 matches attend).
+
 The glTF's meshes (no node transforms in this file) go to PLY files in /tmp/mts, its
 materials become diffuse BSDFs, and the emissive quad a one-sided area emitter facing
 into the room (its other side lights only the void above). Then `attend eval compare
@@ -27,7 +29,10 @@ def acc(i):
     dt = {5126: np.float32, 5125: np.uint32, 5123: np.uint16}[a['componentType']]
     off = v.get('byteOffset', 0) + a.get('byteOffset', 0)
     return np.frombuffer(buf, dt, a['count'] * n, off).reshape(-1, n) if n > 1 else np.frombuffer(buf, dt, a['count'], off)
-scene = {'type': 'scene', 'integrator': {'type': 'path', 'max_depth': 18}}
+# Mitsuba starts Russian roulette at depth 5 by default, attend after 4 segments
+# (DEFAULT_RR_DEPTH): MI_RR_DEPTH=4 gives both paths of the same expected length.
+rr_depth = int(os.environ.get('MI_RR_DEPTH', '5'))
+scene = {'type': 'scene', 'integrator': {'type': 'path', 'max_depth': 18, 'rr_depth': rr_depth}}
 for node in g['nodes']:
     if 'mesh' not in node: continue
     m = g['meshes'][node['mesh']]
@@ -63,4 +68,4 @@ mi.render(sc, spp=4); dr.sync_thread()  # JIT warm-up
 t0 = time.time(); img = mi.render(sc, spp=spp); dr.eval(img); dr.sync_thread(); dt = time.time() - t0
 mi.Bitmap(img).write(out)
 a = np.array(img)
-print(f'{sampler} {spp} spp: {dt:.2f} s, {320*240*spp/dt/1e6:.3f} M paths/s, mean {a.reshape(-1,3).mean(0)}')
+print(f'{sampler} {spp} spp, rr_depth {rr_depth}: {dt:.2f} s, {320*240*spp/dt/1e6:.3f} M paths/s, mean {a.reshape(-1,3).mean(0)}')

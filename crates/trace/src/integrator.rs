@@ -10,7 +10,7 @@ use rayon::prelude::*;
 use crate::accel::{MeshBvhs, SceneBvh};
 use crate::bsdf::{Bsdf, Frame};
 use crate::lights::{AreaLight, Lights};
-use crate::sampler::{SampleKey, SampleStream, Sampler};
+use crate::sampler::{Draws, SampleKey, Sampler};
 use crate::{Camera, Hit, RayQuery};
 
 /// Longest path, in segments including the camera ray (Mitsuba's `max_depth`); the
@@ -190,6 +190,9 @@ impl<'a> PathTracer<'a> {
         }
     }
 
+    // Inlined into each sampler's copy of the path loop: out of line, the call and the
+    // returned struct cost 1 % of a path's instructions (Cornell box, valgrind).
+    #[inline(always)]
     fn surface(&self, hit: &Hit, dir: Vec3) -> Surface {
         let inst = &self.at.instances[hit.instance as usize];
         let mesh = &self.scene.meshes[inst.mesh];
@@ -307,14 +310,12 @@ impl<'a> PathTracer<'a> {
     fn sample_through(&self, x: u32, y: u32, pos: Option<Vec2>, index: u32) -> PixelSample {
         let pixel = y * self.camera.size[0] + x;
         let key = self.key(pixel, index);
-        let mut s = match self.settings.sampler {
-            Sampler::Owen => key.stream(),
-            Sampler::BlueNoise => key.stream_blue(x, y, BLUE_NOISE_DIMS),
+        let mut out = match self.settings.sampler {
+            Sampler::Owen => self.trace_from(x, y, pos, &mut key.stream()),
+            Sampler::BlueNoise => {
+                self.trace_from(x, y, pos, &mut key.stream_blue(x, y, BLUE_NOISE_DIMS))
+            }
         };
-        let (jx, jy) = s.next_2d();
-        let pos = pos.unwrap_or(Vec2::new(x as f32 + jx, y as f32 + jy));
-        let (o, d) = self.camera.ray(pos);
-        let mut out = self.trace(o, d, &mut s);
         if !out.radiance.is_finite() {
             out.radiance = Vec3::ZERO;
             out.invalid = true;
@@ -327,7 +328,16 @@ impl<'a> PathTracer<'a> {
         out
     }
 
-    fn trace(&self, mut o: Vec3, mut d: Vec3, s: &mut SampleStream) -> PixelSample {
+    /// The path through pixel (x, y): jittered by the sample's first two dimensions, or
+    /// through film position `pos` where given.
+    fn trace_from(&self, x: u32, y: u32, pos: Option<Vec2>, s: &mut impl Draws) -> PixelSample {
+        let (jx, jy) = s.next_2d();
+        let pos = pos.unwrap_or(Vec2::new(x as f32 + jx, y as f32 + jy));
+        let (o, d) = self.camera.ray(pos);
+        self.trace(o, d, s)
+    }
+
+    fn trace(&self, mut o: Vec3, mut d: Vec3, s: &mut impl Draws) -> PixelSample {
         let max = self.settings.max_depth;
         let mut out = PixelSample {
             radiance: Vec3::ZERO,

@@ -173,9 +173,6 @@ impl SampleKey {
         let a = fmix64(self.seed ^ GOLDEN);
         SampleStream {
             base: fmix64(a ^ ((self.frame as u64) << 32 | self.pixel as u64)),
-            shared: 0,
-            texel: [0, 0],
-            blue_dims: 0,
             index_reversed: self.index.reverse_bits(),
             dim: 0,
         }
@@ -184,17 +181,20 @@ impl SampleKey {
     /// A stream whose dimensions below `dims` are drawn as by [`Sampler::BlueNoise`], for
     /// the pixel at column `x` and row `y` (the pixel this key names).
     #[inline]
-    pub fn stream_blue(&self, x: u32, y: u32, dims: u32) -> SampleStream {
-        let mut s = self.stream();
-        s.shared = fmix64(fmix64(self.seed ^ GOLDEN.rotate_left(17)) ^ self.frame as u64);
+    pub fn stream_blue(&self, x: u32, y: u32, dims: u32) -> BlueNoiseStream {
+        let shared = fmix64(fmix64(self.seed ^ GOLDEN.rotate_left(17)) ^ self.frame as u64);
         // The mask's alignment moves with the seed and the frame, so that renders with
         // other seeds, and consecutive frames, do not repeat one pattern.
-        s.texel = [
-            x.wrapping_add(s.shared as u32 % blue_noise::SIZE as u32),
-            y.wrapping_add((s.shared >> 32) as u32 % blue_noise::SIZE as u32),
-        ];
-        s.blue_dims = dims;
-        s
+        let size = blue_noise::SIZE as u32;
+        BlueNoiseStream {
+            own: self.stream(),
+            shared,
+            texel: [
+                x.wrapping_add(shared as u32 % size),
+                y.wrapping_add((shared >> 32) as u32 % size),
+            ],
+            dims,
+        }
     }
 
     /// The `dim`-th number of this sample drawn alone (as [`SampleStream::next_1d`]), in
@@ -206,43 +206,157 @@ impl SampleKey {
     }
 }
 
+/// What a path draws its numbers from, dimension by dimension: [`SampleStream`] or
+/// [`BlueNoiseStream`] (the integrator is generic over it, so that the independent
+/// draws pay nothing for the blue-noise ones).
+pub trait Draws {
+    /// The next number in [0, 1): one stratified dimension.
+    fn next_1d(&mut self) -> f32;
+    /// Two numbers, stratified together (a 2-D Sobol point): for a pixel position, a
+    /// point on a light, a direction.
+    fn next_2d(&mut self) -> (f32, f32);
+    /// Passes over `n` dimensions without drawing them (a draw the caller does not need
+    /// costs nothing, and the dimensions after it stay where they were).
+    fn skip(&mut self, n: u32);
+    /// Jumps to dimension `dim` (so every bounce can start at a fixed dimension).
+    fn at(&mut self, dim: u32) -> &mut Self;
+    /// The next number in [0, 1) where `used`; else 0, its dimension passed over
+    /// without drawing it (see [`Draws::skip`]).
+    #[inline]
+    fn next_1d_if(&mut self, used: bool) -> f32 {
+        if used {
+            self.next_1d()
+        } else {
+            self.skip(1);
+            0.0
+        }
+    }
+}
+
 /// The numbers of one sample, dimension by dimension.
 #[derive(Clone, Copy, Debug)]
 pub struct SampleStream {
     /// Hash of (seed, frame, pixel): the pixel's scrambles.
     base: u64,
-    /// Hash of (seed, frame): the scrambles the pixels of a tile share in blue-noise
-    /// dimensions.
-    shared: u64,
-    /// The pixel's position on the mask (before a dimension's own step).
-    texel: [u32; 2],
-    /// Dimensions below this are blue noise.
-    blue_dims: u32,
     /// The sample's number within its pixel, bit-reversed.
     index_reversed: u32,
     dim: u32,
 }
 
 impl SampleStream {
-    /// Hash of the draw at the current dimension — the seeds of its index shuffle (low
-    /// half) and of its first coordinate's scramble (high half) — and the digits its
-    /// coordinates then flip (exclusive or, 32-bit fractions; none outside blue-noise
-    /// dimensions).
+    /// Hash of the draw at the current dimension: the seeds of its index shuffle (low
+    /// half) and of its first coordinate's scramble (high half).
+    #[inline(always)]
+    fn seeds(&self) -> u64 {
+        fmix64(self.base ^ (self.dim as u64 + 1).wrapping_mul(GOLDEN))
+    }
+
+    /// The 1-D point of this sample under the seeds `h`, as a 32-bit fraction (moving
+    /// on one dimension).
+    #[inline(always)]
+    fn point_1d(&mut self, h: u64) -> u32 {
+        self.dim += 1;
+        // The shuffled index i = owen(index), and the van der Corput point of i, owen-
+        // scrambled: owen(reverse(i)) = reverse(laine_karras(i)).
+        let i = owen_of_reversed(self.index_reversed, h as u32);
+        laine_karras(i, (h >> 32) as u32).reverse_bits()
+    }
+
+    /// The 2-D point of this sample under the seeds `h`, as 32-bit fractions (moving
+    /// on two dimensions).
+    #[inline(always)]
+    fn point_2d(&mut self, h: u64) -> (u32, u32) {
+        let g = fmix64(h ^ GOLDEN);
+        self.dim += 2;
+        let i = owen_of_reversed(self.index_reversed, h as u32);
+        (
+            laine_karras(i, (h >> 32) as u32).reverse_bits(),
+            laine_karras(sobol_second_reversed(i), g as u32).reverse_bits(),
+        )
+    }
+
+    /// The next number in [0, 1): one stratified dimension.
+    #[inline]
+    pub fn next_1d(&mut self) -> f32 {
+        unit(self.point_1d(self.seeds()))
+    }
+
+    /// Two numbers, stratified together (a 2-D Sobol point).
+    #[inline]
+    pub fn next_2d(&mut self) -> (f32, f32) {
+        let (x, y) = self.point_2d(self.seeds());
+        (unit(x), unit(y))
+    }
+
+    /// The next number in [0, 1) where `used`; else 0 (see [`Draws::next_1d_if`]).
+    #[inline]
+    pub fn next_1d_if(&mut self, used: bool) -> f32 {
+        Draws::next_1d_if(self, used)
+    }
+
+    /// Passes over `n` dimensions without drawing them.
+    #[inline]
+    pub fn skip(&mut self, n: u32) {
+        self.dim += n;
+    }
+
+    /// Jumps to dimension `dim`.
+    pub fn at(&mut self, dim: u32) -> &mut Self {
+        self.dim = dim;
+        self
+    }
+}
+
+impl Draws for SampleStream {
+    #[inline]
+    fn next_1d(&mut self) -> f32 {
+        SampleStream::next_1d(self)
+    }
+    #[inline]
+    fn next_2d(&mut self) -> (f32, f32) {
+        SampleStream::next_2d(self)
+    }
+    #[inline]
+    fn skip(&mut self, n: u32) {
+        SampleStream::skip(self, n)
+    }
+    #[inline]
+    fn at(&mut self, dim: u32) -> &mut Self {
+        SampleStream::at(self, dim)
+    }
+}
+
+/// The numbers of one sample under [`Sampler::BlueNoise`]: its first dimensions drawn
+/// from the sequence its 64 × 64 tile shares, digits flipped by the pixel's texel of the
+/// mask; the rest as [`SampleStream`] draws them.
+#[derive(Clone, Copy, Debug)]
+pub struct BlueNoiseStream {
+    /// The pixel's own stream: its dimension, and the draws past the blue ones.
+    own: SampleStream,
+    /// Hash of (seed, frame): the scrambles the pixels of a tile share.
+    shared: u64,
+    /// The pixel's position on the mask (before a dimension's own step).
+    texel: [u32; 2],
+    /// Dimensions below this are blue noise.
+    dims: u32,
+}
+
+impl BlueNoiseStream {
+    /// The seeds the tile shares at the current dimension (as [`SampleStream::seeds`]),
+    /// and the digits the pixel's coordinates then flip (exclusive or, 32-bit fractions).
     #[inline(always)]
     fn seeds(&self) -> (u64, [u32; 2]) {
-        let salt = (self.dim as u64 + 1).wrapping_mul(GOLDEN);
-        if self.dim >= self.blue_dims {
-            return (fmix64(self.base ^ salt), [0, 0]);
-        }
+        let dim = self.own.dim;
         let [x, y] =
-            [0, 1].map(|a| self.texel[a].wrapping_add(self.dim.wrapping_mul(DIMENSION_STEP[a])));
+            [0, 1].map(|a| self.texel[a].wrapping_add(dim.wrapping_mul(DIMENSION_STEP[a])));
         let size = blue_noise::SIZE as u32;
         let tile = ((y / size) as u64) << 32 | (x / size) as u64;
         let [dx, dy] = blue_noise::texel(x, y);
         // The mask sets the first 16 digits flipped; the rest are the pixel's own, lest
         // a draw that magnifies part of its interval (a light among many, then a point
         // on it) read digits the whole tile shares.
-        let own = fmix64(self.base ^ salt);
+        let own = self.own.seeds();
+        let salt = (dim as u64 + 1).wrapping_mul(GOLDEN);
         (
             fmix64(fmix64(self.shared ^ tile) ^ salt),
             [
@@ -251,53 +365,33 @@ impl SampleStream {
             ],
         )
     }
+}
 
-    /// The next number in [0, 1): one stratified dimension.
+impl Draws for BlueNoiseStream {
     #[inline]
-    pub fn next_1d(&mut self) -> f32 {
+    fn next_1d(&mut self) -> f32 {
+        if self.own.dim >= self.dims {
+            return self.own.next_1d();
+        }
         let (h, flip) = self.seeds();
-        self.dim += 1;
-        // The shuffled index i = owen(index), and the van der Corput point of i, owen-
-        // scrambled: owen(reverse(i)) = reverse(laine_karras(i)).
-        let i = owen_of_reversed(self.index_reversed, h as u32);
-        unit(laine_karras(i, (h >> 32) as u32).reverse_bits() ^ flip[0])
+        unit(self.own.point_1d(h) ^ flip[0])
     }
-
-    /// Two numbers, stratified together (a 2-D Sobol point): for a pixel position, a
-    /// point on a light, a direction.
     #[inline]
-    pub fn next_2d(&mut self) -> (f32, f32) {
+    fn next_2d(&mut self) -> (f32, f32) {
+        if self.own.dim >= self.dims {
+            return self.own.next_2d();
+        }
         let (h, flip) = self.seeds();
-        let g = fmix64(h ^ GOLDEN);
-        self.dim += 2;
-        let i = owen_of_reversed(self.index_reversed, h as u32);
-        let x = laine_karras(i, (h >> 32) as u32).reverse_bits();
-        let y = laine_karras(sobol_second_reversed(i), g as u32).reverse_bits();
+        let (x, y) = self.own.point_2d(h);
         (unit(x ^ flip[0]), unit(y ^ flip[1]))
     }
-
-    /// The next number in [0, 1) where `used`; else 0, its dimension passed over
-    /// without drawing it (see [`SampleStream::skip`]).
     #[inline]
-    pub fn next_1d_if(&mut self, used: bool) -> f32 {
-        if used {
-            self.next_1d()
-        } else {
-            self.skip(1);
-            0.0
-        }
+    fn skip(&mut self, n: u32) {
+        self.own.skip(n)
     }
-
-    /// Passes over `n` dimensions without drawing them (a draw the caller does not need
-    /// costs nothing, and the dimensions after it stay where they were).
     #[inline]
-    pub fn skip(&mut self, n: u32) {
-        self.dim += n;
-    }
-
-    /// Jumps to dimension `dim` (so every bounce can start at a fixed dimension).
-    pub fn at(&mut self, dim: u32) -> &mut Self {
-        self.dim = dim;
+    fn at(&mut self, dim: u32) -> &mut Self {
+        self.own.at(dim);
         self
     }
 }
@@ -483,13 +577,11 @@ mod blue_tests {
             pixel: y * 64 + x,
             index,
         };
-        let mut s = if blue {
-            key.stream_blue(x, y, 20)
+        if blue {
+            key.stream_blue(x, y, 20).at(dim).next_2d()
         } else {
-            key.stream()
-        };
-        s.at(dim);
-        s.next_2d()
+            key.stream().at(dim).next_2d()
+        }
     }
 
     /// Blue noise: over 64 × 64 pixels, the first coordinate of a blue-noise draw has at
