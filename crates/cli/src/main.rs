@@ -677,7 +677,21 @@ fn one_line(e: &anyhow::Error) -> String {
     line
 }
 
+/// A reader of standard output that goes away (`attend info FILE | head -1`) ends the
+/// process quietly, as it ends other Unix tools, instead of the next print panicking:
+/// Rust ignores SIGPIPE, so writes fail and `println!` panics. Files already written are
+/// whole, since outputs are written atomically.
+#[cfg(unix)]
+fn end_quietly_on_closed_output() {
+    // SAFETY: restores a signal's default action, before any other thread exists.
+    unsafe {
+        libc::signal(libc::SIGPIPE, libc::SIG_DFL);
+    }
+}
+
 fn main() -> std::process::ExitCode {
+    #[cfg(unix)]
+    end_quietly_on_closed_output();
     match run(Cli::parse()) {
         Ok(()) => std::process::ExitCode::SUCCESS,
         Err(e) => {

@@ -1221,3 +1221,21 @@ fn a_parser_panic_prints_only_the_error() {
     );
     assert_eq!(err.trim().lines().count(), 1, "{err}");
 }
+
+/// A reader of standard output that closes early (`attend info … | head`) ends the
+/// process without a panic: the output pipe is closed before the binary writes.
+#[cfg(unix)]
+#[test]
+fn a_closed_output_pipe_ends_the_process_quietly() {
+    use std::process::{Command, Stdio};
+    let mut child = Command::new(env!("CARGO_BIN_EXE_attend"))
+        .args(["info", "builtin:demo"])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("the binary runs");
+    drop(child.stdout.take());
+    let out = child.wait_with_output().expect("it ends");
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(!stderr.contains("panicked"), "{stderr}");
+}
