@@ -4,7 +4,7 @@
 
 use attend_scene::luminance;
 use attend_scene::{Material, Scene, SceneAt};
-use glam::{Mat3, Vec2, Vec3};
+use glam::{Mat3, Mat4, Vec2, Vec3};
 use rayon::prelude::*;
 
 use crate::accel::{MeshBvhs, SceneBvh};
@@ -112,7 +112,10 @@ pub struct PathTracer<'a> {
     bvh: SceneBvh<'a>,
     lights: Lights,
     camera: Camera,
-    normal_matrices: Vec<Mat3>,
+    /// Each instance's normal matrix; `None` where its transform is the identity (every
+    /// mesh of a file without node transforms), whose points and normals are used as
+    /// they are.
+    normal_matrices: Vec<Option<Mat3>>,
     settings: TraceSettings,
     frame: u32,
 }
@@ -137,7 +140,10 @@ impl<'a> PathTracer<'a> {
         let normal_matrices = at
             .instances
             .iter()
-            .map(|i| Mat3::from_mat4(i.transform).inverse().transpose())
+            .map(|i| {
+                (i.transform != Mat4::IDENTITY)
+                    .then(|| Mat3::from_mat4(i.transform).inverse().transpose())
+            })
             .collect();
         Self {
             scene,
@@ -199,7 +205,11 @@ impl<'a> PathTracer<'a> {
         let tri = mesh.triangles[hit.triangle as usize];
         let (b1, b2) = (hit.u, hit.v);
         let b0 = 1.0 - b1 - b2;
-        let [a, b, c] = tri.map(|i| inst.transform.transform_point3(mesh.positions[i as usize]));
+        let normal_matrix = self.normal_matrices[hit.instance as usize];
+        let [a, b, c] = match normal_matrix {
+            None => tri.map(|i| mesh.positions[i as usize]),
+            Some(_) => tri.map(|i| inst.transform.transform_point3(mesh.positions[i as usize])),
+        };
         let p = a * b0 + b * b1 + c * b2;
         let mut ng = (b - a).cross(c - a).normalize_or(Vec3::Z);
         let front = ng.dot(dir) < 0.0;
@@ -209,9 +219,8 @@ impl<'a> PathTracer<'a> {
         let ns = match &mesh.normals {
             Some(n) => {
                 let [na, nb, nc] = tri.map(|i| n[i as usize]);
-                let n = (self.normal_matrices[hit.instance as usize]
-                    * (na * b0 + nb * b1 + nc * b2))
-                    .normalize_or(ng);
+                let n = na * b0 + nb * b1 + nc * b2;
+                let n = normal_matrix.map_or(n, |m| m * n).normalize_or(ng);
                 let n = if n.dot(ng) < 0.0 { -n } else { n };
                 if n.dot(-dir) <= 0.0 { ng } else { n }
             }
