@@ -33,10 +33,11 @@ const DIMS_PER_VERTEX: u32 = 9;
 /// Dimensions used by the camera (subpixel position).
 const CAMERA_DIMS: u32 = 2;
 /// Dimensions drawn as blue noise under [`Sampler::BlueNoise`]: the camera's and the
-/// first two vertices' (direct light where the camera ray lands, the bounce from there,
-/// and direct light where it lands), which make most of a path's variance in a lit
-/// interior; later vertices add little, and what they add would stay white anyway.
-pub const BLUE_NOISE_DIMS: u32 = CAMERA_DIMS + 2 * DIMS_PER_VERTEX;
+/// first four vertices' (direct light where the camera ray lands, the bounce from there,
+/// and so on), which make most of a path's variance in a lit interior. Two vertices
+/// gave the indirectly lit demo nothing measurable (FovVideoVDP, 8 seeds); four gave it
+/// +0.035 JOD at 4 spp and the directly lit scenes the same as two.
+pub const BLUE_NOISE_DIMS: u32 = CAMERA_DIMS + 4 * DIMS_PER_VERTEX;
 
 /// How paths are traced.
 #[derive(Clone, Copy, Debug, PartialEq)]

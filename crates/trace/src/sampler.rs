@@ -160,10 +160,10 @@ pub enum Sampler {
 }
 
 /// Texels between the mask positions of consecutive blue-noise dimensions: multiples of
-/// (13, 28) up to the 23rd lie at least 11.7 texels apart on the 64-texel torus (found
-/// by search), beyond the few texels over which blue noise is correlated, so that the
-/// draws of one pixel stay independent of each other.
-const DIMENSION_STEP: [u32; 2] = [13, 28];
+/// (1, 28) up to the 39th lie at least 8.06 texels apart on the 64-texel torus (found by
+/// search), beyond the few texels over which blue noise is correlated, so that the draws
+/// of one pixel stay independent of each other.
+const DIMENSION_STEP: [u32; 2] = [1, 28];
 
 impl SampleKey {
     /// A stream of numbers for this sample, every dimension drawn as by
