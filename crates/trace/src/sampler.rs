@@ -341,6 +341,12 @@ pub struct BlueNoiseStream {
     dims: u32,
 }
 
+/// Odd multipliers (from SplitMix64's finaliser): `TILE_SPREAD` spreads a tile's
+/// coordinates over the hash's input before the dimension is mixed in, `OWN_DIGITS`
+/// turns a pixel's hash and a dimension into the digits below the mask's.
+const TILE_SPREAD: u64 = 0xBF58_476D_1CE4_E5B9;
+const OWN_DIGITS: u64 = 0x94D0_49BB_1331_11EB;
+
 impl BlueNoiseStream {
     /// The seeds the tile shares at the current dimension (as [`SampleStream::seeds`]),
     /// and the digits the pixel's coordinates then flip (exclusive or, 32-bit fractions).
@@ -352,16 +358,17 @@ impl BlueNoiseStream {
         let size = blue_noise::SIZE as u32;
         let tile = ((y / size) as u64) << 32 | (x / size) as u64;
         let [dx, dy] = blue_noise::texel(x, y);
+        let salt = (dim as u64 + 1).wrapping_mul(GOLDEN);
         // The mask sets the first 16 digits flipped; the rest are the pixel's own, lest
         // a draw that magnifies part of its interval (a light among many, then a point
-        // on it) read digits the whole tile shares.
-        let own = self.own.seeds();
-        let salt = (dim as u64 + 1).wrapping_mul(GOLDEN);
+        // on it) read digits the whole tile shares. They need no more than a multiply's
+        // high bits of the pixel's hash: they only dither below 2^-16.
+        let own = (self.own.base ^ salt).wrapping_mul(OWN_DIGITS);
         (
-            fmix64(fmix64(self.shared ^ tile) ^ salt),
+            fmix64(self.shared ^ tile.wrapping_mul(TILE_SPREAD) ^ salt),
             [
-                (dx as u32) << 16 | own as u32 >> 16,
-                (dy as u32) << 16 | (own >> 48) as u32,
+                (dx as u32) << 16 | (own >> 48) as u32,
+                (dy as u32) << 16 | (own >> 32) as u32 & 0xffff,
             ],
         )
     }
