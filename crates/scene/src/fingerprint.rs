@@ -104,14 +104,16 @@ impl crate::Shot {
     /// Fingerprints of what the shot's frames depend on besides its budget, named as a
     /// message to the user would name them: the scene (with what the shot adds to it),
     /// the camera, the frames' timing (fps and start), the viewing conditions, the task, the
-    /// model and the sampler.
-    pub fn fingerprints(&self) -> [(&'static str, u64); 7] {
+    /// model, and the sampler where it is not the default (so that checkpoints written
+    /// before the shot had a sampler, whose frames the default still renders bit for
+    /// bit, stay valid).
+    pub fn fingerprints(&self) -> Vec<(&'static str, u64)> {
         let of = |v: &dyn fmt::Debug| {
             let mut f = Fingerprint(FnvHasher::default());
             f.text(v);
             f.0.finish()
         };
-        [
+        let mut all = vec![
             ("scene", self.scene.fingerprint()),
             ("camera", of(&self.camera)),
             // When frames fall (not how many there are: a run may be extended).
@@ -119,8 +121,11 @@ impl crate::Shot {
             ("viewing", of(&self.viewing)),
             ("task", of(&self.task.importance)),
             ("model", of(&self.model)),
-            ("sampler", of(&self.sampler)),
-        ]
+        ];
+        if self.sampler != crate::SamplerSpec::default() {
+            all.push(("sampler", of(&self.sampler)));
+        }
+        all
     }
 }
 

@@ -869,7 +869,8 @@ fn outputs_are_checked_before_rendering() {
 
 /// A checkpoint continues only the render it was written for: after the shot's camera
 /// and task change, extending the run is refused with what changed named, the frame
-/// already written stays as it was, and `--restart` renders again with the new shot.
+/// already written stays as it was, and `--restart` renders again with the new shot;
+/// another seed or sampler is refused too.
 #[test]
 fn resume_refuses_an_edited_shot() {
     let d = temp("edited");
@@ -917,6 +918,9 @@ fn resume_refuses_an_edited_shot() {
     write(0.0, 3);
     let (ok, _, err) = render("0..2", &["--seed", "7"]);
     assert!(!ok && err.contains("seed 0 then, 7 now"), "{err}");
+    // So is another sampler (the default's checkpoint records none).
+    let (ok, _, err) = render("0..2", &["--sampler", "blue-noise"]);
+    assert!(!ok && err.contains("sampler not recorded then"), "{err}");
     // The unchanged shot resumes; --restart renders the edited one from frame 0.
     let (ok, _, err) = render("0..2", &[]);
     assert!(ok, "{err}");

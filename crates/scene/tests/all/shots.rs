@@ -343,8 +343,8 @@ fn model_section_selects_the_paper_or_any_term() {
 }
 
 /// The `sampler` key: owen by default, blue-noise where asked, an error naming the key
-/// and the values it takes otherwise; and a changed sampler changes the shot's
-/// fingerprints (a checkpoint of one must not resume the other).
+/// and the values it takes otherwise; and blue noise enters the shot's fingerprints (a
+/// checkpoint of one sampler must not resume the other), the default not.
 #[test]
 fn sampler_key_chooses_the_path_tracers_numbers() {
     use attend_scene::SamplerSpec;
@@ -360,7 +360,12 @@ fn sampler_key_chooses_the_path_tracers_numbers() {
         SamplerSpec::Owen
     );
     let named = |s: &attend_scene::Shot| s.fingerprints().into_iter().find(|f| f.0 == "sampler");
-    assert_ne!(named(&owen), named(&blue));
+    assert_eq!(
+        named(&owen),
+        None,
+        "the default leaves old checkpoints valid"
+    );
+    assert!(named(&blue).is_some());
     let e = err(&format!("sampler = \"sobol\"\n{base}"));
     assert!(
         e.contains("sobol") && e.contains("blue-noise") && e.contains("test.toml"),
