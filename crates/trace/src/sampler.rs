@@ -149,7 +149,7 @@ pub enum Sampler {
     Owen,
     /// The first dimensions (see [`SampleKey::stream_blue`]) share one Owen-scrambled
     /// Sobol sequence per 64 × 64 tile, each pixel's digitally shifted (its leading
-    /// digits flipped) by its texel of the [`blue_noise`](crate::blue_noise) mask:
+    /// digits flipped) by its texel of the [`blue_noise`] mask:
     /// neighbouring pixels then take points far apart, so the error of a few samples a
     /// pixel moves toward high spatial frequencies, a finer grain to the eye (after
     /// Georgiev & Fajardo 2016's dithered sampling, which shifts modulo 1). A digital
