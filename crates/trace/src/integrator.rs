@@ -36,7 +36,7 @@ const CAMERA_DIMS: u32 = 2;
 /// first four vertices' (direct light where the camera ray lands, the bounce from there,
 /// and so on), which make most of a path's variance in a lit interior. Two vertices
 /// gave the indirectly lit demo nothing measurable (FovVideoVDP, 8 seeds); four gave it
-/// +0.035 JOD at 4 spp and the directly lit scenes the same as two.
+/// +0.03 JOD at 4 spp (8 seeds) and the directly lit scenes the same as two.
 pub const BLUE_NOISE_DIMS: u32 = CAMERA_DIMS + 4 * DIMS_PER_VERTEX;
 
 /// How paths are traced.
