@@ -792,7 +792,7 @@ fn run(cli: Cli) -> Result<()> {
                 seed,
                 max_depth,
                 clamp,
-                sampler: attend_pipeline::sampler_of(sampler.map_or(shot.sampler, Into::into)),
+                sampler: sampler.map_or(shot.sampler, Into::into),
                 ..TraceSettings::default()
             };
             let start = Instant::now();

@@ -35,7 +35,7 @@ mod traced;
 pub use importance::{ImportanceSource, ImportanceSourceError};
 pub use sequence::{Outside, Sequence};
 pub use settings::{frame_settings, viewing};
-pub use traced::{TracedFrame, sampler_of, traced_frame};
+pub use traced::{TracedFrame, traced_frame};
 
 /// Opens a shot by name: `builtin:demo` (the demo shot), a scene file or a shot `.toml`.
 pub fn open_shot(name: &str) -> attend_scene::Result<attend_scene::Shot> {
@@ -64,7 +64,7 @@ pub fn still(
         Camera::new(view, shot.resolution),
         TraceSettings {
             seed,
-            sampler: traced::sampler_of(shot.sampler),
+            sampler: shot.sampler,
             ..TraceSettings::default()
         },
         0,

@@ -1,8 +1,8 @@
 //! The path tracer seen through the framework's renderer seam.
 
 use attend_framework::{Primary, Quality, Renderer, Shaded};
-use attend_scene::{SamplerSpec, Shot};
-use attend_trace::{Camera, MeshBvhs, PathTracer, Sampler, TraceSettings};
+use attend_scene::Shot;
+use attend_trace::{Camera, MeshBvhs, PathTracer, TraceSettings};
 use glam::{Mat4, Vec2, Vec3};
 
 /// The path tracer for one frame of a shot, with the previous frame's camera and
@@ -12,14 +12,6 @@ pub struct TracedFrame<'a> {
     /// Previous camera and each instance's object → previous-world transform composed
     /// with its current world → object transform, `None` on the first frame.
     previous: Option<(Camera, Vec<Mat4>)>,
-}
-
-/// The path tracer's sampler a shot names.
-pub fn sampler_of(spec: SamplerSpec) -> Sampler {
-    match spec {
-        SamplerSpec::Owen => Sampler::Owen,
-        SamplerSpec::BlueNoise => Sampler::BlueNoise,
-    }
 }
 
 impl TracedFrame<'_> {
@@ -92,7 +84,7 @@ pub fn traced_frame<'a>(
         camera,
         TraceSettings {
             seed,
-            sampler: sampler_of(shot.sampler),
+            sampler: shot.sampler,
             ..TraceSettings::default()
         },
         f,

@@ -190,7 +190,8 @@ pub struct Shot {
     pub sampler: SamplerSpec,
 }
 
-/// How the path tracer draws its numbers (`sampler`; the path tracer's `Sampler`).
+/// How the path tracer draws its numbers (`sampler`; the path tracer takes it as it is,
+/// as `attend_trace::Sampler`, which says how each draws them).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum SamplerSpec {

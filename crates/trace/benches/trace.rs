@@ -13,7 +13,7 @@ use attend_scene::{Shot, load_shot};
 use attend_trace::accel::Backend;
 use attend_trace::bsdf::{Frame, sample_cosine};
 use attend_trace::lights::Lights;
-use attend_trace::sampler::SampleKey;
+use attend_trace::sampler::{Draws, SampleKey};
 use attend_trace::{Camera, MeshBvhs, PathTracer, RayQuery, SceneBvh, TraceSettings};
 use glam::{Vec2, Vec3};
 use rayon::prelude::*;

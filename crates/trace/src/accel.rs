@@ -27,7 +27,7 @@ use obvhs::cwbvh::builder::{build_cwbvh, build_cwbvh_from_tris};
 use obvhs::ray::{Ray, RayHit};
 use obvhs::triangle::Triangle;
 
-use crate::sampler::SampleKey;
+use crate::sampler::{Draws, SampleKey};
 pub use crate::wide::Isa;
 use crate::wide::{BoxBvh, BoxRay, MeshBvh, Work};
 use crate::{Hit, RayQuery};

@@ -64,6 +64,14 @@ fn splitmix(state: &mut u64) -> u64 {
     z ^ (z >> 31)
 }
 
+/// Fisher–Yates shuffle of `values` by [`splitmix`] from `state`.
+fn shuffle<T>(values: &mut [T], state: &mut u64) {
+    for i in (1..values.len()).rev() {
+        let j = (splitmix(state) % (i as u64 + 1)) as usize;
+        values.swap(i, j);
+    }
+}
+
 /// Distance between two 16-bit fractions on the unit circle.
 fn wrapped(a: u16, b: u16) -> f64 {
     let d = a.wrapping_sub(b).min(b.wrapping_sub(a));
@@ -76,9 +84,12 @@ fn wrapped(a: u16, b: u16) -> f64 {
 /// v_q,c)²/σ_c²)) over pairs of texels p, q holding points v (distances on the torus,
 /// in texels and in the unit square; c each coordinate).
 pub fn generate(size: usize, swaps: u64, seed: u64) -> Vec<[u16; 2]> {
-    assert!(size.is_power_of_two() && size >= 4, "a power of two from 4");
+    // 16-bit coordinates hold a net of at most 2^16 points exactly.
+    assert!(
+        size.is_power_of_two() && (4..=256).contains(&size),
+        "a power of two from 4 to 256"
+    );
     let n = size * size;
-    let bits = n.trailing_zeros();
     let mut values: Vec<[u16; 2]> = (0..n as u32)
         .map(|i| {
             let x = i.reverse_bits();
@@ -86,12 +97,8 @@ pub fn generate(size: usize, swaps: u64, seed: u64) -> Vec<[u16; 2]> {
             [(x >> 16) as u16, (y >> 16) as u16]
         })
         .collect();
-    debug_assert!(bits <= 16);
     let mut state = seed;
-    for i in (1..n).rev() {
-        let j = (splitmix(&mut state) % (i as u64 + 1)) as usize;
-        values.swap(i, j);
-    }
+    shuffle(&mut values, &mut state);
     let weights: Vec<(i32, i32, f64)> = (-RADIUS..=RADIUS)
         .flat_map(|dy| (-RADIUS..=RADIUS).map(move |dx| (dx, dy)))
         .filter(|&(dx, dy)| (dx, dy) != (0, 0))
@@ -203,11 +210,7 @@ mod tests {
     #[test]
     fn the_stored_mask_is_blue() {
         let mut shuffled = MASK.to_vec();
-        let mut state = 1;
-        for i in (1..shuffled.len()).rev() {
-            let j = (splitmix(&mut state) % (i as u64 + 1)) as usize;
-            shuffled.swap(i, j);
-        }
+        shuffle(&mut shuffled, &mut 1);
         for channel in 0..2 {
             let white = low_power(&shuffled, SIZE, channel, 8);
             assert!((white - 1.0).abs() < 0.3, "white: {white}");

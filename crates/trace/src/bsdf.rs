@@ -246,7 +246,7 @@ impl Bsdf {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::sampler::SampleKey;
+    use crate::sampler::{Draws, SampleKey};
 
     /// Lambertian, plastic, metal, half-metal and a glossy dielectric. Roughness goes
     /// down to 0.15 (α = 0.0225): narrower lobes need adaptive integration of the χ²

@@ -140,24 +140,18 @@ fn unit(x: u32) -> f32 {
     (x >> 8) as f32 * (1.0 / (1u32 << 24) as f32)
 }
 
-/// How a path's numbers are drawn.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
-pub enum Sampler {
-    /// Every pixel its own Owen-scrambled Sobol sequence: pixels independent, so the
-    /// error of few samples is white noise across the image.
-    #[default]
-    Owen,
-    /// The first dimensions (see [`SampleKey::stream_blue`]) share one Owen-scrambled
-    /// Sobol sequence per 64 × 64 tile, each pixel's digitally shifted (its leading
-    /// digits flipped) by its texel of the [`blue_noise`] mask:
-    /// neighbouring pixels then take points far apart, so the error of a few samples a
-    /// pixel moves toward high spatial frequencies, a finer grain to the eye (after
-    /// Georgiev & Fajardo 2016's dithered sampling, which shifts modulo 1). A digital
-    /// shift keeps every stratification of the pixel's own samples, so its variance is
-    /// the same as under [`Sampler::Owen`] (a toroidal shift measured 4–5 % more
-    /// relMSE). Later dimensions are drawn as by [`Sampler::Owen`].
-    BlueNoise,
-}
+/// How a path's numbers are drawn: the shot's `sampler` key itself, one type from the
+/// shot file to the integrator. `Owen` gives every pixel its own sequence
+/// ([`SampleKey::stream`]: white-noise error across pixels); `BlueNoise` lets the first
+/// dimensions share one Owen-scrambled Sobol sequence per 64 × 64 tile, each pixel's
+/// digitally shifted (its leading digits flipped) by its texel of the [`blue_noise`]
+/// mask ([`SampleKey::stream_blue`]): neighbouring pixels then take points far apart,
+/// so the error of a few samples a pixel moves toward high spatial frequencies (after
+/// Georgiev & Fajardo 2016's dithered sampling, which shifts modulo 1). A digital shift
+/// keeps every stratification of the pixel's own samples, so its variance is the same
+/// as under `Owen` (a toroidal shift measured 4–5 % more relMSE); later dimensions are
+/// drawn as by `Owen`.
+pub use attend_scene::SamplerSpec as Sampler;
 
 /// Texels between the mask positions of consecutive blue-noise dimensions: multiples of
 /// (1, 28) up to the 39th lie at least 8.06 texels apart on the 64-texel torus (found by
@@ -197,7 +191,7 @@ impl SampleKey {
         }
     }
 
-    /// The `dim`-th number of this sample drawn alone (as [`SampleStream::next_1d`]), in
+    /// The `dim`-th number of this sample drawn alone (as [`Draws::next_1d`]), in
     /// [0, 1).
     pub fn get(&self, dim: u32) -> f32 {
         let mut s = self.stream();
@@ -274,55 +268,26 @@ impl SampleStream {
             laine_karras(sobol_second_reversed(i), g as u32).reverse_bits(),
         )
     }
-
-    /// The next number in [0, 1): one stratified dimension.
-    #[inline]
-    pub fn next_1d(&mut self) -> f32 {
-        unit(self.point_1d(self.seeds()))
-    }
-
-    /// Two numbers, stratified together (a 2-D Sobol point).
-    #[inline]
-    pub fn next_2d(&mut self) -> (f32, f32) {
-        let (x, y) = self.point_2d(self.seeds());
-        (unit(x), unit(y))
-    }
-
-    /// The next number in [0, 1) where `used`; else 0 (see [`Draws::next_1d_if`]).
-    #[inline]
-    pub fn next_1d_if(&mut self, used: bool) -> f32 {
-        Draws::next_1d_if(self, used)
-    }
-
-    /// Passes over `n` dimensions without drawing them.
-    #[inline]
-    pub fn skip(&mut self, n: u32) {
-        self.dim += n;
-    }
-
-    /// Jumps to dimension `dim`.
-    pub fn at(&mut self, dim: u32) -> &mut Self {
-        self.dim = dim;
-        self
-    }
 }
 
 impl Draws for SampleStream {
     #[inline]
     fn next_1d(&mut self) -> f32 {
-        SampleStream::next_1d(self)
+        unit(self.point_1d(self.seeds()))
     }
     #[inline]
     fn next_2d(&mut self) -> (f32, f32) {
-        SampleStream::next_2d(self)
+        let (x, y) = self.point_2d(self.seeds());
+        (unit(x), unit(y))
     }
     #[inline]
     fn skip(&mut self, n: u32) {
-        SampleStream::skip(self, n)
+        self.dim += n;
     }
     #[inline]
     fn at(&mut self, dim: u32) -> &mut Self {
-        SampleStream::at(self, dim)
+        self.dim = dim;
+        self
     }
 }
 
@@ -489,16 +454,8 @@ mod tests {
                         assert!(!seen[cell], "1-D: two of {n} in one interval");
                         seen[cell] = true;
                     }
-                    for a in 0..=k {
-                        let (nx, ny) = (1u32 << a, 1u32 << (k - a));
-                        let mut seen = vec![false; n as usize];
-                        for &(_, (x, y)) in &draws {
-                            let cell =
-                                (y * ny as f32) as usize * nx as usize + (x * nx as f32) as usize;
-                            assert!(!seen[cell], "2-D: two of {n} in one {nx}×{ny} box");
-                            seen[cell] = true;
-                        }
-                    }
+                    let points: Vec<(f32, f32)> = draws.iter().map(|d| d.1).collect();
+                    assert_net(&points, k);
                 }
             }
         }
@@ -562,11 +519,22 @@ mod tests {
             assert!(r.abs() < 4.0 / (n as f64).sqrt(), "{a:?} vs {b:?}: r = {r}");
         }
     }
-}
 
-#[cfg(test)]
-mod blue_tests {
-    use super::*;
+    /// `points` (2^k of them) form a (0, k, 2)-net: one in every elementary box of area
+    /// 2^-k, of every shape.
+    fn assert_net(points: &[(f32, f32)], k: u32) {
+        let n = 1usize << k;
+        assert_eq!(points.len(), n);
+        for a in 0..=k {
+            let (nx, ny) = (1usize << a, 1usize << (k - a));
+            let mut seen = vec![false; n];
+            for &(x, y) in points {
+                let cell = (y * ny as f32) as usize * nx + (x * nx as f32) as usize;
+                assert!(!seen[cell], "2-D: two of {n} in one {nx}×{ny} box");
+                seen[cell] = true;
+            }
+        }
+    }
 
     /// Low-frequency power (radius ≤ n/8) of the phases `v(x, y)` over an n × n grid,
     /// as a fraction of white noise's.
@@ -620,16 +588,7 @@ mod blue_tests {
                     let n = 1u32 << k;
                     let points: Vec<(f32, f32)> =
                         (0..n).map(|i| draw(true, x, y, i, dim)).collect();
-                    for a in 0..=k {
-                        let (nx, ny) = (1u32 << a, 1u32 << (k - a));
-                        let mut seen = vec![false; n as usize];
-                        for &(u, v) in &points {
-                            let cell =
-                                (v * ny as f32) as usize * nx as usize + (u * nx as f32) as usize;
-                            assert!(!seen[cell], "two of {n} in one {nx}×{ny} box");
-                            seen[cell] = true;
-                        }
-                    }
+                    assert_net(&points, k);
                 }
             }
             for index in 0..8 {
