@@ -1241,5 +1241,13 @@ fn a_closed_output_pipe_ends_the_process_quietly() {
     drop(child.stdout.take());
     let out = child.wait_with_output().expect("it ends");
     let stderr = String::from_utf8_lossy(&out.stderr);
-    assert!(!stderr.contains("panicked"), "{stderr}");
+    // Nothing on stderr: no panic, and no error that would pass without a write.
+    assert!(stderr.is_empty(), "{stderr}");
+    use std::os::unix::process::ExitStatusExt;
+    assert!(
+        // Killed by SIGPIPE (13 on Linux and the BSDs), or done before the pipe closed.
+        out.status.success() || out.status.signal() == Some(13),
+        "{:?}",
+        out.status
+    );
 }
