@@ -205,6 +205,7 @@ fn main() {
             Backend::Wide,
             Backend::WideInstanced,
             Backend::WideFlattened,
+            Backend::WideStitched,
             Backend::Obvhs,
         ] {
             bench_scene(name, shot, backend, rows);

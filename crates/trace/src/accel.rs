@@ -8,9 +8,14 @@
 //! and no second traversal where their boxes overlap (a room's shell contains every
 //! ray's origin, so each ray entered it and every piece of furniture it passed). Where
 //! their boxes barely overlap (the Cornell box's thin walls) the instances are as fast,
-//! so [`Backend::Wide`] uses the static world only where [`PROBE_RAYS`] counted probe
-//! rays find it under [`FLATTEN_BELOW`] of the instances' work. A frame whose instances
-//! are not where they were flattened answers from its instances.
+//! so [`Backend::Wide`] rebuilds the static world only where [`PROBE_RAYS`] counted
+//! probe rays find it under [`FLATTEN_BELOW`] of the instances' work. Elsewhere, where
+//! every instance is placed by the identity (a file without node transforms: the Cornell
+//! box), the static world is *stitched* from the meshes' own BVHs under one top level
+//! ([`crate::wide::MeshBvh::stitch`]): the hits of the instances, bit for bit, without
+//! an instance to enter. A query whose top level holds the static world alone goes
+//! straight into its tree. A frame whose instances are not where they were flattened
+//! answers from its instances.
 //!
 //! Two backends: [`Backend::Wide`], our 8-wide BVH ([`crate::wide`]), the default; and
 //! [`Backend::Obvhs`], `obvhs`'s compressed-wide BVH, kept as the reference the wide one
@@ -46,6 +51,9 @@ pub enum Backend {
     /// The same with the static world wherever there is one, whatever the probe rays
     /// find.
     WideFlattened,
+    /// The same with the static world, wherever there is one, stitched from its meshes'
+    /// own BVHs (never rebuilt over their triangles), whatever the probe rays find.
+    WideStitched,
     /// `obvhs`'s compressed-wide BVH (the reference).
     Obvhs,
 }
@@ -146,25 +154,7 @@ impl StaticWorld {
     /// The world of `scene`'s objects that no enabled clip moves, or `None` if there
     /// are fewer than two (one instance gains nothing from flattening).
     fn build(scene: &Scene, meshes: &[(Aabb, usize)]) -> Option<Self> {
-        let animated = scene.animated_nodes();
-        let at = scene.at(0.0, 0.0);
-        let mut copies = vec![0usize; scene.meshes.len()];
-        let still: Vec<usize> = (0..at.instances.len())
-            .filter(|&i| {
-                let inst = &at.instances[i];
-                !animated[scene.objects[inst.object].node]
-                    && meshes[inst.mesh].1 > 0
-                    && placement(inst.transform).is_some()
-            })
-            .collect();
-        for &i in &still {
-            copies[at.instances[i].mesh] += 1;
-        }
-        let placements: Vec<(usize, usize, glam::Mat4)> = still
-            .into_iter()
-            .filter(|&i| copies[at.instances[i].mesh] <= MAX_FLATTENED_COPIES)
-            .map(|i| (i, at.instances[i].mesh, at.instances[i].transform))
-            .collect();
+        let placements = Self::placements(scene, meshes);
         if placements.len() < 2 {
             return None;
         }
@@ -188,6 +178,71 @@ impl StaticWorld {
             placements,
             bounds,
         })
+    }
+
+    /// The static world of those of `scene`'s never-moving instances that its file
+    /// places by the identity (every mesh of a file without node transforms), stitched
+    /// from their meshes' BVHs `blas` ([`MeshBvh::stitch`]): the instances' own trees
+    /// under a top level over their boxes, without an instance to enter. It finds the
+    /// hits their instances find, bit for bit, with less work a ray (BENCHMARKS.md,
+    /// session 18). `None` unless it would hold every instance with triangles, and at
+    /// least two: what it saves is the top level (a ray goes straight into the world's
+    /// tree), and beside other instances it would add a level instead (the demo's two
+    /// identity-placed lamps among 114 instances: 2.5 % more instructions a path).
+    fn stitched(scene: &Scene, meshes: &[(Aabb, usize)], blas: &[MeshBvh]) -> Option<Self> {
+        let placements: Vec<_> = Self::placements(scene, meshes)
+            .into_iter()
+            .filter(|&(_, _, transform)| transform == glam::Mat4::IDENTITY)
+            .collect();
+        let at = scene.at(0.0, 0.0);
+        let visible = at
+            .instances
+            .iter()
+            .filter(|i| meshes[i.mesh].1 > 0 && placement(i.transform).is_some())
+            .count();
+        if placements.len() < 2 || placements.len() < visible {
+            return None;
+        }
+        let mut ids = Vec::new();
+        let mut parts = Vec::with_capacity(placements.len());
+        let mut bounds = Aabb::empty();
+        for &(i, mesh, _) in &placements {
+            let (b, count) = meshes[mesh];
+            parts.push((&blas[mesh], b, ids.len() as u32));
+            ids.extend((0..count as u32).map(|k| (i as u32, k)));
+            bounds = bounds.union(&b);
+        }
+        Some(Self {
+            bvh: MeshBvh::stitch(&parts),
+            ids,
+            placements,
+            bounds,
+        })
+    }
+
+    /// The instances a static world may hold: those of `scene`'s meshes with triangles
+    /// that no enabled clip moves, placed by an invertible transform, of meshes placed
+    /// at most [`MAX_FLATTENED_COPIES`] times so; each with its mesh and transform.
+    fn placements(scene: &Scene, meshes: &[(Aabb, usize)]) -> Vec<(usize, usize, glam::Mat4)> {
+        let animated = scene.animated_nodes();
+        let at = scene.at(0.0, 0.0);
+        let mut copies = vec![0usize; scene.meshes.len()];
+        let still: Vec<usize> = (0..at.instances.len())
+            .filter(|&i| {
+                let inst = &at.instances[i];
+                !animated[scene.objects[inst.object].node]
+                    && meshes[inst.mesh].1 > 0
+                    && placement(inst.transform).is_some()
+            })
+            .collect();
+        for &i in &still {
+            copies[at.instances[i].mesh] += 1;
+        }
+        still
+            .into_iter()
+            .filter(|&i| copies[at.instances[i].mesh] <= MAX_FLATTENED_COPIES)
+            .map(|i| (i, at.instances[i].mesh, at.instances[i].transform))
+            .collect()
     }
 
     /// The work of [`PROBE_RAYS`] closest-hit queries through the static world over
@@ -353,14 +408,20 @@ impl MeshBvhs {
             (Blases::Obvhs(blas), None, None)
         } else {
             let blas: Vec<MeshBvh> = tris.par_iter().map(|t| MeshBvh::build(t)).collect();
-            let world = match backend {
-                Backend::WideInstanced => None,
-                _ => StaticWorld::build(scene, &meshes),
+            let rebuilt = match backend {
+                Backend::Wide | Backend::WideFlattened => StaticWorld::build(scene, &meshes),
+                _ => None,
             };
-            let probe = world.as_ref().map(|w| w.probe_cost(&meshes, &blas));
-            let used =
-                backend == Backend::WideFlattened || probe.is_some_and(|p| p < FLATTEN_BELOW);
-            (Blases::Wide(blas), world.filter(|_| used), probe)
+            let probe = rebuilt.as_ref().map(|w| w.probe_cost(&meshes, &blas));
+            let world = match backend {
+                Backend::WideFlattened => rebuilt,
+                Backend::Wide if probe.is_some_and(|p| p < FLATTEN_BELOW) => rebuilt,
+                Backend::Wide | Backend::WideStitched => {
+                    StaticWorld::stitched(scene, &meshes, &blas)
+                }
+                _ => None,
+            };
+            (Blases::Wide(blas), world, probe)
         };
         Self {
             blas,
@@ -694,6 +755,14 @@ macro_rules! closest_wide {
         let ray = BoxRay::new(o, d, t_min);
         let mut t_max = t_max;
         let mut best = None;
+        if let (true, Some(world)) = (w.placed.len() == 1, w.world) {
+            // The static world alone: no top level to pass through.
+            let h = world.bvh.closest_with(&ray, &mut t_max, &mut (), w.isa);
+            return h.map(|h| {
+                let (instance, triangle) = world.ids[h.triangle as usize];
+                Hit::on(h, instance, triangle)
+            });
+        }
         w.tlas.traverse(&ray, &mut t_max, |i, t_max| {
             let (index, inst) = &w.placed[i];
             // The static world and an instance each get their own copy of the traversal:
@@ -720,6 +789,9 @@ macro_rules! occluded_wide {
     ($w:expr, $ray:expr) => {{
         let (w, (o, d, t_min, t_max)): (&Wide, RaySpan) = ($w, $ray);
         let ray = BoxRay::new(o, d, t_min);
+        if let (true, Some(world)) = (w.placed.len() == 1, w.world) {
+            return world.bvh.occluded_with(&ray, t_max, w.isa);
+        }
         let mut t_max = t_max;
         let mut blocked = false;
         w.tlas.traverse(&ray, &mut t_max, |i, t_max| {
@@ -848,11 +920,14 @@ mod tests {
             Backend::Wide,
             Backend::WideInstanced,
             Backend::WideFlattened,
+            Backend::WideStitched,
             Backend::Obvhs,
         ] {
             let meshes = MeshBvhs::build_with(&s, backend);
             let at = s.at(0.0, 0.0);
             let bvh = SceneBvh::new(&meshes, &at);
+            // The stitched world needs two instances placed by the identity; this
+            // scene has one.
             if backend != Backend::Wide {
                 assert_eq!(bvh.flattened(), backend == Backend::WideFlattened);
             }
@@ -868,6 +943,83 @@ mod tests {
         assert!(probe > 0.0 && probe.is_finite(), "{probe}");
         let instanced = MeshBvhs::build_with(&s, Backend::WideInstanced);
         assert_eq!(instanced.static_world_probe(), None);
+    }
+
+    /// The stitched static world (meshes placed by the identity, under one top level)
+    /// finds what their instances find, bit for bit: the same trees, the same ray.
+    #[test]
+    fn the_stitched_world_answers_as_its_instances_do() {
+        let mut s = Scene::default();
+        let m = s.add_material(Material::diffuse("g", Vec3::ONE));
+        let pot = s.add_mesh(attend_scene::shapes::teapot("pot", 6, m));
+        let floor = s.add_mesh(quad(
+            "floor",
+            Vec3::new(-6.0, 0.0, -6.0),
+            Vec3::Z * 12.0,
+            Vec3::X * 12.0,
+            m,
+        ));
+        let wall = s.add_mesh(quad(
+            "wall",
+            Vec3::new(-6.0, 0.0, -6.0),
+            Vec3::X * 12.0,
+            Vec3::Y * 8.0,
+            m,
+        ));
+        let cube = s.add_mesh(cuboid("cube", Vec3::splat(1.5), m));
+        for (name, mesh) in [
+            ("pot", pot),
+            ("floor", floor),
+            ("wall", wall),
+            ("cube", cube),
+        ] {
+            s.add_object(name, mesh, LocalTransform::default());
+        }
+        let at = s.at(0.0, 0.0);
+        let stitched = MeshBvhs::build_with(&s, Backend::WideStitched);
+        let instanced = MeshBvhs::build_with(&s, Backend::WideInstanced);
+        let triangles = s.meshes.iter().map(|m| m.triangles.len()).sum::<usize>();
+        assert_eq!(stitched.static_triangles(), triangles);
+        let (a, b) = (
+            SceneBvh::new(&stitched, &at),
+            SceneBvh::new(&instanced, &at),
+        );
+        assert!(a.flattened() && !b.flattened());
+        assert_eq!(a.instances(), 4);
+        let mut st = SampleKey {
+            seed: 7,
+            frame: 0,
+            pixel: 0,
+            index: 0,
+        }
+        .stream();
+        let (mut hits, mut blocked) = (0, 0);
+        for _ in 0..20_000 {
+            let (u1, u2) = st.next_2d();
+            let (u3, u4) = st.next_2d();
+            let o = Vec3::new(8.0 * u1 - 4.0, 5.0 * u2 + 0.1, 8.0 * u3 - 4.0);
+            let z = 1.0 - 2.0 * u4;
+            let phi = std::f32::consts::TAU * st.next_1d();
+            let r = (1.0 - z * z).sqrt();
+            let d = Vec3::new(r * phi.cos(), r * phi.sin(), z);
+            let h = a.closest(o, d, 1e-3, f32::INFINITY);
+            assert_eq!(
+                h,
+                b.closest(o, d, 1e-3, f32::INFINITY),
+                "from {o} along {d}"
+            );
+            hits += usize::from(h.is_some());
+            for t_max in [0.5, 2.0, 20.0] {
+                let o1 = a.occluded(o, d, 1e-3, t_max);
+                assert_eq!(o1, b.occluded(o, d, 1e-3, t_max), "from {o} along {d}");
+                blocked += usize::from(o1);
+            }
+        }
+        // Both outcomes were exercised, on every mesh.
+        assert!(
+            hits > 5_000 && blocked > 5_000 && blocked < 55_000,
+            "{hits} {blocked}"
+        );
     }
 
     /// A static instance placed elsewhere than it was flattened with: the frame answers

@@ -315,6 +315,18 @@ impl WideBvh {
         self.nodes.len() * std::mem::size_of::<Node>()
     }
 
+    /// The leaf, where the tree is one node holding one leaf (as `collapse` stores a
+    /// tree whose root is a leaf).
+    fn sole_leaf(&self) -> Option<Child> {
+        let [node] = self.nodes.as_slice() else {
+            return None;
+        };
+        let empty = |k: usize| node.bounds[0][k] > node.bounds[1][k];
+        (!empty(0) && (1..WIDTH).all(empty))
+            .then_some(node.child[0])
+            .filter(|c| c.as_leaf().is_some())
+    }
+
     /// Visits the leaves the ray enters before `t_max`, nearest box first, calling
     /// `visit(first, count, t_max)` with the leaf's items; `visit` may lower `t_max` (a
     /// closer hit), which prunes what is left, and returns `true` to stop.
@@ -520,6 +532,85 @@ impl MeshBvh {
     /// Approximate memory held, in bytes.
     pub fn memory_bytes(&self) -> usize {
         self.bvh.memory_bytes() + self.packs.len() * std::mem::size_of::<TriPack>()
+    }
+
+    /// One BVH over `parts`, meshes that share the caller's space (placed by the
+    /// identity), each with its box and the offset added to its triangles' indices: a
+    /// top level over the boxes whose leaves are the meshes' roots, so a ray passes from
+    /// the top level into a mesh's nodes as from one node to the next, with no second
+    /// traversal to set up. Each mesh keeps its own tree, so its hits are the ones its
+    /// own BVH finds.
+    pub fn stitch(parts: &[(&MeshBvh, Aabb, u32)]) -> Self {
+        let boxes: Vec<Aabb> = parts.iter().map(|p| p.1).collect();
+        let mut out = Self::default();
+        if boxes.is_empty() {
+            return out;
+        }
+        let bvh2 = build_bvh2(&boxes, INSTANCE_BUILD, &mut Duration::default());
+        let mut order = Vec::with_capacity(parts.len());
+        let top = WideBvh::collapse(&bvh2, |prims| {
+            assert_eq!(prims.len(), 1, "the top level's leaves hold one box each");
+            order.push(prims[0]);
+            (order.len() - 1, 1)
+        });
+        let top_nodes = top.nodes.len();
+        out.bvh.nodes = top.nodes;
+        // Each part's root, as a child of the stitched tree.
+        let mut roots = Vec::with_capacity(parts.len());
+        let mut deepest = 0;
+        for &(mesh, _, id_offset) in parts {
+            let (node_offset, pack_offset) = (out.bvh.nodes.len(), out.packs.len());
+            let moved = |c: Child| match c.as_leaf() {
+                Some((first, count)) => Child::leaf(first + pack_offset, count),
+                None => Child::inner(c.0 + node_offset as u32),
+            };
+            out.bvh.nodes.extend(mesh.bvh.nodes.iter().map(|n| Node {
+                child: n.child.map(moved),
+                ..*n
+            }));
+            out.packs.extend(mesh.packs.iter().map(|p| {
+                TriPack {
+                    ids: p
+                        .ids
+                        .map(|id| if id == u32::MAX { id } else { id + id_offset }),
+                    ..*p
+                }
+            }));
+            // A mesh of one leaf enters as that leaf: its one node would test the box
+            // the top level has just tested.
+            let root = match mesh.bvh.sole_leaf() {
+                Some(leaf) => Some(leaf),
+                None => mesh.bvh.root,
+            };
+            roots.push(root.map(moved));
+            deepest = deepest.max(mesh.bvh.stack_needed);
+        }
+        // The top level's leaves (one part each) become the parts' roots; an empty
+        // part's slot is emptied.
+        let part_of = |c: Child| c.as_leaf().map(|(first, _)| order[first] as usize);
+        for n in 0..top_nodes {
+            for k in 0..WIDTH {
+                let node = &mut out.bvh.nodes[n];
+                if node.bounds[0][k] > node.bounds[1][k] {
+                    continue;
+                }
+                if let Some(part) = part_of(node.child[k]) {
+                    match roots[part] {
+                        Some(root) => node.child[k] = root,
+                        None => node.set(k, &Aabb::empty(), Child(0)),
+                    }
+                }
+            }
+        }
+        out.bvh.root = match top.root {
+            Some(c) => match part_of(c) {
+                Some(part) => roots[part],
+                None => Some(c),
+            },
+            None => None,
+        };
+        out.bvh.stack_needed = top.stack_needed + deepest;
+        out
     }
 
     /// The closest hit of `ray` before `*t_max`, lowering `*t_max` to it.

@@ -69,7 +69,16 @@ fn same_plane(o: Vec3, d: Vec3, n: Vec3, ta: f32, tb: f32) -> bool {
     (ta - tb).abs() * d.dot(n.normalize()).abs() <= 1e-5 * p.abs().max_element().max(1.0)
 }
 
-fn compare(shot: &Shot, backend: Backend, time: f32, size: [u32; 2], tally: &mut Tally) {
+/// Compares `backend` with the reference on `shot` at `time`; `all_identity`: whether
+/// the scene places every instance by the identity (so that a stitched world exists).
+fn compare(
+    shot: &Shot,
+    backend: Backend,
+    time: f32,
+    size: [u32; 2],
+    all_identity: bool,
+    tally: &mut Tally,
+) {
     let scene = &shot.scene;
     let at = scene.at(time, 0.0);
     let wide_meshes = MeshBvhs::build_with(scene, backend);
@@ -84,8 +93,12 @@ fn compare(shot: &Shot, backend: Backend, time: f32, size: [u32; 2], tally: &mut
     }
     let reference = SceneBvh::new(&reference_meshes, &at);
     assert_eq!(wide.instances(), reference.instances());
-    if backend != Backend::Wide {
-        assert_eq!(wide.flattened(), backend == Backend::WideFlattened);
+    match backend {
+        Backend::WideFlattened => assert!(wide.flattened()),
+        Backend::WideInstanced => assert!(!wide.flattened()),
+        // Stitched where every instance is placed by the identity.
+        Backend::WideStitched => assert_eq!(wide.flattened(), all_identity),
+        _ => {}
     }
     let camera = Camera::new(shot.camera_at(time).expect("a camera"), size);
     let mut rng = Rng(0x9E37_79B9_7F4A_7C15 ^ u64::from(time.to_bits()));
@@ -187,10 +200,11 @@ fn wide_bvh_answers_the_demo_as_the_reference_does() {
         Backend::Wide,
         Backend::WideInstanced,
         Backend::WideFlattened,
+        Backend::WideStitched,
     ] {
         let mut tally = Tally::default();
         for time in [0.0, 1.5] {
-            compare(&shot, backend, time, [96, 72], &mut tally);
+            compare(&shot, backend, time, [96, 72], false, &mut tally);
         }
         assert_rare(&tally);
     }
@@ -206,9 +220,10 @@ fn wide_bvh_answers_the_conference_room_as_the_reference_does() {
         Backend::Wide,
         Backend::WideInstanced,
         Backend::WideFlattened,
+        Backend::WideStitched,
     ] {
         let mut tally = Tally::default();
-        compare(&shot, backend, 0.0, [80, 60], &mut tally);
+        compare(&shot, backend, 0.0, [80, 60], true, &mut tally);
         assert_rare(&tally);
     }
 }
