@@ -162,6 +162,7 @@ impl Bsdf {
     }
 
     /// Probability of choosing the specular lobe for viewer direction `wo`.
+    #[inline(always)]
     fn specular_probability(&self, wo: Vec3) -> f32 {
         match (self.has_diffuse(), self.has_specular()) {
             (false, false) | (true, false) => 0.0,
@@ -178,6 +179,7 @@ impl Bsdf {
     }
 
     /// The BSDF value f(wo, wi) (without the cosine), zero below either hemisphere.
+    #[inline(always)]
     pub fn eval(&self, wo: Vec3, wi: Vec3) -> Vec3 {
         if wo.z <= 0.0 || wi.z <= 0.0 {
             return Vec3::ZERO;
@@ -220,6 +222,7 @@ impl Bsdf {
     }
 
     /// Samples `wi` for `wo` with three uniform numbers (lobe choice, then direction).
+    #[inline(always)]
     pub fn sample(&self, wo: Vec3, u_lobe: f32, u1: f32, u2: f32) -> Option<BsdfSample> {
         if wo.z <= 0.0 {
             return None;

@@ -188,6 +188,20 @@ impl<'a> PathTracer<'a> {
         &self.bvh
     }
 
+    /// The instructions the path loop and its ray queries run with: the best the CPU
+    /// has, unless set by [`PathTracer::with_isa`]. Every choice gives the same samples,
+    /// bit for bit (the same IEEE operations; AVX2 without fused multiply-adds).
+    pub fn isa(&self) -> crate::accel::Isa {
+        self.bvh.isa()
+    }
+
+    /// The same frame traced with `isa`'s instructions, or `None` where the CPU lacks
+    /// them.
+    pub fn with_isa(mut self, isa: crate::accel::Isa) -> Option<Self> {
+        self.bvh = self.bvh.with_isa(isa)?;
+        Some(self)
+    }
+
     fn key(&self, pixel: u32, index: u32) -> SampleKey {
         SampleKey {
             seed: self.settings.seed,
@@ -252,6 +266,7 @@ impl<'a> PathTracer<'a> {
         }
     }
 
+    #[inline(always)]
     fn bsdf(&self, m: &Material, uv: Vec2) -> Bsdf {
         let base = m.base_color * self.texture(m.base_color_texture, uv);
         let mr = self.texture(m.metallic_roughness_texture, uv);
@@ -318,6 +333,27 @@ impl<'a> PathTracer<'a> {
     }
 
     fn sample_through(&self, x: u32, y: u32, pos: Option<Vec2>, index: u32) -> PixelSample {
+        #[cfg(target_arch = "x86_64")]
+        if self.isa() == crate::accel::Isa::Avx2 {
+            // SAFETY: a `SceneBvh` holds `Isa::Avx2` only where the CPU has AVX2.
+            return unsafe { self.sample_through_avx2(x, y, pos, index) };
+        }
+        self.sample_through_in(x, y, pos, index)
+    }
+
+    // The path loop, with what it calls inlined into it (`#[inline(always)]` on `trace`,
+    // `direct`, the BSDF's and the lights' sampling), compiled a second time for AVX2
+    // as the ray queries are: 7.5 % fewer instructions a path on the Cornell box and
+    // 3–8 % less time (BENCHMARKS.md, session 18). No FMA: the same samples as the
+    // baseline's, bit for bit (test `the_avx2_path_loop_gives_the_baselines_samples`).
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    fn sample_through_avx2(&self, x: u32, y: u32, pos: Option<Vec2>, index: u32) -> PixelSample {
+        self.sample_through_in(x, y, pos, index)
+    }
+
+    #[inline(always)]
+    fn sample_through_in(&self, x: u32, y: u32, pos: Option<Vec2>, index: u32) -> PixelSample {
         let pixel = y * self.camera.size[0] + x;
         let key = self.key(pixel, index);
         let mut out = match self.settings.sampler {
@@ -340,6 +376,7 @@ impl<'a> PathTracer<'a> {
 
     /// The path through pixel (x, y): jittered by the sample's first two dimensions, or
     /// through film position `pos` where given.
+    #[inline(always)]
     fn trace_from(&self, x: u32, y: u32, pos: Option<Vec2>, s: &mut impl Draws) -> PixelSample {
         let (jx, jy) = s.next_2d();
         let pos = pos.unwrap_or(Vec2::new(x as f32 + jx, y as f32 + jy));
@@ -347,6 +384,7 @@ impl<'a> PathTracer<'a> {
         self.trace(o, d, s)
     }
 
+    #[inline(always)]
     fn trace(&self, mut o: Vec3, mut d: Vec3, s: &mut impl Draws) -> PixelSample {
         let max = self.settings.max_depth;
         let mut out = PixelSample {
@@ -491,6 +529,7 @@ impl<'a> PathTracer<'a> {
 
     /// Contribution of one light sample (shadow ray included), MIS-weighted against BSDF
     /// sampling when `mis` (area and environment lights).
+    #[inline(always)]
     fn direct(
         &self,
         at: &Vertex,

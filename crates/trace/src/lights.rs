@@ -622,6 +622,7 @@ impl Lights {
     /// triangle within it with `u1`. Returns its index, probability and `u1` rescaled to
     /// [0, 1) within the triangle's share, so that (u1, u2) stays one stratified 2-D
     /// point over the whole group (a panel's two triangles as one quad).
+    #[inline(always)]
     fn choose(&self, p: Vec3, n: Vec3, u: f32, u1: f32) -> Option<(usize, f32, f32)> {
         let (g, prob, _) = self.choose_group(p, n, u)?;
         let group = &self.groups[g];
@@ -642,6 +643,7 @@ impl Lights {
 
     /// Picks an area light for `p` (whose surface faces `n`, unit) and a point on it.
     /// `emission` evaluates a light's emitted radiance at a texture coordinate.
+    #[inline(always)]
     pub fn sample_area(
         &self,
         p: Vec3,

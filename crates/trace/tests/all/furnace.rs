@@ -2,6 +2,7 @@
 
 use attend_scene::shapes::{cuboid, lathe, quad};
 use attend_scene::{CameraView, Environment, LocalTransform, Material, Scene};
+use attend_trace::accel::Isa;
 use attend_trace::{Camera, MeshBvhs, PathTracer, RenderedImage, Sampler, TraceSettings};
 use glam::{Vec2, Vec3};
 
@@ -364,6 +365,45 @@ fn bit_identical_for_one_and_two_threads() {
         bits(&run(2, Sampler::Owen)),
         bits(&run(2, Sampler::BlueNoise))
     );
+}
+
+/// The path loop compiled for AVX2 (chosen at run time) and for the baseline give the
+/// same samples bit for bit, under both samplers: frames do not depend on the machine.
+#[test]
+fn the_avx2_path_loop_gives_the_baselines_samples() {
+    let shot = attend_scene::demo::demo_shot();
+    let meshes = MeshBvhs::build(&shot.scene);
+    for sampler in [Sampler::Owen, Sampler::BlueNoise] {
+        let tracer = |isa| {
+            PathTracer::new(
+                &shot.scene,
+                &meshes,
+                shot.scene.at(0.5, 0.0),
+                Camera::new(shot.camera_at(0.5).unwrap(), [40, 30]),
+                TraceSettings {
+                    seed: 5,
+                    sampler,
+                    ..TraceSettings::default()
+                },
+                12,
+            )
+            .with_isa(isa)
+        };
+        let baseline = tracer(Isa::Baseline).expect("every CPU runs the baseline");
+        let Some(avx2) = tracer(Isa::Avx2) else {
+            println!("this CPU has no AVX2: nothing to compare the baseline with");
+            return;
+        };
+        let (a, b) = (baseline.render(2, &|_| {}), avx2.render(2, &|_| {}));
+        let bits = |img: &RenderedImage| -> Vec<u32> {
+            img.pixels
+                .iter()
+                .flat_map(|c| c.to_array().map(f32::to_bits))
+                .collect()
+        };
+        assert_eq!(bits(&a), bits(&b), "{sampler:?}");
+        assert_eq!(a.rays, b.rays);
+    }
 }
 
 /// A diffuse sphere under a non-uniform environment map: at the point facing the camera
