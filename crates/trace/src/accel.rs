@@ -346,10 +346,12 @@ fn placed_box(b: Aabb, m: Affine3A) -> Aabb {
 /// The static world (see the module documentation) is used where its probe cost — the
 /// work of [`PROBE_RAYS`] closest-hit queries through it — is below this share of their
 /// work through its instances: the cost model is rough, and close to 1 it is wrong
-/// as often as right. Measured in instructions per path (BENCHMARKS.md, session 15): the
-/// Cornell box, probed at 0.67, ran 8 % more with the static world; the demo's office,
-/// at 0.50–0.53, the same either way; the conference rooms, at 0.33, 40 % fewer.
-pub const FLATTEN_BELOW: f64 = 0.5;
+/// as often as right. Measured in instructions per path (BENCHMARKS.md, sessions 15 and
+/// 18, with a mesh's subtrees of up to eight triangles merged into one leaf): the
+/// Cornell box, probed at 0.76, ran 8 % more with the rebuilt world (it is stitched
+/// instead); the demo's office, at 0.60, the same either way; the office of
+/// `shots/example.toml`, at 0.55, 4 % fewer; the conference rooms, at 0.33, 40 % fewer.
+pub const FLATTEN_BELOW: f64 = 0.6;
 
 /// Probe rays traced through both the static world and its instances to choose between
 /// them (their work: nodes tested × [`NODE_COST`] + triangle packs tested ×

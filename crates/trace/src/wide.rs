@@ -27,6 +27,13 @@ pub const WIDTH: usize = 8;
 /// bits.
 const MAX_LEAF_ITEMS: usize = 8;
 
+/// Most triangles under a node of a mesh's binary BVH that the collapse makes one leaf
+/// of one [`TriPack`]: testing a pack's eight lanes costs about what testing a node's
+/// eight boxes does, so splitting eight triangles further cannot pay, and `obvhs`'s
+/// leaves of one or two triangles left packs mostly empty (the Cornell box's sphere's
+/// 56 % full, its walls' 2 triangles in two packs under a node).
+const MERGE_TRIANGLES: usize = WIDTH;
+
 /// Build parameters of a mesh's BVH: `obvhs`'s "medium" preset (PLOC, reinsertion before
 /// and after the leaf collapse; about Embree's build time, see its documentation), with
 /// leaves of at most [`WIDTH`] triangles so that each leaf is one [`TriPack`].
@@ -235,21 +242,19 @@ struct WideBvh {
 impl WideBvh {
     /// Collapses `bvh2` (whose leaves index its `primitive_indices`); `leaf` is given each
     /// leaf's primitives (original indices) and returns the range of items it appended
-    /// for them (at most [`MAX_LEAF_ITEMS`]).
-    fn collapse(bvh2: &Bvh2, mut leaf: impl FnMut(&[u32]) -> (usize, usize)) -> Self {
+    /// for them (at most [`MAX_LEAF_ITEMS`]). A subtree of at most `merge` primitives
+    /// becomes one leaf (0: none but `bvh2`'s own leaves).
+    fn collapse(bvh2: &Bvh2, merge: usize, mut leaf: impl FnMut(&[u32]) -> (usize, usize)) -> Self {
         let mut out = Self::default();
         let Some(root) = bvh2.nodes.first() else {
             return out;
         };
-        let prims = |n: &obvhs::bvh2::node::Bvh2Node| {
-            let first = n.first_index as usize;
-            &bvh2.primitive_indices[first..first + n.prim_count as usize]
-        };
-        if root.is_leaf() {
-            if root.prim_count == 0 {
-                return out;
-            }
-            let (first, count) = leaf(prims(root));
+        if root.prim_count == 0 && root.is_leaf() {
+            return out;
+        }
+        let tree = Subtrees::of(bvh2, merge);
+        if tree.is_leaf(0) {
+            let (first, count) = leaf(&tree.prims(0));
             let mut node = Node::EMPTY;
             node.set(0, &root.aabb, Child::leaf(first, count));
             out.nodes.push(node);
@@ -258,7 +263,7 @@ impl WideBvh {
             return out;
         }
         let mut depth = 0;
-        let root = out.collapse_inner(bvh2, 0, 1, &mut depth, &mut leaf, &prims);
+        let root = out.collapse_inner(&tree, 0, 1, &mut depth, &mut leaf);
         out.root = Some(root);
         out.stack_needed = (WIDTH - 1) * depth + 1;
         out
@@ -266,18 +271,17 @@ impl WideBvh {
 
     /// Appends the wide node for bvh2's inner node `index` and those below it; `depth`
     /// becomes the deepest level reached.
-    fn collapse_inner<'b>(
+    fn collapse_inner(
         &mut self,
-        bvh2: &'b Bvh2,
+        tree: &Subtrees,
         index: usize,
         level: usize,
         depth: &mut usize,
         leaf: &mut impl FnMut(&[u32]) -> (usize, usize),
-        prims: &impl Fn(&'b obvhs::bvh2::node::Bvh2Node) -> &'b [u32],
     ) -> Child {
         *depth = (*depth).max(level);
-        let n = &bvh2.nodes[index];
-        let first = n.first_index as usize;
+        let nodes = &tree.bvh2.nodes;
+        let first = nodes[index].first_index as usize;
         // Open the largest inner child until there are WIDTH (the greedy surface-area
         // collapse of Wald et al. 2008).
         let mut kids: Vec<usize> = vec![first, first + 1];
@@ -285,27 +289,26 @@ impl WideBvh {
             let widest = kids
                 .iter()
                 .enumerate()
-                .filter(|&(_, &c)| !bvh2.nodes[c].is_leaf())
+                .filter(|&(_, &c)| !tree.is_leaf(c))
                 .max_by(|a, b| {
-                    let area = |c: usize| bvh2.nodes[c].aabb.half_area();
+                    let area = |c: usize| nodes[c].aabb.half_area();
                     area(*a.1).total_cmp(&area(*b.1))
                 })
                 .map(|(k, _)| k);
             let Some(k) = widest else { break };
-            let c = bvh2.nodes[kids[k]].first_index as usize;
+            let c = nodes[kids[k]].first_index as usize;
             kids.splice(k..=k, [c, c + 1]);
         }
         let at = self.nodes.len();
         self.nodes.push(Node::EMPTY);
         for (k, &c) in kids.iter().enumerate() {
-            let node = &bvh2.nodes[c];
-            let child = if node.is_leaf() {
-                let (f, count) = leaf(prims(node));
+            let child = if tree.is_leaf(c) {
+                let (f, count) = leaf(&tree.prims(c));
                 Child::leaf(f, count)
             } else {
-                self.collapse_inner(bvh2, c, level + 1, depth, leaf, prims)
+                self.collapse_inner(tree, c, level + 1, depth, leaf)
             };
-            self.nodes[at].set(k, &node.aabb, child);
+            self.nodes[at].set(k, &nodes[c].aabb, child);
         }
         Child::inner(at as u32)
     }
@@ -398,6 +401,62 @@ impl WideBvh {
                 }
             }
         }
+    }
+}
+
+/// A binary BVH with each node's primitive count, and which nodes a collapse makes
+/// leaves: `bvh2`'s own, and every subtree of at most `merge` primitives.
+struct Subtrees<'b> {
+    bvh2: &'b Bvh2,
+    /// Primitives under each node.
+    count: Vec<usize>,
+    merge: usize,
+}
+
+impl<'b> Subtrees<'b> {
+    fn of(bvh2: &'b Bvh2, merge: usize) -> Self {
+        fn count(nodes: &[obvhs::bvh2::node::Bvh2Node], i: usize, out: &mut [usize]) -> usize {
+            let n = &nodes[i];
+            out[i] = if n.is_leaf() {
+                n.prim_count as usize
+            } else {
+                let c = n.first_index as usize;
+                count(nodes, c, out) + count(nodes, c + 1, out)
+            };
+            out[i]
+        }
+        let mut counts = vec![0; bvh2.nodes.len()];
+        if !bvh2.nodes.is_empty() {
+            count(&bvh2.nodes, 0, &mut counts);
+        }
+        Self {
+            bvh2,
+            count: counts,
+            merge,
+        }
+    }
+
+    fn is_leaf(&self, i: usize) -> bool {
+        self.bvh2.nodes[i].is_leaf() || self.count[i] <= self.merge
+    }
+
+    /// The primitives under node `i`, in the tree's order.
+    fn prims(&self, i: usize) -> Vec<u32> {
+        let mut out = Vec::with_capacity(self.count[i]);
+        let mut stack = vec![i];
+        while let Some(j) = stack.pop() {
+            let n = &self.bvh2.nodes[j];
+            if n.is_leaf() {
+                let first = n.first_index as usize;
+                out.extend_from_slice(
+                    &self.bvh2.primitive_indices[first..first + n.prim_count as usize],
+                );
+            } else {
+                // The right child pushed first: the left one's primitives come first.
+                stack.extend([n.first_index as usize + 1, n.first_index as usize]);
+            }
+        }
+        out
     }
 }
 
@@ -519,7 +578,7 @@ impl MeshBvh {
         };
         let bvh2 = build_bvh2_from_tris(tris, params, &mut Duration::default());
         let mut packs = Vec::new();
-        let bvh = WideBvh::collapse(&bvh2, |prims| {
+        let bvh = WideBvh::collapse(&bvh2, MERGE_TRIANGLES, |prims| {
             let first = packs.len();
             for chunk in prims.chunks(WIDTH) {
                 packs.push(TriPack::new(chunk.iter().map(|&i| (i, &tris[i as usize]))));
@@ -548,7 +607,7 @@ impl MeshBvh {
         }
         let bvh2 = build_bvh2(&boxes, INSTANCE_BUILD, &mut Duration::default());
         let mut order = Vec::with_capacity(parts.len());
-        let top = WideBvh::collapse(&bvh2, |prims| {
+        let top = WideBvh::collapse(&bvh2, 0, |prims| {
             assert_eq!(prims.len(), 1, "the top level's leaves hold one box each");
             order.push(prims[0]);
             (order.len() - 1, 1)
@@ -771,7 +830,7 @@ impl BoxBvh {
         }
         let bvh2 = build_bvh2(boxes, INSTANCE_BUILD, &mut Duration::default());
         let mut order = Vec::with_capacity(boxes.len());
-        let bvh = WideBvh::collapse(&bvh2, |prims| {
+        let bvh = WideBvh::collapse(&bvh2, 0, |prims| {
             let first = order.len();
             order.extend_from_slice(prims);
             (first, prims.len())
@@ -832,6 +891,46 @@ mod tests {
             }
         }
         out
+    }
+
+    /// Triangles under one node of the binary tree, up to a pack's worth, share one
+    /// leaf: a mesh of eight is one pack under one node, and in a larger one every inner
+    /// node has more than eight triangles beneath it.
+    #[test]
+    fn small_subtrees_are_one_pack() {
+        let two = MeshBvh::build(&grid(2, 0.0));
+        assert_eq!((two.bvh.nodes.len(), two.packs.len()), (1, 1));
+        assert!(two.bvh.sole_leaf().is_some());
+        let bvh = MeshBvh::build(&grid(20, 0.0));
+        fn under(b: &MeshBvh, c: Child) -> usize {
+            match c.as_leaf() {
+                Some((first, count)) => b.packs[first..first + count]
+                    .iter()
+                    .map(|p| p.ids.iter().filter(|&&i| i != u32::MAX).count())
+                    .sum(),
+                None => {
+                    let n = &b.bvh.nodes[c.0 as usize];
+                    (0..WIDTH)
+                        .filter(|&k| n.bounds[0][k] <= n.bounds[1][k])
+                        .map(|k| {
+                            let below = under(b, n.child[k]);
+                            if n.child[k].as_leaf().is_none() {
+                                assert!(below > MERGE_TRIANGLES, "an inner node over {below}");
+                            }
+                            below
+                        })
+                        .sum()
+                }
+            }
+        }
+        assert_eq!(under(&bvh, bvh.bvh.root.unwrap()), 800);
+        let full = bvh
+            .packs
+            .iter()
+            .flat_map(|p| p.ids)
+            .filter(|&i| i != u32::MAX)
+            .count();
+        assert!(bvh.packs.len() * WIDTH < 2 * full, "packs under half full");
     }
 
     /// Against every triangle tested one by one: the nearest hit of rays at random
