@@ -811,6 +811,7 @@ macro_rules! occluded_wide {
 }
 
 impl Wide<'_> {
+    #[inline]
     fn closest(&self, ray: RaySpan) -> Option<Hit> {
         match self.isa {
             #[cfg(target_arch = "x86_64")]
@@ -821,6 +822,7 @@ impl Wide<'_> {
         }
     }
 
+    #[inline]
     fn occluded(&self, ray: RaySpan) -> bool {
         match self.isa {
             #[cfg(target_arch = "x86_64")]
@@ -846,6 +848,7 @@ impl Wide<'_> {
 }
 
 impl RayQuery for SceneBvh<'_> {
+    #[inline]
     fn closest(&self, origin: Vec3, dir: Vec3, t_min: f32, t_max: f32) -> Option<Hit> {
         if self.placed.is_empty() {
             return None;
@@ -859,6 +862,7 @@ impl RayQuery for SceneBvh<'_> {
         }
     }
 
+    #[inline]
     fn occluded(&self, origin: Vec3, dir: Vec3, t_min: f32, t_max: f32) -> bool {
         if self.placed.is_empty() {
             return false;

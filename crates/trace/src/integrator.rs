@@ -507,6 +507,7 @@ impl<'a> PathTracer<'a> {
     /// light's surface on the surface's side. Aiming from the offset origin along the
     /// direction taken from the unmoved point would, at grazing angles, meet the light's
     /// plane before the shortened end and count the light as its own occluder.
+    #[inline(always)]
     fn shadowed(&self, surf: &Surface, ls: &crate::lights::LightSample) -> bool {
         let origin = Self::offset(surf.p, surf.ng, ls.wi);
         if !ls.dist.is_finite() {
