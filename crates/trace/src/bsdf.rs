@@ -202,6 +202,7 @@ impl Bsdf {
     }
 
     /// Solid-angle density with which [`Bsdf::sample`] picks `wi`.
+    #[inline(always)]
     pub fn pdf(&self, wo: Vec3, wi: Vec3) -> f32 {
         if wo.z <= 0.0 || wi.z <= 0.0 {
             return 0.0;

@@ -624,7 +624,12 @@ impl Lights {
     /// point over the whole group (a panel's two triangles as one quad).
     #[inline(always)]
     fn choose(&self, p: Vec3, n: Vec3, u: f32, u1: f32) -> Option<(usize, f32, f32)> {
-        let (g, prob, _) = self.choose_group(p, n, u)?;
+        // One group (a lamp's panel, the Cornell box's light) is chosen with the
+        // probability its one CDF entry holds, as `choose_group` would find it.
+        let (g, prob) = match self.groups.len() {
+            1 => (0, self.group_cdf[0]),
+            _ => self.choose_group(p, n, u).map(|(g, prob, _)| (g, prob))?,
+        };
         let group = &self.groups[g];
         let cdf = &self.share_cdf[group.first..group.first + group.count];
         let j = cdf.partition_point(|&c| c <= u1).min(group.count - 1);
