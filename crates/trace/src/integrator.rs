@@ -344,7 +344,7 @@ impl<'a> PathTracer<'a> {
     // The path loop, with what it calls inlined into it (`#[inline(always)]` on `trace`,
     // `direct`, the BSDF's and the lights' sampling), compiled a second time for AVX2
     // as the ray queries are: 7.5 % fewer instructions a path on the Cornell box and
-    // 3–8 % less time (BENCHMARKS.md, session 18). No FMA: the same samples as the
+    // about 4 % less time (BENCHMARKS.md, session 18). No FMA: the same samples as the
     // baseline's, bit for bit (test `the_avx2_path_loop_gives_the_baselines_samples`).
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2")]
