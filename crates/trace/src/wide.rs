@@ -415,19 +415,25 @@ struct Subtrees<'b> {
 
 impl<'b> Subtrees<'b> {
     fn of(bvh2: &'b Bvh2, merge: usize) -> Self {
-        fn count(nodes: &[obvhs::bvh2::node::Bvh2Node], i: usize, out: &mut [usize]) -> usize {
-            let n = &nodes[i];
-            out[i] = if n.is_leaf() {
-                n.prim_count as usize
-            } else {
-                let c = n.first_index as usize;
-                count(nodes, c, out) + count(nodes, c + 1, out)
-            };
-            out[i]
+        // Post-order with a stack of its own (a degenerate mesh's binary tree may be
+        // deeper than a thread's stack would take recursion): a node is counted once
+        // both its children are.
+        let nodes = &bvh2.nodes;
+        let mut counts = vec![0; nodes.len()];
+        let mut stack: Vec<(usize, bool)> = Vec::new();
+        if !nodes.is_empty() {
+            stack.push((0, false));
         }
-        let mut counts = vec![0; bvh2.nodes.len()];
-        if !bvh2.nodes.is_empty() {
-            count(&bvh2.nodes, 0, &mut counts);
+        while let Some((i, children_done)) = stack.pop() {
+            let n = &nodes[i];
+            let c = n.first_index as usize;
+            if n.is_leaf() {
+                counts[i] = n.prim_count as usize;
+            } else if children_done {
+                counts[i] = counts[c] + counts[c + 1];
+            } else {
+                stack.extend([(i, true), (c, false), (c + 1, false)]);
+            }
         }
         Self {
             bvh2,
@@ -931,6 +937,20 @@ mod tests {
             .filter(|&i| i != u32::MAX)
             .count();
         assert!(bvh.packs.len() * WIDTH < 2 * full, "packs under half full");
+    }
+
+    /// Many triangles in one place (a binary tree without spatial order to split
+    /// them by) still build, and a ray finds them.
+    #[test]
+    fn coincident_triangles_build_and_are_found() {
+        let t = tri([0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]);
+        let bvh = MeshBvh::build(&vec![t; 5_000]);
+        let ray = BoxRay::new(vec3a(0.25, 0.25, 1.0), vec3a(0.0, 0.0, -1.0), 0.0);
+        let hit = bvh.closest(&ray, &mut f32::INFINITY).expect("a hit");
+        assert!(
+            (hit.t - 1.0).abs() < 1e-6 && hit.triangle < 5_000,
+            "{hit:?}"
+        );
     }
 
     /// Against every triangle tested one by one: the nearest hit of rays at random
