@@ -946,7 +946,7 @@ mod tests {
         let t = tri([0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]);
         let bvh = MeshBvh::build(&vec![t; 5_000]);
         let ray = BoxRay::new(vec3a(0.25, 0.25, 1.0), vec3a(0.0, 0.0, -1.0), 0.0);
-        let hit = bvh.closest(&ray, &mut f32::INFINITY).expect("a hit");
+        let hit = bvh.closest(&ray, &mut { f32::INFINITY }).expect("a hit");
         assert!(
             (hit.t - 1.0).abs() < 1e-6 && hit.triangle < 5_000,
             "{hit:?}"
