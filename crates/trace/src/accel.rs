@@ -195,11 +195,7 @@ impl StaticWorld {
             .filter(|&(_, _, transform)| transform == glam::Mat4::IDENTITY)
             .collect();
         let at = scene.at(0.0, 0.0);
-        let visible = at
-            .instances
-            .iter()
-            .filter(|i| meshes[i.mesh].1 > 0 && placement(i.transform).is_some())
-            .count();
+        let visible = at.instances.iter().filter(|i| visible(i, meshes)).count();
         if placements.len() < 2 || placements.len() < visible {
             return None;
         }
@@ -230,9 +226,7 @@ impl StaticWorld {
         let still: Vec<usize> = (0..at.instances.len())
             .filter(|&i| {
                 let inst = &at.instances[i];
-                !animated[scene.objects[inst.object].node]
-                    && meshes[inst.mesh].1 > 0
-                    && placement(inst.transform).is_some()
+                !animated[scene.objects[inst.object].node] && visible(inst, meshes)
             })
             .collect();
         for &i in &still {
@@ -326,6 +320,11 @@ impl StaticWorld {
                 .is_some_and(|inst| inst.mesh == mesh && inst.transform == transform)
         })
     }
+}
+
+/// Whether `inst` places a surface: a mesh with triangles, by an invertible transform.
+fn visible(inst: &attend_scene::Instance, meshes: &[(Aabb, usize)]) -> bool {
+    meshes[inst.mesh].1 > 0 && placement(inst.transform).is_some()
 }
 
 /// The world-space box around object-space box `b` placed by `m`.

@@ -577,9 +577,16 @@ impl Lights {
 
     /// Chooses a group for `p` (surface normal `n`) with `u`: its index, probability and
     /// `u` rescaled to [0, 1) within the choice; `None` where no light can reach `p`.
+    #[inline(always)]
     fn choose_group(&self, p: Vec3, n: Vec3, u: f32) -> Option<(usize, f32, f32)> {
         if self.groups.is_empty() {
             return None;
+        }
+        if let [_] = self.groups.as_slice() {
+            // One group (a lamp's panel, the Cornell box's light): what the search by
+            // power below finds, without searching.
+            let prob = self.group_cdf[0];
+            return Some((0, prob, (u / prob).clamp(0.0, ONE_BELOW)));
         }
         if !self.weighed() {
             let g = self
@@ -624,12 +631,7 @@ impl Lights {
     /// point over the whole group (a panel's two triangles as one quad).
     #[inline(always)]
     fn choose(&self, p: Vec3, n: Vec3, u: f32, u1: f32) -> Option<(usize, f32, f32)> {
-        // One group (a lamp's panel, the Cornell box's light) is chosen with the
-        // probability its one CDF entry holds, as `choose_group` would find it.
-        let (g, prob) = match self.groups.len() {
-            1 => (0, self.group_cdf[0]),
-            _ => self.choose_group(p, n, u).map(|(g, prob, _)| (g, prob))?,
-        };
+        let (g, prob, _) = self.choose_group(p, n, u)?;
         let group = &self.groups[g];
         let cdf = &self.share_cdf[group.first..group.first + group.count];
         let j = cdf.partition_point(|&c| c <= u1).min(group.count - 1);

@@ -611,13 +611,8 @@ impl MeshBvh {
         if boxes.is_empty() {
             return out;
         }
-        let bvh2 = build_bvh2(&boxes, INSTANCE_BUILD, &mut Duration::default());
-        let mut order = Vec::with_capacity(parts.len());
-        let top = WideBvh::collapse(&bvh2, 0, |prims| {
-            assert_eq!(prims.len(), 1, "the top level's leaves hold one box each");
-            order.push(prims[0]);
-            (order.len() - 1, 1)
-        });
+        // The top level an instance per box would have.
+        let BoxBvh { bvh: top, order } = BoxBvh::build(&boxes);
         let top_nodes = top.nodes.len();
         out.bvh.nodes = top.nodes;
         // Each part's root, as a child of the stitched tree.
@@ -652,7 +647,12 @@ impl MeshBvh {
         }
         // The top level's leaves (one part each) become the parts' roots; an empty
         // part's slot is emptied.
-        let part_of = |c: Child| c.as_leaf().map(|(first, _)| order[first] as usize);
+        let part_of = |c: Child| {
+            c.as_leaf().map(|(first, count)| {
+                assert_eq!(count, 1, "the top level's leaves hold one box each");
+                order[first] as usize
+            })
+        };
         for n in 0..top_nodes {
             for k in 0..WIDTH {
                 let node = &mut out.bvh.nodes[n];
