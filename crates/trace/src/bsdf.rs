@@ -5,10 +5,12 @@
 //! Directions are in a local shading frame with the normal along +Z; `wo` points to the
 //! viewer, `wi` to the light, both away from the surface.
 
-use std::f32::consts::{FRAC_1_PI, PI, TAU};
+use std::f32::consts::{FRAC_1_PI, PI};
 
 use attend_scene::luminance;
 use glam::Vec3;
+
+use crate::math::sin_cos_turns;
 
 /// Smallest GGX α (= roughness²) used, so a perfectly smooth surface stays a narrow
 /// lobe that sampling and evaluation agree on (no delta distributions).
@@ -53,19 +55,24 @@ impl Frame {
     }
 }
 
-/// Material parameters at a surface point.
+/// Material parameters at a surface point, with which of the two lobes they have.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Bsdf {
     /// Linear base colour.
-    pub base: Vec3,
+    base: Vec3,
     /// Metalness in [0, 1].
-    pub metallic: f32,
+    metallic: f32,
     /// GGX α.
-    pub alpha: f32,
+    alpha: f32,
     /// Dielectric reflectance at normal incidence (F0), per channel.
-    pub f0: Vec3,
+    f0: Vec3,
     /// Dielectric reflectance at grazing incidence (F90 = specular factor).
-    pub f90: f32,
+    f90: f32,
+    /// Whether the Lambertian base reflects anything (decided once: every evaluation,
+    /// density and sample asks).
+    diffuse: bool,
+    /// Whether the specular lobe reflects anything.
+    specular: bool,
 }
 
 /// What [`Bsdf::sample`] returns.
@@ -110,10 +117,10 @@ pub fn sample_vndf(wo: Vec3, alpha: f32, u1: f32, u2: f32) -> Vec3 {
     };
     let t2 = vh.cross(t1);
     let r = u1.sqrt();
-    let phi = TAU * u2;
-    let p1 = r * phi.cos();
+    let (sin, cos) = sin_cos_turns(u2);
+    let p1 = r * cos;
     let s = 0.5 * (1.0 + vh.z);
-    let p2 = (1.0 - s) * (1.0 - p1 * p1).max(0.0).sqrt() + s * r * phi.sin();
+    let p2 = (1.0 - s) * (1.0 - p1 * p1).max(0.0).sqrt() + s * r * sin;
     let nh = t1 * p1 + t2 * p2 + vh * (1.0 - p1 * p1 - p2 * p2).max(0.0).sqrt();
     Vec3::new(alpha * nh.x, alpha * nh.y, nh.z.max(1e-6)).normalize()
 }
@@ -121,8 +128,8 @@ pub fn sample_vndf(wo: Vec3, alpha: f32, u1: f32, u2: f32) -> Vec3 {
 /// Cosine-weighted direction on the upper hemisphere.
 pub fn sample_cosine(u1: f32, u2: f32) -> Vec3 {
     let r = u1.sqrt();
-    let phi = TAU * u2;
-    Vec3::new(r * phi.cos(), r * phi.sin(), (1.0 - u1).max(0.0).sqrt())
+    let (sin, cos) = sin_cos_turns(u2);
+    Vec3::new(r * cos, r * sin, (1.0 - u1).max(0.0).sqrt())
 }
 
 impl Bsdf {
@@ -139,26 +146,32 @@ impl Bsdf {
         let r0 = ((ior - 1.0) / (ior + 1.0)).powi(2);
         // A negative factor would make F0 negative while `has_specular` says no lobe.
         let specular_factor = specular_factor.max(0.0);
+        let metallic = metallic.clamp(0.0, 1.0);
         Self {
             base,
-            metallic: metallic.clamp(0.0, 1.0),
+            metallic,
             alpha: (roughness * roughness).max(MIN_ALPHA),
             f0: (specular_color * r0).min(Vec3::ONE) * specular_factor,
             f90: specular_factor,
+            diffuse: metallic < 1.0 && base.max_element() > 0.0,
+            specular: metallic > 0.0 || specular_factor > 0.0,
         }
     }
 
+    #[inline(always)]
     fn has_specular(&self) -> bool {
-        self.metallic > 0.0 || self.f90 > 0.0
+        self.specular
     }
 
     /// Whether [`Bsdf::sample`] reads its lobe-choice number (both lobes exist).
+    #[inline(always)]
     pub fn chooses_lobe(&self) -> bool {
         self.has_diffuse() && self.has_specular()
     }
 
+    #[inline(always)]
     fn has_diffuse(&self) -> bool {
-        self.metallic < 1.0 && self.base.max_element() > 0.0
+        self.diffuse
     }
 
     /// Probability of choosing the specular lobe for viewer direction `wo`.
@@ -251,6 +264,7 @@ impl Bsdf {
 mod tests {
     use super::*;
     use crate::sampler::{Draws, SampleKey};
+    use std::f32::consts::TAU;
 
     /// Lambertian, plastic, metal, half-metal and a glossy dielectric. Roughness goes
     /// down to 0.15 (α = 0.0225): narrower lobes need adaptive integration of the χ²

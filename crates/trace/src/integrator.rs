@@ -117,6 +117,9 @@ pub struct PathTracer<'a> {
     /// mesh of a file without node transforms), whose points and normals are used as
     /// they are.
     normal_matrices: Vec<Option<Mat3>>,
+    /// Each material's BSDF where it has no texture to look up, so that it is built once
+    /// rather than at every vertex.
+    bsdfs: Vec<Option<Bsdf>>,
     settings: TraceSettings,
     frame: u32,
 }
@@ -146,6 +149,14 @@ impl<'a> PathTracer<'a> {
                     .then(|| Mat3::from_mat4(i.transform).inverse().transpose())
             })
             .collect();
+        let bsdfs = scene
+            .materials
+            .iter()
+            .map(|m| {
+                (m.base_color_texture.is_none() && m.metallic_roughness_texture.is_none())
+                    .then(|| Self::material_bsdf(scene, m, Vec2::ZERO))
+            })
+            .collect();
         Self {
             scene,
             at,
@@ -153,6 +164,7 @@ impl<'a> PathTracer<'a> {
             lights,
             camera,
             normal_matrices,
+            bsdfs,
             settings,
             frame,
         }
@@ -173,6 +185,7 @@ impl<'a> PathTracer<'a> {
             lights: self.lights.clone(),
             camera,
             normal_matrices: self.normal_matrices.clone(),
+            bsdfs: self.bsdfs.clone(),
             settings: self.settings,
             frame: self.frame,
         }
@@ -260,16 +273,28 @@ impl<'a> PathTracer<'a> {
     }
 
     fn texture(&self, t: Option<attend_scene::TextureRef>, uv: Vec2) -> glam::Vec4 {
+        Self::texture_of(self.scene, t, uv)
+    }
+
+    fn texture_of(scene: &Scene, t: Option<attend_scene::TextureRef>, uv: Vec2) -> glam::Vec4 {
         match t {
-            Some(r) => self.scene.textures[r.texture].sample_bilinear(uv),
+            Some(r) => scene.textures[r.texture].sample_bilinear(uv),
             None => glam::Vec4::ONE,
         }
     }
 
+    /// The BSDF of material `index` at texture coordinate `uv`.
     #[inline(always)]
-    fn bsdf(&self, m: &Material, uv: Vec2) -> Bsdf {
-        let base = m.base_color * self.texture(m.base_color_texture, uv);
-        let mr = self.texture(m.metallic_roughness_texture, uv);
+    fn bsdf(&self, index: usize, uv: Vec2) -> Bsdf {
+        match self.bsdfs[index] {
+            Some(b) => b,
+            None => Self::material_bsdf(self.scene, &self.scene.materials[index], uv),
+        }
+    }
+
+    fn material_bsdf(scene: &Scene, m: &Material, uv: Vec2) -> Bsdf {
+        let base = m.base_color * Self::texture_of(scene, m.base_color_texture, uv);
+        let mr = Self::texture_of(scene, m.metallic_roughness_texture, uv);
         Bsdf::new(
             base.truncate(),
             m.metallic * mr.z,
@@ -443,7 +468,7 @@ impl<'a> PathTracer<'a> {
             }
             let frame = Frame::new(surf.ns);
             let at = Vertex {
-                bsdf: self.bsdf(mat, surf.uv),
+                bsdf: self.bsdf(surf.material, surf.uv),
                 frame,
                 wo: frame.to_local(-d),
                 surf: &surf,

@@ -32,6 +32,7 @@ pub mod bsdf;
 mod camera;
 pub mod integrator;
 pub mod lights;
+mod math;
 mod preview;
 pub mod sampler;
 pub mod wide;

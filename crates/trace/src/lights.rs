@@ -196,6 +196,22 @@ pub struct EnvDistribution {
     density: Vec<f32>,
 }
 
+/// Longest CDF that [`count_at_most`] scans rather than searches.
+const SCANNED_CDF: usize = 16;
+
+/// How many entries of the non-decreasing `cdf` are at most `u`, i.e.
+/// `cdf.partition_point(|&c| c <= u)`: counted lane by lane where the slice is short (a
+/// group's few triangles, the few groups of a room), where a binary search's branches
+/// would go whichever way the number falls and so mispredict half the time.
+#[inline(always)]
+fn count_at_most(cdf: &[f32], u: f32) -> usize {
+    if cdf.len() <= SCANNED_CDF {
+        cdf.iter().map(|&c| usize::from(c <= u)).sum()
+    } else {
+        cdf.partition_point(|&c| c <= u)
+    }
+}
+
 fn sample_cdf(cdf: &[f32], u: f32) -> (usize, f32) {
     // cdf[0] = 0, cdf[n] = 1; find k with cdf[k] <= u < cdf[k + 1].
     let n = cdf.len() - 1;
@@ -390,8 +406,8 @@ impl EnvLight {
                     };
                     let z = 1.0 - 2.0 * u1.min(1.0);
                     let r = (1.0 - z * z).max(0.0).sqrt();
-                    let phi = TAU * u2;
-                    Vec3::new(r * phi.cos(), z, r * phi.sin())
+                    let (sin, cos) = crate::math::sin_cos_turns(u2);
+                    Vec3::new(r * cos, z, r * sin)
                 }
             },
         };
@@ -589,10 +605,7 @@ impl Lights {
             return Some((0, prob, (u / prob).clamp(0.0, ONE_BELOW)));
         }
         if !self.weighed() {
-            let g = self
-                .group_cdf
-                .partition_point(|&c| c <= u)
-                .min(self.groups.len() - 1);
+            let g = count_at_most(&self.group_cdf, u).min(self.groups.len() - 1);
             let below = if g == 0 { 0.0 } else { self.group_cdf[g - 1] };
             let prob = self.group_cdf[g] - below;
             return Some((g, prob, ((u - below) / prob).clamp(0.0, ONE_BELOW)));
@@ -634,7 +647,7 @@ impl Lights {
         let (g, prob, _) = self.choose_group(p, n, u)?;
         let group = &self.groups[g];
         let cdf = &self.share_cdf[group.first..group.first + group.count];
-        let j = cdf.partition_point(|&c| c <= u1).min(group.count - 1);
+        let j = count_at_most(cdf, u1).min(group.count - 1);
         let below = if j == 0 { 0.0 } else { cdf[j - 1] };
         let k = group.first + j;
         let share = self.area[k].share;
@@ -766,6 +779,28 @@ impl Lights {
 mod tests {
     use super::*;
     use glam::Vec4;
+
+    /// The scan answers as the binary search does, at and between the entries of CDFs
+    /// either side of the scanned length, with ties (zero-share entries).
+    #[test]
+    fn counting_a_short_cdf_is_its_partition_point() {
+        for n in 1..=SCANNED_CDF + 3 {
+            let cdf: Vec<f32> = (1..=n)
+                .map(|i| ((i / 2 * 2) as f32 / n as f32).min(1.0))
+                .collect();
+            let mut probes: Vec<f32> = vec![-1.0, 0.0, 1.0, 2.0, f32::NAN];
+            for &c in &cdf {
+                probes.extend([c, c.next_down(), c.next_up()]);
+            }
+            for u in probes {
+                assert_eq!(
+                    count_at_most(&cdf, u),
+                    cdf.partition_point(|&c| c <= u),
+                    "n {n}, u {u}"
+                );
+            }
+        }
+    }
 
     fn map() -> EnvLight {
         let (w, h) = (16u32, 8u32);
