@@ -283,12 +283,17 @@ impl<'a> PathTracer<'a> {
         }
     }
 
-    /// The BSDF of material `index` at texture coordinate `uv`.
+    /// The BSDF of material `index` at texture coordinate `uv`: the material's own where
+    /// it has no texture, else built in `local`.
     #[inline(always)]
-    fn bsdf(&self, index: usize, uv: Vec2) -> Bsdf {
-        match self.bsdfs[index] {
+    fn bsdf<'s>(&'s self, index: usize, uv: Vec2, local: &'s mut Option<Bsdf>) -> &'s Bsdf {
+        match &self.bsdfs[index] {
             Some(b) => b,
-            None => Self::material_bsdf(self.scene, &self.scene.materials[index], uv),
+            None => local.insert(Self::material_bsdf(
+                self.scene,
+                &self.scene.materials[index],
+                uv,
+            )),
         }
     }
 
@@ -467,8 +472,9 @@ impl<'a> PathTracer<'a> {
                 break;
             }
             let frame = Frame::new(surf.ns);
+            let mut textured = None;
             let at = Vertex {
-                bsdf: self.bsdf(surf.material, surf.uv),
+                bsdf: self.bsdf(surf.material, surf.uv, &mut textured),
                 frame,
                 wo: frame.to_local(-d),
                 surf: &surf,
@@ -595,7 +601,7 @@ impl<'a> PathTracer<'a> {
 /// outgoing direction in that frame and the surface (for the shadow ray's origin).
 #[derive(Clone, Copy)]
 struct Vertex<'a> {
-    bsdf: Bsdf,
+    bsdf: &'a Bsdf,
     frame: Frame,
     wo: Vec3,
     surf: &'a Surface,
