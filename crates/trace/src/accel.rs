@@ -653,6 +653,9 @@ impl<'a> SceneBvh<'a> {
         })
     }
 
+    // Out of line: the reference backend, kept out of the path loop the wide queries
+    // inline into.
+    #[inline(never)]
     fn closest_obvhs(
         &self,
         tlas: &CwBvh,
@@ -695,6 +698,7 @@ impl<'a> SceneBvh<'a> {
         best
     }
 
+    #[inline(never)]
     fn occluded_obvhs(
         &self,
         tlas: &CwBvh,
@@ -847,7 +851,7 @@ impl Wide<'_> {
 }
 
 impl RayQuery for SceneBvh<'_> {
-    #[inline]
+    #[inline(always)]
     fn closest(&self, origin: Vec3, dir: Vec3, t_min: f32, t_max: f32) -> Option<Hit> {
         if self.placed.is_empty() {
             return None;
@@ -861,7 +865,7 @@ impl RayQuery for SceneBvh<'_> {
         }
     }
 
-    #[inline]
+    #[inline(always)]
     fn occluded(&self, origin: Vec3, dir: Vec3, t_min: f32, t_max: f32) -> bool {
         if self.placed.is_empty() {
             return false;
