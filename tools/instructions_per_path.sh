@@ -18,6 +18,9 @@ count() {
         --size "${w}x$h" --seed 1 --out "$out/img.exr" ${ATTEND_ARGS:-} 2>&1 |
         sed -n 's/.*I *refs: *//p' | tr -d ,
 }
+# One run first, uncounted: a scene in a .zip is unpacked on its first load only, and that
+# unpacking, counted in the LO run alone, would be subtracted from the paths' share.
+"$bin" still "$scene" --spp 1 --size 8x6 --seed 1 --out "$out/img.exr" ${ATTEND_ARGS:-} >/dev/null 2>&1
 a=$(count "$lo")
 b=$(count "$hi")
 echo "$scene: $(( (b - a) / (w * h * (hi - lo)) )) instructions a path; $a at $lo spp"
