@@ -242,8 +242,9 @@ struct WideBvh {
 impl WideBvh {
     /// Collapses `bvh2` (whose leaves index its `primitive_indices`); `leaf` is given each
     /// leaf's primitives (original indices) and returns the range of items it appended
-    /// for them (at most [`MAX_LEAF_ITEMS`]). A subtree of at most `merge` primitives
-    /// becomes one leaf (0: none but `bvh2`'s own leaves).
+    /// for them (more than [`MAX_LEAF_ITEMS`] become a tree of their own, see
+    /// [`WideBvh::leaf_child`]). A subtree of at most `merge` primitives becomes one leaf
+    /// (0: none but `bvh2`'s own leaves).
     fn collapse(bvh2: &Bvh2, merge: usize, mut leaf: impl FnMut(&[u32]) -> (usize, usize)) -> Self {
         let mut out = Self::default();
         let Some(root) = bvh2.nodes.first() else {
@@ -253,16 +254,16 @@ impl WideBvh {
             return out;
         }
         let tree = Subtrees::of(bvh2, merge);
+        let mut depth = 1;
         if tree.is_leaf(0) {
             let (first, count) = leaf(&tree.prims(0));
-            let mut node = Node::EMPTY;
-            node.set(0, &root.aabb, Child::leaf(first, count));
-            out.nodes.push(node);
+            out.nodes.push(Node::EMPTY);
+            let child = out.leaf_child(first, count, &root.aabb, 2, &mut depth);
+            out.nodes[0].set(0, &root.aabb, child);
             out.root = Some(Child::inner(0));
-            out.stack_needed = 1;
+            out.stack_needed = (WIDTH - 1) * (depth - 1) + 1;
             return out;
         }
-        let mut depth = 0;
         let root = out.collapse_inner(&tree, 0, 1, &mut depth, &mut leaf);
         out.root = Some(root);
         out.stack_needed = (WIDTH - 1) * depth + 1;
@@ -304,11 +305,43 @@ impl WideBvh {
         for (k, &c) in kids.iter().enumerate() {
             let child = if tree.is_leaf(c) {
                 let (f, count) = leaf(&tree.prims(c));
-                Child::leaf(f, count)
+                self.leaf_child(f, count, &nodes[c].aabb, level + 1, depth)
             } else {
                 self.collapse_inner(tree, c, level + 1, depth, leaf)
             };
             self.nodes[at].set(k, &nodes[c].aabb, child);
+        }
+        Child::inner(at as u32)
+    }
+
+    /// The child for a leaf of `count` items from `first` inside `aabb`: the leaf where
+    /// they fit in one, else nodes at `level` and below whose boxes are all `aabb` over
+    /// leaves of [`MAX_LEAF_ITEMS`] (a group of triangles sharing one box, which
+    /// [`MeshBvh::build_with`] keeps out of `obvhs`'s build); `depth` becomes the deepest
+    /// level they reach.
+    fn leaf_child(
+        &mut self,
+        first: usize,
+        count: usize,
+        aabb: &Aabb,
+        level: usize,
+        depth: &mut usize,
+    ) -> Child {
+        if count <= MAX_LEAF_ITEMS {
+            return Child::leaf(first, count);
+        }
+        *depth = (*depth).max(level);
+        // Each of the node's (at most WIDTH) children holds `per` items.
+        let mut per = MAX_LEAF_ITEMS;
+        while per * WIDTH < count {
+            per *= WIDTH;
+        }
+        let at = self.nodes.len();
+        self.nodes.push(Node::EMPTY);
+        for (k, start) in (first..first + count).step_by(per).enumerate() {
+            let n = per.min(first + count - start);
+            let child = self.leaf_child(start, n, aabb, level + 1, depth);
+            self.nodes[at].set(k, aabb, child);
         }
         Child::inner(at as u32)
     }
@@ -547,6 +580,43 @@ impl TriPack {
     }
 }
 
+/// Most triangles sharing one bounding box (bit for bit) that go into `obvhs`'s build as
+/// they are. Its PLOC build pairs each cluster with the neighbour whose union has the
+/// least area, and where the areas tie (copies of one box) every cluster picks its
+/// farthest candidate, so that one pair merges a pass: quadratic time (50,000 coincident
+/// triangles took 68 s to build, 15,000 took 7 s).
+const MAX_SHARED_BOX: usize = 16;
+
+/// The triangles grouped by their bounding box, in order of first appearance, where
+/// more than [`MAX_SHARED_BOX`] share one; `None` for any other mesh, which is built as
+/// it is.
+fn shared_boxes(tris: &[Triangle]) -> Option<Vec<Vec<u32>>> {
+    let key = |t: &Triangle| {
+        let b = t.aabb();
+        [b.min, b.max].map(|v| [v.x, v.y, v.z].map(f32::to_bits))
+    };
+    let mut sorted: Vec<([[u32; 3]; 2], u32)> = tris
+        .iter()
+        .enumerate()
+        .map(|(i, t)| (key(t), i as u32))
+        .collect();
+    sorted.sort_unstable();
+    let largest = sorted
+        .chunk_by(|a, b| a.0 == b.0)
+        .map(<[_]>::len)
+        .max()
+        .unwrap_or(0);
+    if largest <= MAX_SHARED_BOX {
+        return None;
+    }
+    let mut groups: Vec<Vec<u32>> = sorted
+        .chunk_by(|a, b| a.0 == b.0)
+        .map(|g| g.iter().map(|&(_, i)| i).collect())
+        .collect();
+    groups.sort_unstable_by_key(|g| g[0]);
+    Some(groups)
+}
+
 /// A mesh's triangles in a wide BVH.
 #[derive(Clone, Debug, Default)]
 pub struct MeshBvh {
@@ -582,15 +652,33 @@ impl MeshBvh {
             max_prims_per_leaf: params.max_prims_per_leaf.min(WIDTH as u32),
             ..params
         };
-        let bvh2 = build_bvh2_from_tris(tris, params, &mut Duration::default());
         let mut packs = Vec::new();
-        let bvh = WideBvh::collapse(&bvh2, MERGE_TRIANGLES, |prims| {
+        let mut leaf = |prims: &[u32]| {
             let first = packs.len();
             for chunk in prims.chunks(WIDTH) {
                 packs.push(TriPack::new(chunk.iter().map(|&i| (i, &tris[i as usize]))));
             }
             (first, packs.len() - first)
-        });
+        };
+        let bvh = match shared_boxes(tris) {
+            None => {
+                let bvh2 = build_bvh2_from_tris(tris, params, &mut Duration::default());
+                WideBvh::collapse(&bvh2, MERGE_TRIANGLES, leaf)
+            }
+            Some(groups) => {
+                // One triangle stands for each group in the build; a leaf then takes
+                // every triangle of the groups it holds.
+                let standing: Vec<Triangle> = groups.iter().map(|g| tris[g[0] as usize]).collect();
+                let bvh2 = build_bvh2_from_tris(&standing, params, &mut Duration::default());
+                WideBvh::collapse(&bvh2, MERGE_TRIANGLES, |prims| {
+                    let members: Vec<u32> = prims
+                        .iter()
+                        .flat_map(|&g| groups[g as usize].iter().copied())
+                        .collect();
+                    leaf(&members)
+                })
+            }
+        };
         Self { bvh, packs }
     }
 
@@ -960,7 +1048,31 @@ mod tests {
     fn closest_hits_equal_a_test_of_every_triangle() {
         let mut tris = grid(20, 0.0);
         tris.extend(grid(20, 2.0));
-        let bvh = MeshBvh::build(&tris);
+        assert!(shared_boxes(&tris).is_none());
+        agrees_with_every_triangle(&tris);
+    }
+
+    /// Triangles sharing a box in large groups (a stack of 5,000 copies of one, 40 of
+    /// another among a grid's) are built as one primitive per group and expanded into
+    /// trees of their own, and the BVH answers as the triangles one by one do.
+    #[test]
+    fn stacks_of_one_box_answer_as_their_triangles() {
+        let mut tris = grid(20, 0.0);
+        tris.extend(grid(20, 2.0));
+        let stacked = tri([3.2, 4.1, 1.0], [9.5, 4.3, 1.0], [5.0, 12.0, 1.0]);
+        tris.extend(std::iter::repeat_n(stacked, 5_000));
+        let copied = tris[123];
+        tris.extend(std::iter::repeat_n(copied, 40));
+        let groups = shared_boxes(&tris).expect("groups");
+        assert_eq!(groups.iter().map(Vec::len).max(), Some(5_000));
+        assert_eq!(groups.iter().map(Vec::len).sum::<usize>(), tris.len());
+        agrees_with_every_triangle(&tris);
+    }
+
+    /// The test of [`closest_hits_equal_a_test_of_every_triangle`]: 2,000 rays at random
+    /// through `tris` (in 0..20 × 0..20, below z = 5), closest and occluded.
+    fn agrees_with_every_triangle(tris: &[Triangle]) {
+        let bvh = MeshBvh::build(tris);
         let mut state = 12345u64;
         let mut rnd = move || {
             state = state
