@@ -272,11 +272,7 @@ impl<'a> PathTracer<'a> {
         }
     }
 
-    fn texture(&self, t: Option<attend_scene::TextureRef>, uv: Vec2) -> glam::Vec4 {
-        Self::texture_of(self.scene, t, uv)
-    }
-
-    fn texture_of(scene: &Scene, t: Option<attend_scene::TextureRef>, uv: Vec2) -> glam::Vec4 {
+    fn texture(scene: &Scene, t: Option<attend_scene::TextureRef>, uv: Vec2) -> glam::Vec4 {
         match t {
             Some(r) => scene.textures[r.texture].sample_bilinear(uv),
             None => glam::Vec4::ONE,
@@ -298,8 +294,8 @@ impl<'a> PathTracer<'a> {
     }
 
     fn material_bsdf(scene: &Scene, m: &Material, uv: Vec2) -> Bsdf {
-        let base = m.base_color * Self::texture_of(scene, m.base_color_texture, uv);
-        let mr = Self::texture_of(scene, m.metallic_roughness_texture, uv);
+        let base = m.base_color * Self::texture(scene, m.base_color_texture, uv);
+        let mr = Self::texture(scene, m.metallic_roughness_texture, uv);
         Bsdf::new(
             base.truncate(),
             m.metallic * mr.z,
@@ -314,7 +310,7 @@ impl<'a> PathTracer<'a> {
         if !m.is_emissive() {
             return Vec3::ZERO;
         }
-        m.emissive * self.texture(m.emissive_texture, uv).truncate()
+        m.emissive * Self::texture(self.scene, m.emissive_texture, uv).truncate()
     }
 
     fn area_emission(&self, l: &AreaLight, uv: Vec2) -> Vec3 {

@@ -598,12 +598,6 @@ impl Lights {
         if self.groups.is_empty() {
             return None;
         }
-        if let [_] = self.groups.as_slice() {
-            // One group (a lamp's panel, the Cornell box's light): what the search by
-            // power below finds, without searching.
-            let prob = self.group_cdf[0];
-            return Some((0, prob, (u / prob).clamp(0.0, ONE_BELOW)));
-        }
         if !self.weighed() {
             let g = count_at_most(&self.group_cdf, u).min(self.groups.len() - 1);
             let below = if g == 0 { 0.0 } else { self.group_cdf[g - 1] };
