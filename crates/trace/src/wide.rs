@@ -170,9 +170,10 @@ pub struct BoxRay {
     /// 1 / direction, with zero components replaced by a tiny value of their sign (no
     /// 0 · ∞ on a box's face).
     inv: [f32; 3],
-    /// Per axis, the index into [`Node::bounds`] of the near plane (lo or hi, by the
-    /// direction's sign); the far plane is the other.
-    near: [usize; 3],
+    /// Per axis, whether the near plane is the box's upper one (the direction is
+    /// negative): axis `a`'s near plane is [`Node::bounds`]`[2a + flip]`, its far plane
+    /// the other (a bool keeps both indices provably in bounds).
+    flip: [bool; 3],
     t_min: f32,
 }
 
@@ -192,12 +193,12 @@ impl BoxRay {
             }
         };
         let inv = [1.0 / safe(dir.x), 1.0 / safe(dir.y), 1.0 / safe(dir.z)];
-        let near = std::array::from_fn(|a| if inv[a] < 0.0 { 2 * a + 1 } else { 2 * a });
+        let flip = inv.map(|i| i < 0.0);
         Self {
             origin,
             dir,
             inv,
-            near,
+            flip,
             t_min,
         }
     }
@@ -210,8 +211,9 @@ impl BoxRay {
         let mut t1 = [t_max; WIDTH];
         for a in 0..3 {
             let (o, inv) = (self.origin[a], self.inv[a]);
-            let near = &node.bounds[self.near[a]];
-            let far = &node.bounds[self.near[a] ^ 1];
+            let flip = usize::from(self.flip[a]);
+            let near = &node.bounds[2 * a + flip];
+            let far = &node.bounds[2 * a + 1 - flip];
             for k in 0..WIDTH {
                 let tn = (near[k] - o) * inv;
                 let tf = (far[k] - o) * inv * FAR_PAD;
