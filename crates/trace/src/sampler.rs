@@ -135,9 +135,37 @@ pub(crate) fn sobol_second_of(i: u32) -> u32 {
 }
 
 /// A 32-bit binary fraction as an `f32` in [0, 1) (24 bits kept, so never 1.0).
-#[inline(always)]
+#[cfg(test)]
 fn unit(x: u32) -> f32 {
     (x >> 8) as f32 * (1.0 / (1u32 << 24) as f32)
+}
+
+/// The values of the 24 digits `unit` keeps, a byte at a time, read from the
+/// bit-reversed fraction: entry `[k][b]` is byte `k` of the reversed fraction (its
+/// digits 8k + 1 to 8k + 8, last digit first) as a fraction, `reverse(b) · 2^(−8(k+1))`.
+const UNIT_OF_REVERSED_BYTES: [[f32; 256]; 3] = {
+    let mut t = [[0.0f32; 256]; 3];
+    let mut k = 0;
+    while k < 3 {
+        let mut b = 0;
+        while b < 256 {
+            let scale = 1.0 / (1u32 << (8 * (k + 1))) as f32;
+            t[k][b] = (b as u8).reverse_bits() as f32 * scale;
+            b += 1;
+        }
+        k += 1;
+    }
+    t
+};
+
+/// `unit(x.reverse_bits())` without the reversal (x86 has no instruction for it: a
+/// dozen shifts and masks): the sum of its three bytes' values from a table. Each is a
+/// multiple of 2⁻²⁴ and together they stay below 1, so the sum is exact: the same
+/// `f32`, bit for bit (test `unit_of_reversed_is_unit_of_the_reversal`).
+#[inline(always)]
+fn unit_of_reversed(x: u32) -> f32 {
+    let t = &UNIT_OF_REVERSED_BYTES;
+    t[0][(x & 0xff) as usize] + t[1][(x >> 8 & 0xff) as usize] + t[2][(x >> 16 & 0xff) as usize]
 }
 
 /// How a path's numbers are drawn: the shot's `sampler` key itself, one type from the
@@ -245,27 +273,27 @@ impl SampleStream {
         fmix64(self.base ^ (self.dim as u64 + 1).wrapping_mul(GOLDEN))
     }
 
-    /// The 1-D point of this sample under the seeds `h`, as a 32-bit fraction (moving
-    /// on one dimension).
+    /// The 1-D point of this sample under the seeds `h`, as a bit-reversed 32-bit
+    /// fraction (moving on one dimension).
     #[inline(always)]
-    fn point_1d(&mut self, h: u64) -> u32 {
+    fn point_1d_reversed(&mut self, h: u64) -> u32 {
         self.dim += 1;
         // The shuffled index i = owen(index), and the van der Corput point of i, owen-
         // scrambled: owen(reverse(i)) = reverse(laine_karras(i)).
         let i = owen_of_reversed(self.index_reversed, h as u32);
-        laine_karras(i, (h >> 32) as u32).reverse_bits()
+        laine_karras(i, (h >> 32) as u32)
     }
 
-    /// The 2-D point of this sample under the seeds `h`, as 32-bit fractions (moving
-    /// on two dimensions).
+    /// The 2-D point of this sample under the seeds `h`, as bit-reversed 32-bit
+    /// fractions (moving on two dimensions).
     #[inline(always)]
-    fn point_2d(&mut self, h: u64) -> (u32, u32) {
+    fn point_2d_reversed(&mut self, h: u64) -> (u32, u32) {
         let g = fmix64(h ^ GOLDEN);
         self.dim += 2;
         let i = owen_of_reversed(self.index_reversed, h as u32);
         (
-            laine_karras(i, (h >> 32) as u32).reverse_bits(),
-            laine_karras(sobol_second_reversed(i), g as u32).reverse_bits(),
+            laine_karras(i, (h >> 32) as u32),
+            laine_karras(sobol_second_reversed(i), g as u32),
         )
     }
 }
@@ -273,12 +301,12 @@ impl SampleStream {
 impl Draws for SampleStream {
     #[inline]
     fn next_1d(&mut self) -> f32 {
-        unit(self.point_1d(self.seeds()))
+        unit_of_reversed(self.point_1d_reversed(self.seeds()))
     }
     #[inline]
     fn next_2d(&mut self) -> (f32, f32) {
-        let (x, y) = self.point_2d(self.seeds());
-        (unit(x), unit(y))
+        let (x, y) = self.point_2d_reversed(self.seeds());
+        (unit_of_reversed(x), unit_of_reversed(y))
     }
     #[inline]
     fn skip(&mut self, n: u32) {
@@ -346,7 +374,7 @@ impl Draws for BlueNoiseStream {
             return self.own.next_1d();
         }
         let (h, flip) = self.seeds();
-        unit(self.own.point_1d(h) ^ flip[0])
+        unit_of_reversed(self.own.point_1d_reversed(h) ^ flip[0].reverse_bits())
     }
     #[inline]
     fn next_2d(&mut self) -> (f32, f32) {
@@ -354,8 +382,9 @@ impl Draws for BlueNoiseStream {
             return self.own.next_2d();
         }
         let (h, flip) = self.seeds();
-        let (x, y) = self.own.point_2d(h);
-        (unit(x ^ flip[0]), unit(y ^ flip[1]))
+        let (x, y) = self.own.point_2d_reversed(h);
+        let [fx, fy] = flip.map(u32::reverse_bits);
+        (unit_of_reversed(x ^ fx), unit_of_reversed(y ^ fy))
     }
     #[inline]
     fn skip(&mut self, n: u32) {
@@ -479,6 +508,30 @@ mod tests {
                 sobol_second_bits(x, 0).reverse_bits(),
                 sobol_second_reversed(x)
             );
+        }
+    }
+
+    /// The draws' conversion of a reversed fraction is the reversal's conversion, bit
+    /// for bit: at every value of each byte alone (the tables' entries), the extremes,
+    /// and pseudo-random words.
+    #[test]
+    fn unit_of_reversed_is_unit_of_the_reversal() {
+        let bytes = (0..3).flat_map(|k| (0..256u32).map(move |b| b << (8 * k)));
+        let mut x = 0x8765_4321u32;
+        let random = (0..100_000).map(move |_| {
+            x = x.wrapping_mul(0x9E37_79B9).wrapping_add(0x7F4A_7C15);
+            x
+        });
+        for v in bytes
+            .chain([0, 1, u32::MAX, 0xff_ffff, 0x8000_0000])
+            .chain(random)
+        {
+            assert_eq!(
+                unit_of_reversed(v).to_bits(),
+                unit(v.reverse_bits()).to_bits(),
+                "{v:#010x}"
+            );
+            assert!(unit_of_reversed(v) < 1.0);
         }
     }
 
