@@ -120,6 +120,10 @@ pub struct PathTracer<'a> {
     /// Each material's BSDF where it has no texture to look up, so that it is built once
     /// rather than at every vertex.
     bsdfs: Vec<Option<Bsdf>>,
+    /// Whether any material may choose between two lobes (one with both, or one with
+    /// textures, whose lobes are known at a hit only): then every vertex draws the
+    /// lobe's number.
+    any_lobe_choice: bool,
     settings: TraceSettings,
     frame: u32,
 }
@@ -149,7 +153,7 @@ impl<'a> PathTracer<'a> {
                     .then(|| Mat3::from_mat4(i.transform).inverse().transpose())
             })
             .collect();
-        let bsdfs = scene
+        let bsdfs: Vec<Option<Bsdf>> = scene
             .materials
             .iter()
             .map(|m| {
@@ -157,6 +161,9 @@ impl<'a> PathTracer<'a> {
                     .then(|| Self::material_bsdf(scene, m, Vec2::ZERO))
             })
             .collect();
+        let any_lobe_choice = bsdfs
+            .iter()
+            .any(|b| b.as_ref().is_none_or(Bsdf::chooses_lobe));
         Self {
             scene,
             at,
@@ -165,6 +172,7 @@ impl<'a> PathTracer<'a> {
             camera,
             normal_matrices,
             bsdfs,
+            any_lobe_choice,
             settings,
             frame,
         }
@@ -186,6 +194,7 @@ impl<'a> PathTracer<'a> {
             camera,
             normal_matrices: self.normal_matrices.clone(),
             bsdfs: self.bsdfs.clone(),
+            any_lobe_choice: self.any_lobe_choice,
             settings: self.settings,
             frame: self.frame,
         }
@@ -426,8 +435,16 @@ impl<'a> PathTracer<'a> {
         // The vertex that sampled it: where the light selection is weighed for MIS.
         let (mut prev_p, mut prev_ng) = (Vec3::ZERO, Vec3::ZERO);
         for vertex in 0..max {
-            // This ray is segment `vertex + 1`.
-            s.at(CAMERA_DIMS + vertex * DIMS_PER_VERTEX);
+            // This ray is segment `vertex + 1`. Its vertex's numbers are drawn before the
+            // ray is traced: they do not depend on what it hits, and the hashes' long
+            // chains of multiplies then run while the traversal does.
+            let draws = VertexDraws::new(
+                s.at(CAMERA_DIMS + vertex * DIMS_PER_VERTEX),
+                self.lights.chooses_group(),
+                self.lights.env.is_some(),
+                self.any_lobe_choice,
+                vertex + 1 >= self.settings.rr_depth,
+            );
             out.rays += 1;
             let Some(hit) = self.bvh.closest(o, d, 0.0, f32::INFINITY) else {
                 let le = self.lights.env.radiance(d);
@@ -478,8 +495,7 @@ impl<'a> PathTracer<'a> {
             let (bsdf, wo) = (at.bsdf, at.wo);
             let p = surf.p;
             // Next-event estimation: one area light, every punctual light, the environment.
-            let u = s.next_1d_if(self.lights.chooses_group());
-            let (u1, u2) = s.next_2d();
+            let (u, (u1, u2)) = (draws.light_group, draws.light_point);
             if let Some(ls) = self
                 .lights
                 .sample_area(p, surf.ng, u, u1, u2, |l, uv| self.area_emission(l, uv))
@@ -492,17 +508,14 @@ impl<'a> PathTracer<'a> {
                 }
             }
             if self.lights.env.is_some() {
-                let (e1, e2) = s.next_2d();
+                let (e1, e2) = draws.env;
                 if let Some(ls) = self.lights.env.sample(surf.ns, e1, e2) {
                     out.radiance += self.direct(&at, ls, true, &mut out.rays) * beta;
                 }
-            } else {
-                s.skip(2);
             }
             // Continue the path by sampling the BSDF.
-            let ul = s.next_1d_if(bsdf.chooses_lobe());
-            let (ua, ub) = s.next_2d();
-            let Some(bs) = bsdf.sample(wo, ul, ua, ub) else {
+            let (ua, ub) = draws.bsdf;
+            let Some(bs) = bsdf.sample(wo, draws.lobe, ua, ub) else {
                 break;
             };
             let wi = frame.to_world(bs.wi);
@@ -515,7 +528,7 @@ impl<'a> PathTracer<'a> {
             (prev_p, prev_ng) = (p, surf.ng);
             if vertex + 1 >= self.settings.rr_depth {
                 let survive = beta.max_element().clamp(MIN_SURVIVAL, 1.0);
-                if s.next_1d() >= survive {
+                if draws.roulette >= survive {
                     break;
                 }
                 beta /= survive;
@@ -589,6 +602,49 @@ impl<'a> PathTracer<'a> {
             f * ls.value * cos * w / ls.pdf
         } else {
             f * ls.value * cos
+        }
+    }
+}
+
+/// The numbers a path vertex draws, in the order of its dimensions; a number the scene
+/// never reads is 0, its dimension passed over (so that the others stay where they are).
+struct VertexDraws {
+    /// The light group (read where there is more than one).
+    light_group: f32,
+    /// The point on the light (and the triangle within its group).
+    light_point: (f32, f32),
+    /// The environment's direction.
+    env: (f32, f32),
+    /// The BSDF lobe, read by a material with both lobes; another ignores it, so that
+    /// drawing it for every vertex of a scene with such a material changes nothing.
+    lobe: f32,
+    /// The BSDF's direction.
+    bsdf: (f32, f32),
+    /// Russian roulette's number, from its depth on.
+    roulette: f32,
+}
+
+impl VertexDraws {
+    #[inline(always)]
+    fn new(s: &mut impl Draws, group: bool, env: bool, lobe: bool, roulette: bool) -> Self {
+        let light_group = s.next_1d_if(group);
+        let light_point = s.next_2d();
+        let env = if env {
+            s.next_2d()
+        } else {
+            s.skip(2);
+            (0.0, 0.0)
+        };
+        let lobe = s.next_1d_if(lobe);
+        let bsdf = s.next_2d();
+        let roulette = s.next_1d_if(roulette);
+        Self {
+            light_group,
+            light_point,
+            env,
+            lobe,
+            bsdf,
+            roulette,
         }
     }
 }
