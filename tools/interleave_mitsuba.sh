@@ -2,8 +2,9 @@
 # Paths per second on the reference Cornell box, attend and Mitsuba 3 interleaved in one
 # run (this shared VM's speed drifts by ±10 % within minutes, so each comparison is made
 # round by round): per round Mitsuba llvm_ad_rgb with its independent sampler, each
-# attend binary given, then Mitsuba with multijitter; Russian roulette at attend's depth
-# (MI_RR_DEPTH=4). Used for BENCHMARKS.md, session 18.
+# attend binary given and Mitsuba with multijitter, in a rotating order; Russian roulette
+# at attend's depth (MI_RR_DEPTH=4). Used for BENCHMARKS.md, sessions 18-20;
+# tools/paired_rounds.py reads its output.
 #
 #   tools/interleave_mitsuba.sh ROUNDS SPP PYTHON BIN...
 #   tools/interleave_mitsuba.sh 3 256 /tmp/pyenv/bin/python target/release/attend /tmp/attend_old
@@ -22,12 +23,21 @@ mitsuba() {
         MI_VARIANT=llvm_ad_rgb MI_RR_DEPTH=4 "$py" tools/mitsuba_cbox.py "$spp" "$1" \
         "$out/mitsuba.exr" 2>&1 | tail -1
 }
+# The order rotates from round to round (Mitsuba independent, each attend build, Mitsuba
+# multijitter; then starting one later, and so on), so that each takes every place in a
+# round equally often: on this VM the first of two renders in a row ran slower than the
+# second (BENCHMARKS.md, session 20).
+runs=("mitsuba independent" "$@" "mitsuba multijitter")
 for r in $(seq "$rounds"); do
     echo "round $r"
-    echo "  mitsuba $(mitsuba independent)"
-    for bin in "$@"; do
-        echo "  $bin: $("$bin" still "$scene" --spp "$spp" --size 320x240 --seed 1 \
-            --out "$out/attend.exr" 2>&1 | tail -1)"
+    for k in $(seq 0 $((${#runs[@]} - 1))); do
+        run=${runs[$(((k + r - 1) % ${#runs[@]}))]}
+        case $run in
+        "mitsuba "*) echo "  mitsuba $(mitsuba "${run#mitsuba }")" ;;
+        *)
+            echo "  $run: $("$run" still "$scene" --spp "$spp" --size 320x240 --seed 1 \
+                --out "$out/attend.exr" 2>&1 | tail -1)"
+            ;;
+        esac
     done
-    echo "  mitsuba $(mitsuba multijitter)"
 done

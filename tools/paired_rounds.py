@@ -63,8 +63,10 @@ def sign_test(ratios):
 
 def main():
     data = [r for r in rounds(open(sys.argv[1]))]
+    # Every label of the log, in the order of its first round; a round is complete
+    # when it has each once, in whatever order (the script rotates it).
     labels = [label for label, _ in data[0]]
-    full = [r for r in data if [label for label, _ in r] == labels]
+    full = [r for r in data if sorted(label for label, _ in r) == sorted(labels)]
     print(f"{len(full)} complete rounds of {len(data)}")
     for label in labels:
         values = [dict(r)[label] for r in full]
