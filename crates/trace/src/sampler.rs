@@ -140,8 +140,8 @@ fn unit(x: u32) -> f32 {
     (x >> 8) as f32 * (1.0 / (1u32 << 24) as f32)
 }
 
-/// The values of the 24 digits `unit` keeps, a byte at a time, read from the
-/// bit-reversed fraction: entry `[k][b]` is byte `k` of the reversed fraction (its
+/// The values of a fraction's 24 leading digits (those an `f32` in [0, 1) keeps), a byte
+/// at a time, read from the bit-reversed fraction: entry `[k][b]` is byte `k` of the reversed fraction (its
 /// digits 8k + 1 to 8k + 8, last digit first) as a fraction, `reverse(b) · 2^(−8(k+1))`.
 const UNIT_OF_REVERSED_BYTES: [[f32; 256]; 3] = {
     let mut t = [[0.0f32; 256]; 3];
@@ -342,7 +342,8 @@ const OWN_DIGITS: u64 = 0x94D0_49BB_1331_11EB;
 
 impl BlueNoiseStream {
     /// The seeds the tile shares at the current dimension (as [`SampleStream::seeds`]),
-    /// and the digits the pixel's coordinates then flip (exclusive or, 32-bit fractions).
+    /// and the digits the pixel's coordinates then flip (exclusive or), bit-reversed as
+    /// the points they flip are.
     #[inline(always)]
     fn seeds(&self) -> (u64, [u32; 2]) {
         let dim = self.own.dim;
@@ -362,7 +363,8 @@ impl BlueNoiseStream {
             [
                 (dx as u32) << 16 | (own >> 48) as u32,
                 (dy as u32) << 16 | (own >> 32) as u32 & 0xffff,
-            ],
+            ]
+            .map(u32::reverse_bits),
         )
     }
 }
@@ -374,7 +376,7 @@ impl Draws for BlueNoiseStream {
             return self.own.next_1d();
         }
         let (h, flip) = self.seeds();
-        unit_of_reversed(self.own.point_1d_reversed(h) ^ flip[0].reverse_bits())
+        unit_of_reversed(self.own.point_1d_reversed(h) ^ flip[0])
     }
     #[inline]
     fn next_2d(&mut self) -> (f32, f32) {
@@ -383,8 +385,7 @@ impl Draws for BlueNoiseStream {
         }
         let (h, flip) = self.seeds();
         let (x, y) = self.own.point_2d_reversed(h);
-        let [fx, fy] = flip.map(u32::reverse_bits);
-        (unit_of_reversed(x ^ fx), unit_of_reversed(y ^ fy))
+        (unit_of_reversed(x ^ flip[0]), unit_of_reversed(y ^ flip[1]))
     }
     #[inline]
     fn skip(&mut self, n: u32) {
